@@ -1,0 +1,1 @@
+"""Falsification: search spaces, batched systems, and falsifiers that minimise robustness."""

@@ -1,0 +1,1 @@
+"""Quantitative (robustness) and Boolean semantics of resolved MTL formulas."""

@@ -1,0 +1,1 @@
+"""Syntax of the MTL specification language: AST, lark parser, name resolution, printer."""
