@@ -1,0 +1,298 @@
+"""Reports over run folders: tables shaped like the paper's Tables II/III and learning curves.
+
+The paper reports, per system (BA, ACC) and method (PPO, RARL, FRARL), the average rate of
+reverse driving and collisions over the test scenarios (Table II: HighD, Table III: random), and
+learning curves of episode reward and safe-distance violations versus training steps with the
+spread over 10 seeds (Figs. 4, 5). :func:`write_report` renders the same from run folders:
+cells are ``mean ± std`` over seeds (sample std, ``ddof=1``; 0 for a single seed), curves show
+the seed mean with a ±1 std band.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from frarl.training.run_folder import RunFolder
+from mtlfalsify.errors import ConfigError
+
+METHOD_ORDER = ("ppo", "rarl", "frarl")
+SYSTEM_ORDER = ("ba", "acc")
+SCENARIO_TITLES = {"test": "test-split", "random": "random"}
+CURVE_METRICS = {
+    "mean_reward": "episode reward",
+    "mean_safe_distance_violations": "safe-distance violations (steps)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """What a report needs from one run folder.
+
+    Attributes:
+        root: The run folder.
+        method: ``ppo``, ``rarl`` or ``frarl``.
+        system: ``ba`` or ``acc``.
+        seed: The run's seed.
+        metrics: Final evaluation metrics per scenario set (``evaluation/<set>.json``).
+        curves: The learning curves (``curves.csv``), possibly empty.
+        falsification: ``falsification/summary.json`` of ``frarl falsify``, or None.
+    """
+
+    root: Path
+    method: str
+    system: str
+    seed: int
+    metrics: dict[str, dict[str, Any]]
+    curves: pd.DataFrame
+    falsification: dict[str, Any] | None
+
+
+def load_run(root: str | Path) -> RunSummary:
+    """Read a run folder's config, final metrics, curves and falsification summary.
+
+    Raises:
+        ConfigError: If ``root`` is not a run folder.
+    """
+    run = RunFolder(Path(root))
+    if not run.config.is_file():
+        raise ConfigError(f"{run.root}: not a frarl run folder (no config.yaml)")
+    cfg = yaml.safe_load(run.config.read_text(encoding="utf-8"))
+    metrics = {}
+    for name in SCENARIO_TITLES:
+        path = run.evaluation(name)
+        if path.is_file():
+            metrics[name] = json.loads(path.read_text(encoding="utf-8"))
+    curves = pd.read_csv(run.curves_csv) if run.curves_csv.is_file() else pd.DataFrame()
+    summary = run.falsification_dir / "summary.json"
+    falsification = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
+    return RunSummary(
+        run.root, cfg["method"], cfg["system"], int(cfg["seed"]), metrics, curves, falsification
+    )
+
+
+def find_runs(paths: Iterable[str | Path]) -> list[RunSummary]:
+    """Load every run folder among ``paths`` and their sub-folders (a sweep folder works)."""
+    roots: list[Path] = []
+    for p in map(Path, paths):
+        if (p / "config.yaml").is_file():
+            roots.append(p)
+        else:
+            roots.extend(sorted(c.parent for c in p.glob("**/config.yaml")))
+    if not roots:
+        raise ConfigError(f"no run folders (with config.yaml) under {', '.join(map(str, paths))}")
+    return [load_run(r) for r in roots]
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (0 for fewer than two values)."""
+    arr = np.asarray(values, dtype=float)
+    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+
+
+def aggregate(runs: Sequence[RunSummary], scenarios: str) -> pd.DataFrame:
+    """Per (system, method): mean and std over seeds of every scalar final metric.
+
+    Returns:
+        A frame indexed by (system, method) with columns ``<metric>_mean``, ``<metric>_std``
+        and ``n_seeds``; runs without metrics for ``scenarios`` are left out.
+    """
+    rows = []
+    for r in runs:
+        m = r.metrics.get(scenarios)
+        if m is None:
+            continue
+        scalars = {k: v for k, v in m.items() if isinstance(v, (int, float)) and k != "n_episodes"}
+        rows.append({"system": r.system, "method": r.method, "seed": r.seed, **scalars})
+    if not rows:
+        return pd.DataFrame()
+    frame = pd.DataFrame(rows)
+    out = []
+    for (system, method), group in frame.groupby(["system", "method"], sort=False):
+        row: dict[str, Any] = {"system": system, "method": method, "n_seeds": len(group)}
+        for col in group.columns.difference(["system", "method", "seed"]):
+            row[f"{col}_mean"], row[f"{col}_std"] = _mean_std(group[col].dropna().tolist())
+        out.append(row)
+    return pd.DataFrame(out).set_index(["system", "method"])
+
+
+def _percent(mean: float, std: float, n: int) -> str:
+    """Format a rate as a percentage cell, ``mean ± std`` when there are several seeds."""
+    return f"{100 * mean:.3g}% ± {100 * std:.2g}%" if n > 1 else f"{100 * mean:.3g}%"
+
+
+def _number(mean: float, std: float, n: int) -> str:
+    """Format a plain number cell, ``mean ± std`` when there are several seeds."""
+    return f"{mean:.4g} ± {std:.2g}" if n > 1 else f"{mean:.4g}"
+
+
+def _ordered(values: Iterable[str], order: Sequence[str]) -> list[str]:
+    """Known names in the paper's order, unknown ones after them."""
+    values = set(values)
+    return [v for v in order if v in values] + sorted(values - set(order))
+
+
+def rate_table(runs: Sequence[RunSummary], scenarios: str) -> str:
+    """Markdown table shaped like the paper's Tables II/III: reverse and collision rates.
+
+    Rows are methods, column groups systems; each cell is the mean (± std) over seeds of the
+    fraction of scenarios that ended in reverse driving / a collision.
+    """
+    agg = aggregate(runs, scenarios)
+    if agg.empty:
+        return f"_no evaluation on {scenarios} scenarios_\n"
+    systems = _ordered(agg.index.get_level_values(0), SYSTEM_ORDER)
+    methods = _ordered(agg.index.get_level_values(1), METHOD_ORDER)
+    head = "| Violation | " + " | ".join(
+        f"{s.upper()} Reverse | {s.upper()} Collision" for s in systems
+    )
+    lines = [head + " |", "|---" * (1 + 2 * len(systems)) + "|"]
+    for method in methods:
+        cells = [method.upper()]
+        for system in systems:
+            if (system, method) not in agg.index:
+                cells += ["-", "-"]
+                continue
+            row = agg.loc[(system, method)]
+            n = int(row["n_seeds"])
+            for key in ("reverse_rate", "collision_rate"):
+                cells.append(_percent(row[f"{key}_mean"], row[f"{key}_std"], n))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def metrics_table(runs: Sequence[RunSummary], scenarios: str) -> str:
+    """Markdown table of reward, safe-distance violations and spec robustness per system/method."""
+    agg = aggregate(runs, scenarios)
+    if agg.empty:
+        return f"_no evaluation on {scenarios} scenarios_\n"
+    columns = {
+        "mean_reward": "mean reward",
+        "mean_safe_distance_violations": "safe-distance violations/episode",
+        "min_robustness": "min robustness",
+        "violated_rate": "spec violated",
+    }
+    present = [c for c in columns if f"{c}_mean" in agg.columns]
+    lines = [
+        "| System | Method | seeds | " + " | ".join(columns[c] for c in present) + " |",
+        "|---" * (3 + len(present)) + "|",
+    ]
+    for system in _ordered(agg.index.get_level_values(0), SYSTEM_ORDER):
+        for method in _ordered(agg.index.get_level_values(1), METHOD_ORDER):
+            if (system, method) not in agg.index:
+                continue
+            row = agg.loc[(system, method)]
+            n = int(row["n_seeds"])
+            cells = [system.upper(), method.upper(), str(n)]
+            for c in present:
+                fmt = _percent if c.endswith("_rate") else _number
+                cells.append(fmt(row[f"{c}_mean"], row[f"{c}_std"], n))
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def falsification_table(runs: Sequence[RunSummary]) -> str:
+    """Markdown table of ``frarl falsify`` results: runs falsified and minimum robustness."""
+    rows = [r for r in runs if r.falsification is not None]
+    if not rows:
+        return "_no falsification results (run `frarl falsify RUN`)_\n"
+    lines = [
+        "| System | Method | seed | falsifier runs falsified | min robustness | simulations |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: (r.system, METHOD_ORDER.index(r.method), r.seed)):
+        f = r.falsification
+        assert f is not None
+        lines.append(
+            f"| {r.system.upper()} | {r.method.upper()} | {r.seed} | "
+            f"{f['n_falsified']}/{f['n_runs']} | {f['min_robustness']:.4g} | "
+            f"{f['simulations']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str) -> Any:
+    """Figure like the paper's Figs. 4/5: reward and violations vs steps, mean ± std over seeds.
+
+    Seeds are aligned on the evaluation steps they share (linear interpolation onto the first
+    seed's steps inside the common range), so runs of different length still average.
+
+    Returns:
+        A matplotlib Figure (Agg backend; never shown).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(CURVE_METRICS), figsize=(11, 3.8), constrained_layout=True)
+    for method in METHOD_ORDER:
+        seeds = [
+            r.curves[r.curves["scenarios"] == scenarios].sort_values("step")
+            for r in runs
+            if r.system == system and r.method == method and not r.curves.empty
+        ]
+        seeds = [c for c in seeds if len(c)]
+        if not seeds:
+            continue
+        end = min(c["step"].max() for c in seeds)
+        steps = seeds[0]["step"].to_numpy(float)
+        steps = steps[steps <= end]
+        for ax, (key, label) in zip(axes, CURVE_METRICS.items(), strict=True):
+            values = np.stack([np.interp(steps, c["step"], c[key]) for c in seeds])
+            mean = values.mean(axis=0)
+            std = values.std(axis=0, ddof=1) if len(seeds) > 1 else np.zeros_like(mean)
+            (line,) = ax.plot(steps, mean, label=f"{method.upper()} ({len(seeds)} seeds)")
+            ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.25)
+            ax.set_xlabel("training steps")
+            ax.set_ylabel(label)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend()
+    fig.suptitle(f"{system.upper()}: learning curves on {SCENARIO_TITLES[scenarios]} scenarios")
+    return fig
+
+
+def write_report(paths: Iterable[str | Path], out: str | Path) -> Path:
+    """Render ``report.md`` (tables) and learning-curve PNGs for the runs under ``paths``.
+
+    Returns:
+        The path of the Markdown report.
+    """
+    import matplotlib.pyplot as plt
+
+    runs = find_runs(paths)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = [f"# FRARL report ({len(runs)} runs)\n"]
+    for number, (scenarios, title) in zip(("II", "III"), SCENARIO_TITLES.items(), strict=True):
+        parts.append(
+            f"## Average rate of unsafe behaviours over {title} scenarios "
+            f"(shaped like Table {number})\n"
+        )
+        parts.append(rate_table(runs, scenarios))
+        parts.append(f"\n### Reward, safe-distance violations, robustness ({title})\n")
+        parts.append(metrics_table(runs, scenarios))
+    parts.append("\n## Falsification of the final policies\n")
+    parts.append(falsification_table(runs))
+    parts.append("\n## Learning curves\n")
+    for system in _ordered({r.system for r in runs if not r.curves.empty}, SYSTEM_ORDER):
+        for scenarios in SCENARIO_TITLES:
+            fig = plot_learning_curves(runs, system, scenarios)
+            name = f"curves_{system}_{scenarios}.png"
+            fig.savefig(out / name, dpi=110)
+            plt.close(fig)
+            parts.append(f"![{system} {scenarios}]({name})\n")
+    parts.append("\n## Runs\n")
+    parts.extend(f"- `{r.root}`: {r.system} {r.method} seed {r.seed}\n" for r in runs)
+    report = out / "report.md"
+    report.write_text("\n".join(parts), encoding="utf-8")
+    return report
