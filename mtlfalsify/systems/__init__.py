@@ -1,0 +1,44 @@
+"""Built-in systems, looked up by name, and ``module:Class`` references to any other system.
+
+>>> from mtlfalsify.systems import load_system
+>>> type(load_system("chasing-cars")).__name__
+'ChasingCars'
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from mtlfalsify.errors import ConfigError, UnknownNameError
+from mtlfalsify.systems.chasing_cars import ChasingCars
+
+SYSTEMS: dict[str, type] = {"chasing-cars": ChasingCars}
+
+__all__ = ["SYSTEMS", "ChasingCars", "load_system"]
+
+
+def load_system(reference: str) -> object:
+    """Instantiate a system from a built-in name or a ``package.module:Class`` reference.
+
+    The class (or zero-argument factory) is called without arguments.
+
+    Raises:
+        UnknownNameError: For an unknown built-in name (with a suggestion).
+        ConfigError: If the module cannot be imported or has no such attribute.
+    """
+    if ":" not in reference:
+        if reference not in SYSTEMS:
+            raise UnknownNameError("system", reference, SYSTEMS)
+        return SYSTEMS[reference]()
+    module_name, _, attribute = reference.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f"cannot import system module '{module_name}': {exc}") from None
+    try:
+        factory = getattr(module, attribute)
+    except AttributeError:
+        raise ConfigError(f"module '{module_name}' has no attribute '{attribute}'") from None
+    if not callable(factory):
+        raise ConfigError(f"'{reference}' is not a class or factory")
+    return factory()
