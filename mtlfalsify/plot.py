@@ -1,0 +1,207 @@
+"""Figures of a trace and its robustness signal, for ``mtlfalsify check --plot`` and the API.
+
+matplotlib is an optional extra (``pip install 'mtlfalsify[plot]'``) imported only when a
+figure is drawn. Figures are built with the object-oriented API (``matplotlib.figure.Figure``),
+not ``pyplot``: nothing is registered in pyplot's global figure list (which would leak memory
+in long runs), no GUI backend is touched, and nothing is ever shown; save with
+:func:`save_figure`.
+
+>>> import numpy as np
+>>> from mtlfalsify.trace import Trace
+>>> trace = Trace([0.0, 1.0, 2.0], {"gap": [3.0, 1.0, -1.0]})
+>>> fig = plot_robustness(trace, np.array([3.0, 1.0, -1.0]), title="G (gap > 0)")
+>>> [axes.get_ylabel() for axes in fig.axes]
+['signal value', 'robustness']
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mtlfalsify.errors import ConfigError, MissingDependencyError, TraceError
+from mtlfalsify.trace import Trace
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+#: Artist labels, so that callers and tests can find the parts of a figure.
+ROBUSTNESS_LABEL = "robustness"
+ZERO_LABEL = "zero"
+VIOLATION_LABEL = "first violation"
+NEGATIVE_LABEL = "violated (robustness < 0)"
+
+
+def plot_robustness(
+    trace: Trace,
+    robustness: ArrayLike,
+    *,
+    signals: Sequence[str] | None = None,
+    title: str | None = None,
+    violation_time: float | None = None,
+) -> Figure:
+    """Draw a trace's signals and its robustness signal over time, marking the violation.
+
+    The top panel shows the signals (all, or the named subset) against ``trace.times``. The
+    bottom panel shows the robustness signal ``rho(t)`` with the line ``rho = 0``, shades the
+    times where ``rho(t) < 0`` (the specification is violated from that sample), and draws a
+    vertical line in both panels, with a marker on the robustness curve, at the first
+    violation. Infinite robustness values (e.g. of ``true``) are left out of the curve.
+
+    Args:
+        trace: An unbatched trace.
+        robustness: The robustness signal, shape ``(T,)`` with ``T = len(trace)``.
+        signals: Names of the signals to draw, in order; default every signal of the trace.
+        title: Figure title, e.g. the specification's name or text.
+        violation_time: Time to mark as the first violation; by default the first sample
+            with ``rho(t) < 0``, and no mark when there is none.
+
+    Returns:
+        A ``matplotlib.figure.Figure`` with two axes sharing the time axis.
+
+    Raises:
+        MissingDependencyError: If matplotlib is not installed (extra ``plot``).
+        TraceError: If the trace is batched or a named signal is missing.
+        ConfigError: If ``robustness`` does not have shape ``(T,)``, ``signals`` is empty,
+            or ``violation_time`` is not finite.
+    """
+    figure_class = _figure_class()
+    if trace.is_batched:
+        raise TraceError(
+            f"plots need an unbatched trace, got a batch of {trace.batch_size}; "
+            "pick one with trace.select(i)",
+            path=trace.path,
+        )
+    rho = np.asarray(robustness, dtype=np.float64)
+    if rho.shape != trace.times.shape:
+        raise ConfigError(
+            f"robustness has shape {rho.shape}; the trace has {len(trace)} samples, "
+            f"so it must have shape ({len(trace)},)"
+        )
+    names = list(trace.names if signals is None else signals)
+    if not names:
+        raise ConfigError("no signals to plot: the trace is empty or signals=[] was given")
+    if violation_time is None:
+        negative = np.flatnonzero(rho < 0.0)
+        violation_time = float(trace.times[negative[0]]) if negative.size else None
+    elif not math.isfinite(violation_time):
+        raise ConfigError(f"violation_time must be finite, got {violation_time}")
+
+    figure = figure_class(figsize=(8.0, 5.5), layout="constrained")
+    top, bottom = figure.subplots(2, 1, sharex=True)
+    times = trace.times
+    for name in names:
+        top.plot(times, trace[name], label=name)
+    top.set_ylabel("signal value")
+    top.legend(loc="best", fontsize="small")
+    top.grid(alpha=0.3)
+
+    shown = np.where(np.isfinite(rho), rho, np.nan)
+    bottom.plot(times, shown, color="tab:blue", label=ROBUSTNESS_LABEL)
+    bottom.axhline(0.0, color="black", linewidth=0.8, label=ZERO_LABEL)
+    negative_mask = rho < 0.0
+    if negative_mask.any():
+        bottom.fill_between(
+            times,
+            np.clip(rho, *_finite_range(rho)),  # infinite values shade to the finite extremes
+            0.0,
+            where=negative_mask,
+            interpolate=True,  # shade up to where the drawn line crosses zero
+            color="tab:red",
+            alpha=0.3,
+            label=NEGATIVE_LABEL,
+        )
+    if violation_time is not None:
+        for axes in (top, bottom):
+            axes.axvline(violation_time, color="tab:red", linestyle="--", label=VIOLATION_LABEL)
+        index = min(int(np.searchsorted(times, violation_time)), times.size - 1)
+        if math.isfinite(rho[index]):
+            bottom.plot([times[index]], [rho[index]], "o", color="tab:red")
+    bottom.set_xlabel("time")
+    bottom.set_ylabel("robustness")
+    bottom.legend(loc="best", fontsize="small")
+    bottom.grid(alpha=0.3)
+    if title is not None:
+        figure.suptitle(title)
+    return figure
+
+
+def save_figure(figure: Figure, path: str | os.PathLike[str], *, force: bool = False) -> Path:
+    """Write a figure to ``path``, never overwriting an existing file unless ``force``.
+
+    The format comes from the file suffix (``.png``, ``.pdf``, ``.svg``, ...). The figure is
+    written to a temporary file in the same directory and then moved into place, so a crash
+    never leaves a truncated file behind; without ``force`` the move fails if ``path`` appeared
+    in the meantime.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ConfigError: If the file exists and ``force`` is false, the directory does not exist,
+            or the suffix is not a format matplotlib can write.
+    """
+    target = Path(path)
+    formats = figure.canvas.get_supported_filetypes()
+    suffix = target.suffix.lstrip(".").lower()
+    if suffix not in formats:
+        raise ConfigError(
+            f"cannot save a figure as '{target.name}': use one of the suffixes "
+            f"{', '.join('.' + name for name in sorted(formats))}"
+        )
+    if not target.parent.is_dir():
+        raise ConfigError(f"cannot save '{target}': directory '{target.parent}' does not exist")
+    if target.exists() and not force:
+        raise ConfigError(f"'{target}' already exists; pass force=True (--force) to overwrite it")
+    handle, temporary = tempfile.mkstemp(
+        dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+    )
+    os.close(handle)
+    try:
+        figure.savefig(temporary, format=suffix)
+        if force:
+            os.replace(temporary, target)
+        else:
+            _move_without_overwrite(temporary, target)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return target
+
+
+def _move_without_overwrite(source: str, target: Path) -> None:
+    """Move ``source`` to ``target``, failing if ``target`` exists (atomically where possible)."""
+    try:
+        os.link(source, target)  # fails if target exists, unlike os.replace
+    except FileExistsError:
+        raise ConfigError(
+            f"'{target}' already exists; pass force=True (--force) to overwrite it"
+        ) from None
+    except OSError:  # file systems without hard links: check, then replace
+        if target.exists():
+            raise ConfigError(
+                f"'{target}' already exists; pass force=True (--force) to overwrite it"
+            ) from None
+        os.replace(source, target)
+
+
+def _finite_range(rho: np.ndarray) -> tuple[float, float]:
+    """The lowest and highest finite robustness values (``(-1, 1)`` when there are none)."""
+    finite = rho[np.isfinite(rho)]
+    return (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
+
+
+def _figure_class() -> type[Figure]:
+    """Import matplotlib's ``Figure`` lazily, naming the extra when it is missing."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise MissingDependencyError("matplotlib", "plot") from None
+    return Figure
