@@ -1,0 +1,192 @@
+"""read_trace / write_trace: parsing, located errors, exact round trips, no overwriting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtlfalsify.csv_io import read_trace, write_trace
+from mtlfalsify.errors import TraceError
+from mtlfalsify.trace import Trace
+
+
+def write(tmp_path, text: str, name: str = "trace.csv", mode: str = "w"):
+    path = tmp_path / name
+    if mode == "wb":
+        path.write_bytes(text)
+    else:
+        path.write_text(text, encoding="utf-8", newline="")
+    return path
+
+
+# --------------------------------------------------------------------------- good files
+
+
+def test_reads_time_and_signals_in_file_order(tmp_path):
+    path = write(tmp_path, "time,x,y\n0,1.5,-2\n0.5,2e-3,3\n1.25,-4,5E2\n")
+    trace = read_trace(path)
+    assert trace.times.tolist() == [0.0, 0.5, 1.25]
+    assert trace.names == ("x", "y")
+    assert trace["x"].tolist() == [1.5, 0.002, -4.0]
+    assert trace["y"].tolist() == [-2.0, 3.0, 500.0]
+    assert trace.path == str(path)
+    assert not trace.is_batched
+
+
+def test_time_column_t_and_a_named_one(tmp_path):
+    assert read_trace(write(tmp_path, "x,t\n1,0\n2,1\n")).times.tolist() == [0.0, 1.0]
+    # 'time' wins over 't' when both exist; 't' is then an ordinary signal
+    trace = read_trace(write(tmp_path, "t,time\n5,0\n6,1\n"))
+    assert trace.times.tolist() == [0.0, 1.0]
+    assert trace["t"].tolist() == [5.0, 6.0]
+    trace = read_trace(write(tmp_path, "stamp,x\n0,1\n2,3\n"), time_column="stamp")
+    assert trace.times.tolist() == [0.0, 2.0]
+    assert trace.names == ("x",)
+
+
+def test_tolerates_spaces_bom_crlf_and_trailing_blank_lines(tmp_path):
+    text = "\ufefftime , x\r\n0, 1\r\n1 ,2 \r\n\r\n\r\n"
+    trace = read_trace(write(tmp_path, text))
+    assert trace.names == ("x",)
+    assert trace.times.tolist() == [0.0, 1.0]
+    assert trace["x"].tolist() == [1.0, 2.0]
+
+
+def test_single_row_and_no_trailing_newline(tmp_path):
+    trace = read_trace(write(tmp_path, "time,x\n3,4"))
+    assert trace.times.tolist() == [3.0]
+    assert trace["x"].tolist() == [4.0]
+
+
+# --------------------------------------------------------------------------- located errors
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", "trace.csv: error: file is empty; expected a header line such as 'time,x'"),
+        ("\n\n", "trace.csv: error: the first line is blank; expected a header line"),
+        ("0,1\n1,2\n", "trace.csv: line 1: error: the first line holds numbers, not column names"),
+        (
+            "time,x,x\n0,1,2\n",
+            "trace.csv: line 1: error: duplicate column names in the header: 'x'",
+        ),
+        ("time,,x\n0,1,2\n", "trace.csv: line 1: error: column 2 of the header has no name"),
+        ("time,x\n", "trace.csv: error: no data rows after the header"),
+        ("time,x\n\n\n", "trace.csv: error: no data rows after the header"),
+        ("time,x\n0,1\n1,\n2,3\n", "trace.csv: line 3: column 'x': error: missing value"),
+        ("time,x,y\n0,1,2\n1,2\n", "trace.csv: line 3: column 'y': error: missing value"),
+        (
+            "time,x,y\n0,1,2\n1,2,3\n2,3,fast\n",
+            "trace.csv: line 4: column 'y': error: non-numeric value 'fast'",
+        ),
+        (
+            "time,x\n0,1\n1,nan\n",
+            "trace.csv: line 3: column 'x': error: value 'nan' is not a finite number",
+        ),
+        (
+            "time,x\n0,1\n1,-inf\n",
+            "trace.csv: line 3: column 'x': error: value '-inf' is not a finite number",
+        ),
+        (
+            "time,x\n0,1\n1,1e999\n",
+            "trace.csv: line 3: column 'x': error: value '1e999' is not a finite number",
+        ),
+        ("time,x\n0,NA\n", "trace.csv: line 2: column 'x': error: non-numeric value 'NA'"),
+        ("time,x\n0,1\n1,2,3\n", "trace.csv: line 3: error: 3 fields, but the header names 2"),
+        ("time,x\n0,1\n\n2,3\n", "trace.csv: line 3: error: blank line inside the data"),
+        (
+            "time,x\n0,1\n2,3\n1,2\n",
+            "trace.csv: line 4: column 'time': error: timestamps must increase strictly: "
+            "1.0 follows 2.0 on line 3",
+        ),
+        (
+            "time,x\n0,1\n0,2\n",
+            "trace.csv: line 3: column 'time': error: timestamps must increase strictly: "
+            "0.0 follows 0.0 on line 2",
+        ),
+        ("time,x\n0,1\nnan,2\n", "trace.csv: line 3: column 'time': error: value 'nan' is not"),
+    ],
+)
+def test_bad_file_gives_located_message(tmp_path, text, message):
+    path = write(tmp_path, text)
+    with pytest.raises(TraceError) as info:
+        read_trace(path)
+    assert str(info.value).startswith(f"{tmp_path}/")
+    assert str(info.value).removeprefix(f"{tmp_path}/").startswith(message)
+
+
+def test_bad_cell_reports_earliest_line_across_columns(tmp_path):
+    # column y is bad on line 5, column x on line 3: the earlier line wins, whatever the column
+    path = write(tmp_path, "time,y,x\n0,1,1\n1,1,?\n2,1,1\n3,oops,1\n")
+    with pytest.raises(TraceError) as info:
+        read_trace(path)
+    assert (info.value.row, info.value.column) == (3, "x")
+    assert "non-numeric value '?'" in info.value.message
+
+
+def test_missing_time_column_lists_columns_and_suggests(tmp_path):
+    with pytest.raises(TraceError) as info:
+        read_trace(write(tmp_path, "Time,x\n0,1\n"))
+    text = str(info.value)
+    assert "no time column: expected a column named 'time' or 't'" in text
+    assert "did you mean --time-column 'Time'?" in text
+    assert "(columns: Time, x)" in text
+    assert info.value.row == 1
+    with pytest.raises(TraceError, match=r"no time column 'stmp'; did you mean 'stamp'\?"):
+        read_trace(write(tmp_path, "stamp,x\n0,1\n"), time_column="stmp")
+
+
+def test_missing_unreadable_and_binary_files(tmp_path):
+    with pytest.raises(TraceError, match="no such file"):
+        read_trace(tmp_path / "absent.csv")
+    with pytest.raises(TraceError, match="is a directory"):
+        read_trace(tmp_path)
+    with pytest.raises(TraceError, match="not UTF-8 text"):
+        read_trace(write(tmp_path, b"time,x\n0,\xff\xfe\n", mode="wb"))
+    with pytest.raises(TraceError, match="not UTF-8 text"):
+        read_trace(write(tmp_path, b"\xff\xfe\x00t\x00i\n", mode="wb"))
+
+
+# --------------------------------------------------------------------------- round trips
+
+
+def test_round_trip_of_ten_thousand_rows_is_exact(tmp_path):
+    rng = np.random.default_rng(7)
+    n = 10_000
+    times = np.cumsum(rng.uniform(1e-3, 0.1, n))
+    signals = {
+        "x": rng.normal(size=n),
+        "tiny": rng.normal(size=n) * 1e-300,
+        "huge": rng.normal(size=n) * 1e300,
+        "ints": rng.integers(-5, 5, n).astype(float),
+    }
+    path = write_trace(Trace(times, signals), tmp_path / "out.csv")
+    back = read_trace(path)
+    np.testing.assert_array_equal(back.times, times)
+    assert back.names == tuple(signals)
+    for name, values in signals.items():
+        np.testing.assert_array_equal(back[name], values)
+
+
+def test_write_refuses_to_overwrite_unless_forced(tmp_path):
+    target = write(tmp_path, "keep me")
+    trace = Trace([0.0, 1.0], {"x": [1.0, 2.0]})
+    with pytest.raises(TraceError, match="file exists; refusing to overwrite"):
+        write_trace(trace, target)
+    assert target.read_text() == "keep me"
+    write_trace(trace, target, force=True)
+    assert read_trace(target)["x"].tolist() == [1.0, 2.0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trace.csv"]  # no temp file left
+
+
+def test_write_rejects_batched_and_clashing_traces(tmp_path):
+    batched = Trace([0.0, 1.0], {"x": [[1.0, 2.0], [3.0, 4.0]]})
+    with pytest.raises(TraceError, match=r"batched trace.*select\(i\)"):
+        write_trace(batched, tmp_path / "b.csv")
+    write_trace(batched.select(1), tmp_path / "b.csv")
+    assert read_trace(tmp_path / "b.csv")["x"].tolist() == [3.0, 4.0]
+    with pytest.raises(TraceError, match="clash with the time column"):
+        write_trace(Trace([0.0], {"time": [1.0]}), tmp_path / "c.csv")
+    with pytest.raises(TraceError, match="cannot write here"):
+        write_trace(Trace([0.0], {"x": [1.0]}), tmp_path / "no" / "such" / "dir.csv")
