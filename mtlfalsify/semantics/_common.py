@@ -1,0 +1,218 @@
+"""What both robustness engines share: options, window constants, arithmetic and predicates.
+
+The reference engine and the fast engine must compute the *same floats* so that differential
+tests can assert exact equality. Everything below the temporal layer is therefore evaluated by
+the one implementation in this module: arithmetic expressions (numpy, elementwise), predicate
+robustness (the paper's eq. (4) with the comparison conventions of issue 2), the Boolean value
+of predicates, and set predicates (signed distance, eq. (5)).
+
+Non-finite arithmetic is an error, not a value: ``sqrt(x)`` at ``x < 0``, ``1 / x`` at
+``x = 0``, or an overflow produce nan/inf, and a robustness computed from them would be
+garbage (nan poisons min/max; an infinite distance claims a margin that does not exist). Such
+a sample raises a :class:`~mtlfalsify.errors.TraceError` naming the expression and the first
+offending sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mtlfalsify.errors import ConfigError, TraceError, did_you_mean
+from mtlfalsify.syntax import ast
+
+FloatArray = NDArray[np.float64]
+
+#: Tolerance (in time units) with which interval endpoints are compared to timestamps.
+TIME_TOLERANCE = 1e-9
+
+#: The until/since variants, by which samples between i and the witness j must satisfy phi.
+UNTIL_VARIANTS = ("strict", "non-strict", "inclusive")
+
+
+def check_until_variant(until: str) -> str:
+    """Return ``until`` if it is one of :data:`UNTIL_VARIANTS`, else raise a ConfigError.
+
+    Raises:
+        ConfigError: For an unknown variant, with the closest known one suggested.
+    """
+    if until not in UNTIL_VARIANTS:
+        raise ConfigError(
+            f"unknown until variant '{until}'{did_you_mean(until, UNTIL_VARIANTS)} "
+            f"(known: {', '.join(UNTIL_VARIANTS)})"
+        )
+    return until
+
+
+def window_constants(interval: ast.Interval) -> tuple[float, float]:
+    """Return ``(a - tol, b + tol)`` for ``interval = [a, b]``.
+
+    A sample j lies in the future window of sample i iff ``j >= i`` and
+    ``t_i + (a - tol) <= t_j <= t_i + (b + tol)`` (floating-point sums exactly as written);
+    in the past window iff ``j <= i`` and ``t_i - (b + tol) <= t_j <= t_i - (a - tol)``.
+    Both engines use these two constants, so they select identical windows.
+    """
+    return interval.lo - TIME_TOLERANCE, interval.hi + TIME_TOLERANCE
+
+
+# --------------------------------------------------------------------------- arithmetic
+
+_BINARY = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide, "^": np.power}
+_CALLS = {"abs": np.abs, "sqrt": np.sqrt, "exp": np.exp, "min": np.minimum, "max": np.maximum}
+
+
+def format_expr(expr: ast.Expr) -> str:
+    """Render an expression as fully parenthesised text, for error messages."""
+    if isinstance(expr, ast.Num):
+        return repr(expr.value)
+    if isinstance(expr, ast.Signal):
+        return expr.name
+    if isinstance(expr, ast.Neg):
+        return f"-{format_expr(expr.operand)}"
+    if isinstance(expr, ast.BinOp):
+        return f"({format_expr(expr.left)} {expr.op} {format_expr(expr.right)})"
+    return f"{expr.func}({', '.join(format_expr(a) for a in expr.args)})"
+
+
+def apply_arith(expr: ast.Expr, operands: list[FloatArray | float]) -> FloatArray | float:
+    """Apply the operation of a non-leaf expression node to its evaluated operands.
+
+    ``^`` is ``numpy.power``; ``abs``, ``sqrt``, ``exp``, ``min``, ``max`` are the numpy
+    ufuncs. Floating-point warnings are silenced here because non-finite results are
+    reported by :func:`check_finite` with a located message instead.
+    """
+    with np.errstate(all="ignore"):
+        if isinstance(expr, ast.Neg):
+            return np.negative(operands[0])
+        if isinstance(expr, ast.BinOp):
+            return _BINARY[expr.op](operands[0], operands[1])
+        return _CALLS[expr.func](*operands)
+
+
+def check_finite(
+    expr: ast.Expr, values: FloatArray | float, times: FloatArray
+) -> FloatArray | float:
+    """Return ``values`` unchanged if all are finite, else raise a located TraceError.
+
+    Raises:
+        TraceError: Naming the expression, the first non-finite sample and its time.
+    """
+    array = np.asarray(values)
+    if array.ndim == 0:
+        if not math.isfinite(float(array)):
+            raise TraceError(_non_finite_message(expr, float(array), None, None))
+        return values
+    finite = np.isfinite(array)
+    if finite.all():
+        return values
+    flat = int(np.argmin(finite))
+    index = np.unravel_index(flat, array.shape)
+    sample = int(index[-1])
+    trace_no = int(index[0]) if array.ndim == 2 else None
+    where = f"sample {sample} (time {times[sample]!r})"
+    if trace_no is not None:
+        where += f" of trace {trace_no}"
+    raise TraceError(_non_finite_message(expr, float(array[index]), where, expr.span))
+
+
+def _non_finite_message(
+    expr: ast.Expr, value: float, where: str | None, span: ast.Span | None
+) -> str:
+    text = f"expression '{format_expr(expr)}' evaluates to {value}"
+    if where is not None:
+        text += f" at {where}"
+    if span is not None:
+        text += f" (spec line {span.line}, column {span.column})"
+    return text + "; robustness is undefined there"
+
+
+def evaluate_expr(
+    expr: ast.Expr,
+    signals: Mapping[str, FloatArray],
+    times: FloatArray,
+    cache: dict[ast.Expr, FloatArray | float] | None = None,
+) -> FloatArray | float:
+    """Evaluate an arithmetic expression elementwise over the samples.
+
+    Every node's value is checked with :func:`check_finite`, so an intermediate nan/inf that a
+    later operation would hide (``exp(-exp(1000))``) is still reported. ``cache`` (keyed by
+    node) lets a caller evaluate shared sub-expressions once.
+    """
+    if cache is not None and expr in cache:
+        return cache[expr]
+    if isinstance(expr, ast.Num):
+        value: FloatArray | float = float(expr.value)
+    elif isinstance(expr, ast.Signal):
+        value = signals[expr.name]
+    else:
+        operands = [evaluate_expr(child, signals, times, cache) for child in ast.children(expr)]
+        value = check_finite(expr, apply_arith(expr, operands), times)
+    if cache is not None:
+        cache[expr] = value
+    return value
+
+
+# --------------------------------------------------------------------------- predicates
+
+
+def predicate_robustness(
+    op: str, left: FloatArray | float, right: FloatArray | float
+) -> FloatArray | float:
+    """Robustness of ``left op right`` (issue 2, paper eq. (4)).
+
+    ``<``/``<=``: ``right - left``; ``>``/``>=``: ``left - right``; ``==``:
+    ``-|left - right|``.
+    """
+    with np.errstate(over="ignore"):
+        if op in ("<", "<="):
+            return np.subtract(right, left)
+        if op in (">", ">="):
+            return np.subtract(left, right)
+        return np.negative(np.abs(np.subtract(left, right)))
+
+
+_COMPARE = {
+    "<": np.less,
+    "<=": np.less_equal,
+    ">": np.greater,
+    ">=": np.greater_equal,
+    "==": np.equal,
+}
+
+
+def predicate_truth(
+    op: str, left: FloatArray | float, right: FloatArray | float
+) -> FloatArray | float:
+    """Boolean value of ``left op right`` coded as +1.0 (holds) / -1.0 (fails).
+
+    The +-1 coding lets the Boolean semantics reuse the min/max structure of robustness:
+    ``not``/``and``/``or`` and every temporal operator are the same formulas on +-1 values.
+    """
+    return np.where(_COMPARE[op](left, right), 1.0, -1.0)
+
+
+def set_robustness(node: ast.InSet, points: FloatArray) -> FloatArray:
+    """Robustness of ``(e1..ek) in S``: the signed distance of eq. (5), negated for ``not in``.
+
+    ``points`` has the coordinates stacked on a last axis of size k.
+    """
+    from mtlfalsify.semantics.sets import signed_distance  # lazy: sets imports scipy
+
+    distance = signed_distance(node.region, points)
+    return np.negative(distance) if node.negated else distance
+
+
+def set_truth(node: ast.InSet, points: FloatArray) -> FloatArray:
+    """Boolean value (+1/-1) of set membership: the set is closed, so a boundary point is in."""
+    from mtlfalsify.semantics.sets import signed_distance
+
+    inside = signed_distance(node.region, points) >= 0.0
+    return np.where(inside != node.negated, 1.0, -1.0)
+
+
+def stack_points(values: list[FloatArray | float], shape: tuple[int, ...]) -> FloatArray:
+    """Broadcast each coordinate to ``shape`` and stack them on a new last axis."""
+    return np.stack([np.broadcast_to(np.asarray(v, dtype=np.float64), shape) for v in values], -1)
