@@ -1,0 +1,382 @@
+"""Text -> :class:`~mtlfalsify.syntax.module.Module`: the lark LALR parser and its errors.
+
+The grammar lives in ``grammars/mtl.lark`` (package data); the :class:`lark.Lark` object is
+built once per process. Parsing builds surface nodes (:mod:`mtlfalsify.syntax.module`) with the
+source span of every node; typing and name resolution happen in
+:mod:`mtlfalsify.syntax.resolve`.
+
+A text that does not parse raises :class:`~mtlfalsify.errors.SpecSyntaxError` located at the
+offending token, with what would have been valid there in words::
+
+    >>> parse_module("spec a = G (x > 0")
+    Traceback (most recent call last):
+    ...
+    mtlfalsify.errors.SpecSyntaxError: <string>:1:18: error: unexpected end of spec; ...
+"""
+
+from __future__ import annotations
+
+import functools
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+
+from mtlfalsify.errors import SpecSyntaxError
+from mtlfalsify.syntax.ast import Span
+from mtlfalsify.syntax.module import (
+    BareFormula,
+    CallExpr,
+    Comment,
+    ConstDecl,
+    IntervalExpr,
+    LetDecl,
+    Membership,
+    Module,
+    Name,
+    Number,
+    Operation,
+    SetArg,
+    SetDecl,
+    SpecDecl,
+    Truth,
+    TupleExpr,
+    Vector,
+)
+
+__all__ = ["describe_expected", "keywords", "parse_module"]
+
+
+@functools.cache
+def _lark() -> Lark:
+    """Build the LALR parser once (about 80 ms) and reuse it for every parse."""
+    return Lark.open_from_package(
+        "mtlfalsify.syntax",
+        "mtl.lark",
+        ("grammars",),
+        parser="lalr",
+        # the basic lexer makes every keyword reserved everywhere ("let S = 1" is an error),
+        # where the contextual one would accept keywords as names after "let"
+        lexer="basic",
+        propagate_positions=True,
+        maybe_placeholders=True,
+        start=["start", "formula"],
+    )
+
+
+@functools.cache
+def keywords() -> frozenset[str]:
+    """Return the reserved words (``G``, ``until``, ``spec``, ...): never signal names."""
+    return frozenset(
+        terminal.pattern.value
+        for terminal in _lark().terminals
+        if terminal.pattern.type == "str" and terminal.pattern.value.isidentifier()
+    )
+
+
+def _span_of(meta_or_token: object) -> Span | None:
+    """Return the source span of a lark ``Meta`` or ``Token`` (None for an empty Meta)."""
+    if getattr(meta_or_token, "empty", False):
+        return None
+    line = getattr(meta_or_token, "line", None)
+    column = getattr(meta_or_token, "column", None)
+    if line is None or column is None:
+        return None
+    return Span(line, column, meta_or_token.end_line, meta_or_token.end_column)  # type: ignore[attr-defined]
+
+
+def _present(children: list[object]) -> tuple:
+    """Drop the ``None`` placeholders lark inserts for unmatched optional parts."""
+    return tuple(child for child in children if child is not None)
+
+
+@v_args(meta=True)
+class _SurfaceBuilder(Transformer):
+    """Turn the lark parse tree into surface nodes, one method per aliased grammar rule."""
+
+    # ------------------------------------------------------------------ file structure
+    def module(self, meta, children):
+        return tuple(children)
+
+    def bare_formula(self, meta, children):
+        return (BareFormula(children[0], _span_of(meta)),)
+
+    def formula(self, meta, children):
+        return (BareFormula(children[0], _span_of(meta)),)
+
+    def const_decl(self, meta, children):
+        name, value = children
+        return ConstDecl(str(name), value, _span_of(meta), _span_of(name))
+
+    def let_decl(self, meta, children):
+        name, value = children
+        return LetDecl(str(name), value, _span_of(meta), _span_of(name))
+
+    def spec_decl(self, meta, children):
+        name, value = children
+        return SpecDecl(str(name), value, _span_of(meta), _span_of(name))
+
+    def set_decl(self, meta, children):
+        name, (kind, args) = children
+        return SetDecl(str(name), str(kind), args, _span_of(meta), _span_of(name), _span_of(kind))
+
+    def set_constructor(self, meta, children):
+        kind, *args = children
+        return kind, _present(args)
+
+    def set_arg(self, meta, children):
+        key, value = children
+        return SetArg(str(key), value, _span_of(meta))
+
+    def vector(self, meta, children):
+        return Vector(_present(children), _span_of(meta))
+
+    # ------------------------------------------------------------------ formulas
+    def _binary(self, op, meta, children):
+        return Operation(op, (children[0], children[1]), None, _span_of(meta))
+
+    def equiv(self, meta, children):
+        return self._binary("<->", meta, children)
+
+    def implication(self, meta, children):
+        return self._binary("->", meta, children)
+
+    def disjunction(self, meta, children):
+        return self._binary("|", meta, children)
+
+    def conjunction(self, meta, children):
+        return self._binary("&", meta, children)
+
+    def _binary_temporal(self, op, meta, children):
+        left, interval, right = children
+        return Operation(op, (left, right), interval, _span_of(meta))
+
+    def until(self, meta, children):
+        return self._binary_temporal("U", meta, children)
+
+    def since(self, meta, children):
+        return self._binary_temporal("S", meta, children)
+
+    def negation(self, meta, children):
+        return Operation("!", (children[0],), None, _span_of(meta))
+
+    def _prefix_temporal(self, op, meta, children):
+        interval, operand = children
+        return Operation(op, (operand,), interval, _span_of(meta))
+
+    def always(self, meta, children):
+        return self._prefix_temporal("G", meta, children)
+
+    def eventually(self, meta, children):
+        return self._prefix_temporal("F", meta, children)
+
+    def historically(self, meta, children):
+        return self._prefix_temporal("H", meta, children)
+
+    def once(self, meta, children):
+        return self._prefix_temporal("O", meta, children)
+
+    def interval(self, meta, children):
+        return IntervalExpr(children[0], children[1], _span_of(meta))
+
+    # ------------------------------------------------------------------ predicates
+    def compare(self, meta, children):
+        left, op, right = children
+        return Operation(op, (left, right), None, _span_of(meta))
+
+    def compare_op(self, meta, children):
+        return str(children[0])
+
+    def _membership(self, negated, meta, children):
+        items, set_name = children
+        members = items.items if isinstance(items, TupleExpr) else (items,)
+        return Membership(members, str(set_name), negated, _span_of(meta), _span_of(set_name))
+
+    def member(self, meta, children):
+        return self._membership(False, meta, children)
+
+    def not_member(self, meta, children):
+        return self._membership(True, meta, children)
+
+    # ------------------------------------------------------------------ arithmetic
+    def arith(self, meta, children):
+        left, op, right = children
+        return Operation(op, (left, right), None, _span_of(meta))
+
+    add_op = mul_op = compare_op
+
+    def neg(self, meta, children):
+        return Operation("neg", (children[0],), None, _span_of(meta))
+
+    def power(self, meta, children):
+        return Operation("^", (children[0], children[1]), None, _span_of(meta))
+
+    def number(self, meta, children):
+        return Number(float(children[0]), _span_of(meta))
+
+    def infinity(self, meta, children):
+        return Number(float("inf"), _span_of(meta))
+
+    def true(self, meta, children):
+        return Truth(True, _span_of(meta))
+
+    def false(self, meta, children):
+        return Truth(False, _span_of(meta))
+
+    def name(self, meta, children):
+        return Name(str(children[0]), _span_of(meta))
+
+    def call(self, meta, children):
+        func, *args = children
+        return CallExpr(str(func), _present(args), _span_of(meta), _span_of(func))
+
+    def tuple(self, meta, children):
+        return TupleExpr(_present(children), _span_of(meta))
+
+
+# --------------------------------------------------------------------------- syntax errors
+
+#: Tokens that can only start an operand that is a formula.
+_FORMULA_STARTS = frozenset(
+    {"BANG", "NOT", "G", "ALWAYS", "F", "EVENTUALLY", "H", "HISTORICALLY", "O", "ONCE"}
+)
+#: Tokens that start any operand (with NUMBER: an arithmetic expression is expected).
+_OPERAND_STARTS = frozenset({"NAME", "NUMBER", "LPAR", "MINUS", "INF", "TRUE", "FALSE"})
+#: Tokens that continue an operand: binary operators (``not`` only as in ``not in``).
+_OPERATORS = frozenset(
+    {"PLUS", "MINUS", "STAR", "SLASH", "CIRCUMFLEX"}
+    | {"LESSTHAN", "__ANON_2", "MORETHAN", "__ANON_3", "__ANON_4", "IN", "NOT"}
+    | {"AMPERSAND", "AND", "VBAR", "OR", "__ANON_0", "IFF", "__ANON_1", "IMPLIES"}
+    | {"U", "UNTIL", "S", "SINCE"}
+)
+_DECLARATIONS = frozenset({"CONST", "LET", "SET", "SPEC"})
+
+
+def _quote_terminal(name: str) -> str:
+    """Return how a grammar terminal is written, in words: ``'('``, ``a name``, ..."""
+    if name == "NAME":
+        return "a name"
+    if name == "NUMBER":
+        return "a number"
+    if name == "$END":
+        return "end of input"
+    pattern = _lark().get_terminal(name).pattern
+    return f"'{pattern.value}'"
+
+
+def _join_words(words: list[str]) -> str:
+    """Join ``['a', 'b', 'c']`` as ``"a, b or c"``."""
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
+
+
+def describe_expected(expected: set[str]) -> str:
+    """Say in words what a set of acceptable lark terminals means, most general first.
+
+    Args:
+        expected: Terminal names from ``UnexpectedToken.expected``.
+
+    Returns:
+        For example ``"an operator, ')' or ','"`` or ``"a formula"``.
+    """
+    remaining = set(expected)
+    words: list[str] = []
+    if "BANG" in remaining:
+        words.append("a formula")
+        remaining -= _FORMULA_STARTS | _OPERAND_STARTS
+    elif "NUMBER" in remaining:
+        words.append("an arithmetic expression")
+        remaining -= _OPERAND_STARTS
+    if remaining & _OPERATORS:
+        words.append("an operator")
+        remaining -= _OPERATORS
+    if remaining & _DECLARATIONS:
+        words.append("a declaration (const, let, set or spec)")
+        remaining -= _DECLARATIONS
+    words += sorted(_quote_terminal(name) for name in remaining if name != "$END")
+    if "$END" in remaining:
+        words.append("end of input")
+    return _join_words(words)
+
+
+def _describe_token(token: Token) -> str:
+    """Return how an unexpected token is named in a message: ``')'``, ``name 'x'``, ..."""
+    if token.type == "NAME":
+        return f"name '{token}'"
+    if token.type == "NUMBER":
+        return f"number '{token}'"
+    if str(token).isalpha():
+        return f"keyword '{token}'"
+    return f"'{token}'"
+
+
+def _syntax_error(error: UnexpectedInput, text: str, path: str) -> SpecSyntaxError:
+    """Translate a lark error into a located :class:`SpecSyntaxError` in words."""
+    lines = text.splitlines()
+    line, column = error.line, error.column
+    expected: str | None = None
+    if isinstance(error, UnexpectedToken):
+        token = error.token
+        # accepts() replays the parser on each terminal: exact, unlike the LALR state's
+        # merged lookahead set in error.expected
+        acceptable = error.interactive_parser.accepts()
+        expected = describe_expected(acceptable)
+        if token.type == "$END":
+            message = "unexpected end of spec"
+            # lark's end token borrows the last token's position: point just after that token
+            if token.end_line is not None:
+                line, column = token.end_line, token.end_column
+            else:
+                line, column = 1, 1
+        elif token.type != "NAME" and str(token).isalpha() and "NAME" in acceptable:
+            message = f"'{token}' is a keyword and cannot be used as a name"
+        else:
+            message = f"unexpected {_describe_token(token)}"
+            if token.type == "EQUAL" and "__ANON_4" in acceptable:
+                expected += " (compare with '==')"
+    elif isinstance(error, UnexpectedCharacters):
+        message = f"unexpected character {error.char!r}"
+    else:  # pragma: no cover - the LALR parser raises only the two kinds above
+        message = "syntax error"
+    if line is None or line < 1:
+        line, column = max(len(lines), 1), len(lines[-1]) + 1 if lines else 1
+    source_line = lines[line - 1] if 1 <= line <= len(lines) else ""
+    return SpecSyntaxError(
+        message,
+        path=path,
+        line=line,
+        column=column,
+        source_line=source_line,
+        expected=expected,
+    )
+
+
+def _comments(text: str) -> tuple[Comment, ...]:
+    """Return every ``#`` comment; the language has no strings, so each ``#`` starts one."""
+    found = []
+    for line_number, line in enumerate(text.splitlines(), start=1):
+        column = line.find("#")
+        if column >= 0:
+            found.append(Comment(line[column:].rstrip(), line_number, column + 1))
+    return tuple(found)
+
+
+def parse_module(text: str, path: str = "<string>", *, single_formula: bool = False) -> Module:
+    """Parse ``.mtl`` text into a :class:`Module` of declarations in source order.
+
+    Args:
+        text: The specification text.
+        path: The file name used in error messages.
+        single_formula: Accept only one formula (no declarations), as ``parse_formula`` does.
+
+    Returns:
+        The declarations (``const``, ``let``, ``set``, ``spec``, or one bare formula) with
+        their spans, the text and its comments.
+
+    Raises:
+        SpecSyntaxError: The text does not parse; located at the first bad token.
+    """
+    try:
+        tree = _lark().parse(text, start="formula" if single_formula else "start")
+    except UnexpectedInput as error:
+        raise _syntax_error(error, text, path) from None
+    declarations = _SurfaceBuilder().transform(tree)
+    return Module(tuple(declarations), path, text, _comments(text))

@@ -1,0 +1,341 @@
+"""Canonical text of formulas and modules: ``parse_formula(format_formula(f)) == f``.
+
+The canonical form:
+
+* symbols, not words (``!  &  |  ->  <->  G  F  U  H  O  S``), one space around binary
+  operators except ``^`` (``x^2``);
+* the fewest parentheses the precedence table allows (``a & b | c``, ``a -> b -> c``), plus
+  parentheses around a comparison or membership that is the operand of ``!`` or of a
+  temporal operator, for the reader's sake (``G (x > 0)``, ``!(gap <= 0)``, and
+  ``(x > 0) U[0, 5] (y > 0)``), and around a negation under a negation (``-(-x)``);
+* numbers as integers when they are whole and below 1e16 (``10``), else Python's shortest
+  round-tripping ``repr`` (``0.1``, ``1e-05``); ``inf``; a negative number is a minus sign
+  and its magnitude (``-3``), which the parser folds back into the same ``Num(-3.0)``;
+* an interval only when it is not ``[0, inf]``: ``G[0, 20]``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+
+from mtlfalsify.syntax import ast
+from mtlfalsify.syntax.module import (
+    BareFormula,
+    CallExpr,
+    Comment,
+    ConstDecl,
+    Declaration,
+    IntervalExpr,
+    LetDecl,
+    Membership,
+    Module,
+    Name,
+    Node,
+    Number,
+    Operation,
+    SetDecl,
+    SpecDecl,
+    Truth,
+    TupleExpr,
+    Vector,
+)
+
+__all__ = ["format_formula", "format_module", "format_number", "format_specs"]
+
+#: Precedence levels, lowest binding first; see docs/language.md.
+_LEVEL = {
+    "<->": 1,
+    "->": 2,
+    "|": 3,
+    "&": 4,
+    "U": 5,
+    "S": 5,
+    **dict.fromkeys(("!", "G", "F", "H", "O"), 6),
+    **dict.fromkeys(ast.COMPARISONS, 7),
+    "+": 8,
+    "-": 8,
+    "*": 9,
+    "/": 9,
+    "neg": 10,
+    "^": 11,
+}
+_COMPARISON_LEVEL = 7
+_NEG_LEVEL = 10
+_ATOM_LEVEL = 12
+_RIGHT_ASSOCIATIVE = frozenset({"->", "U", "S"})
+_TIGHT = frozenset({"^"})
+
+_FORMULA_OPS = {ast.Iff: "<->", ast.Implies: "->", ast.Or: "|", ast.And: "&"}
+_TEMPORAL_OPS = {
+    ast.Always: "G",
+    ast.Eventually: "F",
+    ast.Historically: "H",
+    ast.Once: "O",
+    ast.Until: "U",
+    ast.Since: "S",
+}
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def format_number(value: float) -> str:
+    """Write a float so that it parses back to the identical float.
+
+    Whole numbers below 1e16 print as integers (``10``), infinities as ``inf``/``-inf``,
+    everything else as Python's shortest round-tripping ``repr``.
+    """
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if value.is_integer() and abs(value) < 1e16:
+        return str(int(value)) if value or math.copysign(1, value) > 0 else "-0"
+    return repr(value)
+
+
+# --------------------------------------------------------------------------- surface -> text
+
+
+def _level(node: Node) -> int:
+    """Precedence level of a surface node (atoms bind tightest)."""
+    if isinstance(node, Operation):
+        return _LEVEL[node.op]
+    if isinstance(node, Membership):
+        return _COMPARISON_LEVEL
+    return _ATOM_LEVEL
+
+
+def _wrap(node: Node, parenthesize: bool) -> str:
+    text = _text(node)
+    return f"({text})" if parenthesize else text
+
+
+def _interval_text(interval: IntervalExpr | None) -> str:
+    """``[lo, hi]``, or nothing for an omitted or written-out ``[0, inf]``."""
+    if interval is None:
+        return ""
+    lo, hi = interval.lo, interval.hi
+    if isinstance(lo, Number) and isinstance(hi, Number) and lo.value == 0 and hi.value == math.inf:
+        return ""
+    return f"[{_text(lo)}, {_text(hi)}]"
+
+
+def _operation_text(node: Operation) -> str:
+    """Text of an operator node with the fewest parentheses that keep its structure."""
+    level = _LEVEL[node.op]
+    if node.op == "neg":
+        (operand,) = node.operands
+        nested = isinstance(operand, Operation) and operand.op == "neg"
+        return "-" + _wrap(operand, _level(operand) < _NEG_LEVEL or nested)
+    if len(node.operands) == 1:  # ! G F H O: operand is a prefix formula or a comparison
+        (operand,) = node.operands
+        inner = _level(operand)
+        text = _wrap(operand, inner < level or inner == _COMPARISON_LEVEL)
+        if node.op == "!":
+            return "!" + text
+        return f"{node.op}{_interval_text(node.interval)} {text}"
+    left, right = node.operands
+    if node.op == "^":  # atom ^ factor
+        left_parens = _level(left) < _ATOM_LEVEL
+        right_parens = _level(right) < _NEG_LEVEL
+    elif level == _COMPARISON_LEVEL:
+        left_parens = _level(left) <= level
+        right_parens = _level(right) <= level
+    else:
+        right_assoc = node.op in _RIGHT_ASSOCIATIVE
+        left_parens = _level(left) < level or (_level(left) == level and right_assoc)
+        right_parens = _level(right) < level or (_level(right) == level and not right_assoc)
+        if node.op in ("U", "S"):  # readability: (x > 0) U (y > 0)
+            left_parens |= _level(left) == _COMPARISON_LEVEL
+            right_parens |= _level(right) == _COMPARISON_LEVEL
+    symbol = node.op + _interval_text(node.interval)
+    separator = "" if node.op in _TIGHT else " "
+    return f"{_wrap(left, left_parens)}{separator}{symbol}{separator}{_wrap(right, right_parens)}"
+
+
+def _text(node: Node | Vector) -> str:
+    """Canonical text of any surface node."""
+    if isinstance(node, Number):
+        return format_number(node.value)
+    if isinstance(node, Truth):
+        return "true" if node.value else "false"
+    if isinstance(node, Name):
+        return node.name
+    if isinstance(node, CallExpr):
+        return f"{node.func}({', '.join(_text(arg) for arg in node.args)})"
+    if isinstance(node, (TupleExpr, Vector)):
+        inner = ", ".join(_text(item) for item in node.items)
+        return f"({inner})" if isinstance(node, TupleExpr) else f"[{inner}]"
+    if isinstance(node, Membership):
+        if len(node.items) == 1:
+            items = _wrap(node.items[0], _level(node.items[0]) <= _COMPARISON_LEVEL)
+        else:
+            items = f"({', '.join(_text(item) for item in node.items)})"
+        return f"{items} {'not in' if node.negated else 'in'} {node.set_name}"
+    return _operation_text(node)
+
+
+# --------------------------------------------------------------------------- AST -> surface
+
+
+def _check_name(name: str, what: str) -> str:
+    """Return ``name`` if the language can write it, else raise ValueError."""
+    from mtlfalsify.syntax.parser import keywords
+
+    if not _IDENTIFIER.match(name) or name in keywords():
+        raise ValueError(f"{what} {name!r} cannot be written in the spec language")
+    return name
+
+
+def _number_node(value: float) -> Node:
+    if math.isnan(value):
+        raise ValueError("NaN cannot be written in the spec language")
+    if value < 0 or (value == 0 and math.copysign(1, value) < 0):
+        return Operation("neg", (Number(-value),))
+    return Number(value)
+
+
+def _interval_node(interval: ast.Interval) -> IntervalExpr | None:
+    if interval.is_unbounded:
+        return None
+    return IntervalExpr(_number_node(interval.lo), _number_node(interval.hi))
+
+
+def to_surface(node: ast.Formula | ast.Expr) -> Node:
+    """Convert a resolved AST node to the surface node the parser would build for its text."""
+    if isinstance(node, ast.Num):
+        return _number_node(node.value)
+    if isinstance(node, ast.Signal):
+        return Name(_check_name(node.name, "signal name"))
+    if isinstance(node, ast.Neg):
+        return Operation("neg", (to_surface(node.operand),))
+    if isinstance(node, (ast.BinOp, ast.Predicate)):
+        return Operation(node.op, (to_surface(node.left), to_surface(node.right)))
+    if isinstance(node, ast.Call):
+        return CallExpr(node.func, tuple(to_surface(arg) for arg in node.args))
+    if isinstance(node, ast.Const):
+        return Truth(node.value)
+    if isinstance(node, ast.InSet):
+        items = tuple(to_surface(arg) for arg in node.args)
+        return Membership(items, _check_name(node.set_name, "set name"), node.negated)
+    if isinstance(node, ast.Not):
+        return Operation("!", (to_surface(node.child),))
+    if isinstance(node, tuple(_FORMULA_OPS)):
+        return Operation(_FORMULA_OPS[type(node)], (to_surface(node.left), to_surface(node.right)))
+    if isinstance(node, ast.BINARY_TEMPORAL):
+        operands = (to_surface(node.left), to_surface(node.right))
+        return Operation(_TEMPORAL_OPS[type(node)], operands, _interval_node(node.interval))
+    if isinstance(node, ast.UNARY_TEMPORAL):
+        operand = (to_surface(node.child),)
+        return Operation(_TEMPORAL_OPS[type(node)], operand, _interval_node(node.interval))
+    raise TypeError(f"not an AST node: {node!r}")
+
+
+def format_formula(formula: ast.Formula | ast.Expr) -> str:
+    """Return the canonical text of a resolved formula (or expression).
+
+    ``parse_formula(format_formula(f)) == f`` for every resolved formula ``f`` whose
+    signal and set names are identifiers that are not keywords (sets must be passed to
+    ``parse_formula(..., sets=...)``, or use :func:`format_specs`).
+
+    Raises:
+        ValueError: A name the language cannot write, or a NaN constant.
+    """
+    return _text(to_surface(formula))
+
+
+def _region_text(region: ast.ConvexSet) -> str:
+    """``box(lo=[..], hi=[..])`` and the like, the declaration syntax of a region."""
+
+    def vector(values: tuple[float, ...]) -> str:
+        return f"[{', '.join(format_number(v) for v in values)}]"
+
+    if isinstance(region, ast.Box):
+        return f"box(lo={vector(region.lo)}, hi={vector(region.hi)})"
+    if isinstance(region, ast.HalfSpace):
+        return f"halfspace(a={vector(region.a)}, b={format_number(region.b)})"
+    if isinstance(region, ast.Polytope):
+        rows = ", ".join(vector(row) for row in region.A)
+        return f"polytope(A=[{rows}], b={vector(region.b)})"
+    return f"ball(center={vector(region.center)}, radius={format_number(region.radius)})"
+
+
+def format_specs(specs: Mapping[str, ast.Formula]) -> str:
+    """Return a ``.mtl`` file that declares every set used, then ``spec NAME = ...`` each.
+
+    ``parse_specs(format_specs(d)) == d`` for resolved specs ``d``.
+
+    Raises:
+        ValueError: Two different regions under one set name, or an unwritable name.
+    """
+    regions: dict[str, ast.ConvexSet] = {}
+    for formula in specs.values():
+        for node in _walk(formula):
+            if (
+                isinstance(node, ast.InSet)
+                and regions.setdefault(node.set_name, node.region) != node.region
+            ):
+                raise ValueError(f"set name {node.set_name!r} names two different regions")
+    lines = [f"set {_check_name(n, 'set name')} = {_region_text(r)}" for n, r in regions.items()]
+    lines += [
+        f"spec {_check_name(name, 'spec name')} = {format_formula(f)}" for name, f in specs.items()
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _walk(node: ast.Formula | ast.Expr):
+    yield node
+    for child in ast.children(node):
+        yield from _walk(child)
+
+
+# --------------------------------------------------------------------------- modules
+
+
+def _declaration_text(decl: Declaration) -> str:
+    if isinstance(decl, ConstDecl):
+        return f"const {decl.name} = {_text(decl.value)}"
+    if isinstance(decl, LetDecl):
+        return f"let {decl.name} = {_text(decl.value)}"
+    if isinstance(decl, SpecDecl):
+        return f"spec {decl.name} = {_text(decl.formula)}"
+    if isinstance(decl, SetDecl):
+        args = ", ".join(f"{arg.key}={_text(arg.value)}" for arg in decl.args)
+        return f"set {decl.name} = {decl.kind}({args})"
+    assert isinstance(decl, BareFormula)
+    return _text(decl.formula)
+
+
+def format_module(module: Module) -> str:
+    """Return the canonical text of a whole file, one declaration per line.
+
+    Comments are kept: a comment on the last line of a declaration stays at the end of its
+    line, any other comment goes on its own line before the next declaration (or at the end
+    of the file). A run of blank lines in the source becomes one blank line.
+    """
+    # (source line, text) items in source order; a blank line marks a gap between them
+    items: list[tuple[int, int, str]] = []  # (first line, last line, text)
+    spans = [decl.span for decl in module.declarations]
+    trailing: dict[int, list[Comment]] = {}
+    loose: list[Comment] = []
+    for comment in module.comments:
+        ending_here = [i for i, span in enumerate(spans) if span and span.end_line == comment.line]
+        if ending_here:
+            trailing.setdefault(ending_here[-1], []).append(comment)
+        else:
+            loose.append(comment)
+    items += [(c.line, c.line, c.text) for c in loose]
+    for i, (decl, span) in enumerate(zip(module.declarations, spans, strict=True)):
+        text = _declaration_text(decl)
+        for comment in trailing.get(i, []):
+            text += f"  {comment.text}"
+        first, last = (span.line, span.end_line or span.line) if span else (0, 0)
+        items.append((first, last, text))
+    items.sort(key=lambda item: item[0])
+    lines: list[str] = []
+    previous_last: int | None = None
+    for first, last, text in items:
+        if previous_last is not None and first > previous_last + 1:
+            lines.append("")
+        lines.append(text)
+        previous_last = max(last, previous_last or 0)
+    return "\n".join(lines) + "\n" if lines else ""

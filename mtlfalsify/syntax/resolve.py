@@ -1,0 +1,404 @@
+"""Module -> resolved formulas: types, names, constants, intervals and sets.
+
+Resolution turns the surface nodes of a parsed :class:`~mtlfalsify.syntax.module.Module` into
+:mod:`mtlfalsify.syntax.ast` formulas that the engines evaluate:
+
+* every node is typed as a *formula* or a *number*, and a formula where a number is needed
+  (or the reverse) is a located error;
+* ``const`` names and every constant subexpression are folded to :class:`~ast.Num`
+  (so ``-3`` becomes ``Num(-3.0)`` and ``x > 2 * a_max`` becomes ``x > 20``);
+* ``let`` names are inlined (the inlined nodes keep the spans of the ``let`` body);
+* any other identifier is a :class:`~ast.Signal`;
+* intervals must be constant with ``0 <= lo <= hi``, ``lo`` finite; sets are checked
+  (dimensions, ``lo <= hi``, ``radius >= 0``) and become :mod:`ast` convex sets.
+
+Every problem raises :class:`~mtlfalsify.errors.SpecSemanticError` at its source position.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from mtlfalsify.errors import SpecSemanticError, did_you_mean
+from mtlfalsify.syntax import ast
+from mtlfalsify.syntax.folding import FoldError, fold_binop, fold_call, fold_neg
+from mtlfalsify.syntax.module import (
+    BareFormula,
+    CallExpr,
+    ConstDecl,
+    IntervalExpr,
+    LetDecl,
+    Membership,
+    Module,
+    Name,
+    Node,
+    Number,
+    Operation,
+    SetDecl,
+    SpecDecl,
+    Truth,
+    TupleExpr,
+)
+from mtlfalsify.syntax.printer import format_number
+from mtlfalsify.syntax.regions import RegionBuilder, dimension_of
+
+__all__ = ["Resolver", "resolve_module"]
+
+_FORMULA_BINARY = {"<->": ast.Iff, "->": ast.Implies, "|": ast.Or, "&": ast.And}
+_TEMPORAL_BINARY = {"U": ast.Until, "S": ast.Since}
+_TEMPORAL_PREFIX = {
+    "G": ast.Always,
+    "F": ast.Eventually,
+    "H": ast.Historically,
+    "O": ast.Once,
+}
+_FORMULA_OPS = frozenset(
+    {*_FORMULA_BINARY, *_TEMPORAL_BINARY, *_TEMPORAL_PREFIX, "!", *ast.COMPARISONS}
+)
+_NEEDS_FORMULA_HINT = "a comparison such as 'x > 0', a set membership, true or false"
+
+
+class Resolver:
+    """Resolve the declarations of one module, in order, into typed AST formulas.
+
+    Args:
+        module: The parsed module (its text and path locate the errors).
+        sets: Regions known before the first declaration (``parse_formula(..., sets=...)``).
+    """
+
+    def __init__(self, module: Module, sets: Mapping[str, ast.ConvexSet] | None = None) -> None:
+        self.module = module
+        self.consts: dict[str, ast.Num] = {}
+        self.lets: dict[str, ast.Expr | ast.Formula] = {}
+        self.sets: dict[str, ast.ConvexSet] = dict(sets or {})
+        self.defined_at: dict[str, ast.Span | None] = {}
+        self.declared_later: dict[str, ast.Span | None] = {}
+        self.defining: str | None = None  # the const/let/set being resolved
+        # set while resolving a const, interval bound or set entry: names must be consts
+        self.constant_context: str | None = None
+
+    # ------------------------------------------------------------------ errors
+    def error(
+        self, message: str, span: ast.Span | None, expected: str | None = None
+    ) -> SpecSemanticError:
+        """Build a :class:`SpecSemanticError` located at ``span`` in this module."""
+        line = span.line if span else None
+        return SpecSemanticError(
+            message,
+            path=self.module.path,
+            line=line,
+            column=span.column if span else None,
+            source_line=self.module.source_line(line),
+            expected=expected,
+        )
+
+    # ------------------------------------------------------------------ declarations
+    def resolve(self, default_name: str) -> dict[str, ast.Formula]:
+        """Resolve every declaration in order; return the specs by name, in file order.
+
+        Raises:
+            SpecSemanticError: At the first ill-formed declaration, or when there is no spec.
+        """
+        self.declared_later = {
+            decl.name: decl.name_span
+            for decl in reversed(self.module.declarations)
+            if isinstance(decl, (ConstDecl, LetDecl, SetDecl))
+        }
+        specs: dict[str, ast.Formula] = {}
+        spec_lines: dict[str, ast.Span | None] = {}
+        for decl in self.module.declarations:
+            if isinstance(decl, BareFormula):
+                specs[default_name] = self.formula(decl.formula)
+            elif isinstance(decl, SpecDecl):
+                if decl.name in specs:
+                    first = spec_lines[decl.name]
+                    raise self.error(
+                        f"spec '{decl.name}' is defined twice (first on line {first.line})"
+                        if first
+                        else f"spec '{decl.name}' is defined twice",
+                        decl.name_span,
+                        "a new spec name",
+                    )
+                spec_lines[decl.name] = decl.name_span
+                specs[decl.name] = self.formula(decl.formula)
+            else:
+                self._define(decl)
+        if not specs:
+            raise self.error(
+                "the file defines no spec",
+                ast.Span(1, 1),
+                "'spec NAME = <formula>' or a single formula",
+            )
+        return specs
+
+    def _define(self, decl: ConstDecl | LetDecl | SetDecl) -> None:
+        """Resolve a const, let or set declaration and enter it in scope."""
+        if decl.name in self.defined_at or decl.name in self.sets:
+            first = self.defined_at.get(decl.name)
+            where = f" on line {first.line}" if first else ""
+            raise self.error(
+                f"'{decl.name}' is already defined{where}", decl.name_span, "a new name"
+            )
+        self.defining = decl.name
+        try:
+            if isinstance(decl, ConstDecl):
+                value = self.constant(decl.value, f"constant '{decl.name}'")
+                self.consts[decl.name] = ast.Num(value, decl.value.span)
+            elif isinstance(decl, LetDecl):
+                self.lets[decl.name] = self.any(decl.value)
+            else:
+                self.sets[decl.name] = RegionBuilder(self).build(decl)
+        finally:
+            self.defining = None
+        self.defined_at[decl.name] = decl.name_span
+
+    # ------------------------------------------------------------------ typing
+    def is_formula(self, node: Node) -> bool:
+        """Whether ``node`` denotes a formula (True) or a number (False), from its syntax."""
+        if isinstance(node, (Truth, Membership)):
+            return True
+        if isinstance(node, Operation):
+            return node.op in _FORMULA_OPS
+        if isinstance(node, Name):
+            return isinstance(self.lets.get(node.name), ast.FORMULA_TYPES)
+        return False
+
+    def any(self, node: Node) -> ast.Expr | ast.Formula:
+        """Resolve a ``let`` body, which may be a number expression or a formula."""
+        return self.formula(node) if self.is_formula(node) else self.expr(node)
+
+    def constant(self, node: Node, context: str) -> float:
+        """Fold a number expression over literals and constants to its value.
+
+        Args:
+            node: The expression (a const value, interval bound or set entry).
+            context: What it defines, for the error when it uses a signal or let.
+        """
+        outer, self.constant_context = self.constant_context, context
+        try:
+            folded = self.expr(node)
+        finally:
+            self.constant_context = outer
+        assert isinstance(folded, ast.Num), "expr() folds an all-constant tree to Num"
+        return folded.value
+
+    # ------------------------------------------------------------------ names
+    def _check_defined_before(self, name: str, span: ast.Span | None) -> None:
+        """Reject a name used in its own definition or declared further down the file."""
+        if name == self.defining:
+            raise self.error(f"'{name}' is used in its own definition", span)
+        later = self.declared_later.get(name)
+        if later is not None and name not in self.defined_at:
+            raise self.error(
+                f"'{name}' is used before its definition on line {later.line}",
+                span,
+                "names defined above this line",
+            )
+
+    def _name_as_number(self, node: Name) -> ast.Expr:
+        """Resolve a name where a number is needed: a const, a number let, or a signal."""
+        self._check_defined_before(node.name, node.span)
+        if node.name in self.consts:
+            return ast.Num(self.consts[node.name].value, node.span)
+        if node.name in self.sets:
+            raise self.error(
+                f"'{node.name}' is a set; test membership with '(x, y) in {node.name}'",
+                node.span,
+                "a number",
+            )
+        if self.constant_context is not None:
+            what = "let" if node.name in self.lets else "signal"
+            raise self.error(
+                f"{self.constant_context} must be constant, but uses {what} '{node.name}'",
+                node.span,
+                "numbers and constants defined above",
+            )
+        if node.name in self.lets:
+            value = self.lets[node.name]
+            if isinstance(value, ast.FORMULA_TYPES):
+                raise self.error(
+                    f"'{node.name}' is a formula, but a number is needed here",
+                    node.span,
+                    "an arithmetic expression",
+                )
+            return value
+        return ast.Signal(node.name, node.span)
+
+    def _number_used_as_formula(self, node: Node) -> SpecSemanticError:
+        """The error for a number (literal, signal, const, arithmetic) used as a formula."""
+        if isinstance(node, Name):
+            if node.name in self.consts:
+                what = f"constant '{node.name}'"
+            elif node.name in self.lets:
+                what = f"'{node.name}' (a let of a number)"
+            else:
+                what = f"signal '{node.name}'"
+            return self.error(
+                f"{what} is a number, but a formula is needed here", node.span, _NEEDS_FORMULA_HINT
+            )
+        return self.error(
+            "a number is used where a formula is needed", node.span, _NEEDS_FORMULA_HINT
+        )
+
+    # ------------------------------------------------------------------ numbers
+    def expr(self, node: Node) -> ast.Expr:
+        """Resolve a node where a number is needed, folding constant subexpressions."""
+        if isinstance(node, Number):
+            return ast.Num(node.value, node.span)
+        if isinstance(node, Name):
+            return self._name_as_number(node)
+        if isinstance(node, CallExpr):
+            return self._call(node)
+        if isinstance(node, TupleExpr):
+            raise self.error(
+                "a tuple can only be tested for set membership", node.span, "'(...) in SET'"
+            )
+        if isinstance(node, Operation) and node.op not in _FORMULA_OPS:
+            operands = tuple(self.expr(operand) for operand in node.operands)
+            try:
+                if node.op == "neg":
+                    return fold_neg(operands[0], node.span)
+                return fold_binop(node.op, operands[0], operands[1], node.span)
+            except FoldError as error:
+                raise self.error(str(error), node.span) from None
+        if self.constant_context is not None:
+            raise self.error(
+                f"{self.constant_context} must be a number, not a formula",
+                node.span,
+                "an arithmetic expression",
+            )
+        raise self.error(
+            "a formula is used where a number is needed", node.span, "an arithmetic expression"
+        )
+
+    def _call(self, node: CallExpr) -> ast.Expr:
+        """Resolve ``func(args)``: a known function with the right number of arguments."""
+        arity = ast.FUNCTIONS.get(node.func)
+        if arity is None:
+            known = sorted(ast.FUNCTIONS)
+            raise self.error(
+                f"unknown function '{node.func}'{did_you_mean(node.func, known)}",
+                node.func_span,
+                f"one of {', '.join(known)}",
+            )
+        if len(node.args) != arity:
+            plural = "s" if arity > 1 else ""
+            raise self.error(
+                f"'{node.func}' takes {arity} argument{plural}, got {len(node.args)}",
+                node.span,
+            )
+        args = tuple(self.expr(arg) for arg in node.args)
+        try:
+            return fold_call(node.func, args, node.span)
+        except FoldError as error:
+            raise self.error(str(error), node.span) from None
+
+    # ------------------------------------------------------------------ formulas
+    def formula(self, node: Node) -> ast.Formula:
+        """Resolve a node where a formula is needed."""
+        if isinstance(node, Truth):
+            return ast.Const(node.value, node.span)
+        if isinstance(node, Membership):
+            return self._membership(node)
+        if isinstance(node, Name):
+            self._check_defined_before(node.name, node.span)
+            value = self.lets.get(node.name)
+            if isinstance(value, ast.FORMULA_TYPES):
+                return value
+            if node.name in self.sets:
+                raise self.error(
+                    f"'{node.name}' is a set; test membership with '(x, y) in {node.name}'",
+                    node.span,
+                    _NEEDS_FORMULA_HINT,
+                )
+            raise self._number_used_as_formula(node)
+        if not isinstance(node, Operation) or node.op not in _FORMULA_OPS:
+            raise self._number_used_as_formula(node)
+        if node.op in ast.COMPARISONS:
+            left, right = (self.expr(operand) for operand in node.operands)
+            return ast.Predicate(node.op, left, right, node.span)
+        if node.op == "!":
+            return ast.Not(self.formula(node.operands[0]), node.span)
+        if node.op in _FORMULA_BINARY:
+            left, right = (self.formula(operand) for operand in node.operands)
+            return _FORMULA_BINARY[node.op](left, right, node.span)
+        interval = self.interval(node.interval)
+        if node.op in _TEMPORAL_BINARY:
+            left, right = (self.formula(operand) for operand in node.operands)
+            return _TEMPORAL_BINARY[node.op](left, right, interval, node.span)
+        return _TEMPORAL_PREFIX[node.op](self.formula(node.operands[0]), interval, node.span)
+
+    def interval(self, written: IntervalExpr | None) -> ast.Interval:
+        """Resolve ``[lo, hi]`` (``[0, inf]`` when omitted): constant, ``0 <= lo <= hi``."""
+        if written is None:
+            return ast.Interval()
+        lo = self.constant(written.lo, "an interval bound")
+        hi = self.constant(written.hi, "an interval bound")
+        for value, bound in ((lo, written.lo), (hi, written.hi)):
+            if value < 0:
+                raise self.error(
+                    f"interval bound {format_number(value)} is negative", bound.span, "a bound >= 0"
+                )
+        if math.isinf(lo):
+            raise self.error(
+                "the lower interval bound must be finite", written.lo.span, "a finite number"
+            )
+        if lo > hi:
+            raise self.error(
+                f"empty interval [{format_number(lo)}, {format_number(hi)}]: "
+                "the lower bound exceeds the upper",
+                written.span,
+                "[a, b] with a <= b",
+            )
+        return ast.Interval(lo, hi, written.span)
+
+    def _membership(self, node: Membership) -> ast.InSet:
+        """Resolve ``(e1, ..., ek) in S``: a declared set of dimension k."""
+        region = self.sets.get(node.set_name)
+        if region is None:
+            if node.set_name in self.defined_at:
+                raise self.error(
+                    f"'{node.set_name}' is not a set", node.set_span, "the name of a set"
+                )
+            self._check_defined_before(node.set_name, node.set_span)
+            raise self.error(
+                f"unknown set '{node.set_name}'{did_you_mean(node.set_name, self.sets)}",
+                node.set_span,
+                "a set declared with 'set NAME = ...' above",
+            )
+        dimension = dimension_of(region)
+        if len(node.items) != dimension:
+            raise self.error(
+                f"set '{node.set_name}' has dimension {dimension}, "
+                f"but {len(node.items)} value{'s' if len(node.items) > 1 else ''} "
+                f"{'are' if len(node.items) > 1 else 'is'} tested",
+                node.span,
+                f"a tuple of {dimension} expressions",
+            )
+        args = tuple(self.expr(item) for item in node.items)
+        return ast.InSet(args, node.set_name, region, node.negated, node.span)
+
+
+def resolve_module(
+    module: Module,
+    *,
+    default_name: str = "spec",
+    sets: Mapping[str, ast.ConvexSet] | None = None,
+) -> dict[str, ast.Formula]:
+    """Resolve a parsed module into its specs, ``{name: formula}`` in file order.
+
+    Args:
+        module: From :func:`mtlfalsify.syntax.parser.parse_module`.
+        default_name: The name of the spec of a file that holds a single bare formula (the
+            file loader passes the file's stem).
+        sets: Regions usable by name before any ``set`` declaration.
+
+    Returns:
+        The resolved formulas: constants folded, lets inlined, other names signals.
+
+    Raises:
+        SpecSemanticError: An unknown or misused name, a type error, a bad interval or set,
+            a redefinition, or a file with no spec; located in the source.
+    """
+    return Resolver(module, sets).resolve(default_name)
