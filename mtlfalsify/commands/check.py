@@ -1,0 +1,115 @@
+"""``mtlfalsify check TRACE SPEC``: evaluate the specs of a ``.mtl`` file on a CSV trace.
+
+Prints, per spec, the robustness at the first sample, the verdict and the first violation
+time (a table, or one JSON object with ``--json``); exits 0 when every spec is satisfied and
+1 when some spec is violated. ``--explain`` adds the critical witness of each violation and
+``--plot OUT.png`` draws the signals and robustness signals (needs the ``plot`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mtlfalsify.csv_io import read_trace
+from mtlfalsify.errors import ConfigError, SpecError, UnknownNameError
+from mtlfalsify.report import SpecResult, evaluate, exit_code, to_json, to_text
+from mtlfalsify.spec import UNTIL_VARIANTS, Spec, load_all
+from mtlfalsify.trace import Trace
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``check`` sub-parser (its ``func`` is :func:`run`)."""
+    parser = subparsers.add_parser(
+        "check",
+        help="check a CSV trace against the specs of a .mtl file",
+        description="Evaluate every spec of SPEC (or those named by --spec-name) on the "
+        "trace TRACE. Exit status: 0 all satisfied, 1 some spec violated, 2 bad input.",
+    )
+    parser.add_argument("trace", metavar="TRACE", help="CSV file: a header line, a time column")
+    parser.add_argument("spec", metavar="SPEC", help=".mtl file with one or more specs")
+    parser.add_argument("--json", action="store_true", help="print one JSON object (schema 1)")
+    parser.add_argument(
+        "--spec-name",
+        action="append",
+        metavar="NAME",
+        help="check only this spec of the file (repeat for several)",
+    )
+    parser.add_argument(
+        "--time-column", metavar="NAME", help="the trace's time column (default: time, or t)"
+    )
+    parser.add_argument(
+        "--until",
+        choices=UNTIL_VARIANTS,
+        default="strict",
+        help="until/since variant (default: strict, the paper's; non-strict matches rtamt)",
+    )
+    parser.add_argument(
+        "--explain", action="store_true", help="report the critical witness of each violation"
+    )
+    parser.add_argument(
+        "--plot", metavar="OUT.png", help="draw the signals and robustness signals to a file"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="let --plot overwrite an existing file"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the trace; print the results on stdout; return 0 (satisfied) or 1 (violated)."""
+    if args.force and args.plot is None:
+        raise ConfigError("--force applies only together with --plot")
+    specs = _selected_specs(args.spec, args.spec_name, args.until)
+    trace = read_trace(args.trace, time_column=args.time_column)
+    for spec in specs:  # every missing signal is reported before any output
+        spec.check_signals(trace)
+    results = [evaluate(spec, trace, explain=args.explain) for spec in specs]
+    if args.plot is not None:
+        _plot(specs, results, trace, args.plot, force=args.force)
+    if args.json:
+        print(
+            to_json(
+                results,
+                trace_path=args.trace,
+                spec_path=args.spec,
+                until=args.until,
+                explain=args.explain,
+            )
+        )
+    else:
+        print(to_text(results, trace=trace, spec_path=args.spec, until=args.until))
+    return exit_code(results)
+
+
+def _selected_specs(path: str, names: list[str] | None, until: str) -> list[Spec]:
+    specs = load_all(path, until=until)
+    if not specs:
+        raise SpecError("the file defines no spec", path=path)
+    if names is None:
+        return list(specs.values())
+    for name in names:
+        if name not in specs:
+            raise UnknownNameError("spec", name, specs)
+    return [specs[name] for name in dict.fromkeys(names)]
+
+
+def _plot(
+    specs: list[Spec], results: list[SpecResult], trace: Trace, out: str, *, force: bool
+) -> None:
+    """Draw one figure per spec: ``OUT`` for one spec, ``OUT`` with ``_NAME`` added for several."""
+    from mtlfalsify.plot import plot_robustness, save_figure
+
+    target = Path(out)
+    for spec, result in zip(specs, results, strict=True):
+        path = target if len(specs) == 1 else target.with_stem(f"{target.stem}_{spec.name}")
+        figure = plot_robustness(
+            trace,
+            spec.robustness_signal(trace),
+            signals=[name for name in trace.names if name in spec.signals] or None,
+            title=f"{spec.name}: {result.formula}",
+            violation_time=result.first_violation_time,
+        )
+        save_figure(figure, path, force=force)
+        print(f"wrote {path}", file=sys.stderr)

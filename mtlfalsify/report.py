@@ -1,0 +1,170 @@
+"""Verdicts of specs on a trace, and their text and JSON renderings (``mtlfalsify check``).
+
+The JSON document (schema version 1) is strict JSON: infinite robustness (a formula such as
+``G[0, 1] true`` has robustness +inf) is written as the strings ``"inf"``/``"-inf"``, and
+:func:`json.dumps` runs with ``allow_nan=False`` so a stray NaN fails loudly instead of writing
+``NaN``, which JSON parsers reject::
+
+    {"schema_version": 1, "trace": "run.csv", "spec_file": "ba.mtl", "until": "strict",
+     "results": [{"name": "safety", "formula": "G (...)", "robustness": 3.2,
+                  "satisfied": true, "first_violation_time": null}]}
+
+With ``--explain`` every result also has an ``"explanation"`` object (null when satisfied).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from mtlfalsify.spec import Spec
+from mtlfalsify.trace import Trace
+
+#: Version of the JSON document written by :func:`to_json`; bumped on incompatible changes.
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SpecResult:
+    """The verdict of one spec on one trace.
+
+    Attributes:
+        name: The spec's name.
+        formula: The spec's formula in canonical text.
+        robustness: rho(phi, 0), the robustness at the first sample (may be +-inf).
+        satisfied: The Boolean verdict at the first sample.
+        first_violation_time: The first sample time at which phi is false, or None.
+        explanation: The critical witness (``Spec.explain``) when asked for and violated.
+    """
+
+    name: str
+    formula: str
+    robustness: float
+    satisfied: bool
+    first_violation_time: float | None
+    explanation: Any = None
+
+
+def evaluate(spec: Spec, trace: Trace, *, explain: bool = False) -> SpecResult:
+    """Evaluate ``spec`` on an unbatched ``trace``; explain the verdict if asked and violated."""
+    satisfied = spec.satisfied(trace)
+    return SpecResult(
+        name=spec.name,
+        formula=spec.text,
+        robustness=spec.robustness(trace),
+        satisfied=satisfied,
+        first_violation_time=spec.first_violation_time(trace),
+        explanation=spec.explain(trace) if explain and not satisfied else None,
+    )
+
+
+def exit_code(results: Sequence[SpecResult]) -> int:
+    """0 when every spec is satisfied, else 1 (the CLI's exit-code convention)."""
+    return 0 if all(result.satisfied for result in results) else 1
+
+
+# ----------------------------------------------------------------------------- JSON
+
+
+def json_value(value: Any) -> Any:
+    """Convert to strict-JSON-ready data: +-inf -> ``"inf"``/``"-inf"``, NaN -> ``"nan"``.
+
+    Dataclasses become objects, tuples and arrays lists, numpy scalars Python numbers.
+    """
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: json_value(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(key): json_value(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_value(item) for item in value]
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return json_value(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return str(value)  # AST nodes and other objects: their text
+
+
+def to_json(
+    results: Sequence[SpecResult],
+    *,
+    trace_path: str | None,
+    spec_path: str,
+    until: str,
+    explain: bool = False,
+) -> str:
+    """Render the results as the schema-1 JSON document (one line, strict JSON)."""
+    records = []
+    for result in results:
+        record = {
+            "name": result.name,
+            "formula": result.formula,
+            "robustness": json_value(result.robustness),
+            "satisfied": result.satisfied,
+            "first_violation_time": json_value(result.first_violation_time),
+        }
+        if explain:
+            record["explanation"] = json_value(result.explanation)
+        records.append(record)
+    document = {
+        "schema_version": SCHEMA_VERSION,
+        "trace": trace_path,
+        "spec_file": spec_path,
+        "until": until,
+        "results": records,
+    }
+    return json.dumps(document, allow_nan=False)
+
+
+# ----------------------------------------------------------------------------- text
+
+
+def format_number(value: float | None) -> str:
+    """Six significant digits, ``inf``/``-inf`` for infinities, ``-`` for None."""
+    if value is None:
+        return "-"
+    return f"{value:.6g}"
+
+
+def to_text(results: Sequence[SpecResult], *, trace: Trace, spec_path: str, until: str) -> str:
+    """Render the results as an aligned table, one spec per row, with a heading line."""
+    span = f"t = {format_number(trace.times[0])} .. {format_number(trace.times[-1])}"
+    lines = [
+        f"trace {trace.path or '<trace>'}: {len(trace)} samples, {span}; "
+        f"spec file {spec_path} (until: {until})",
+        "",
+    ]
+    rows = [("spec", "robustness", "verdict", "first violation")]
+    for result in results:
+        when = result.first_violation_time
+        rows.append(
+            (
+                result.name,
+                format_number(result.robustness),
+                "satisfied" if result.satisfied else "VIOLATED",
+                "-" if when is None else f"t = {format_number(when)}",
+            )
+        )
+    widths = [max(len(row[k]) for row in rows) for k in range(4)]
+    for row in rows:
+        cells = [
+            row[0].ljust(widths[0]),
+            row[1].rjust(widths[1]),
+            row[2].ljust(widths[2]),
+            row[3],
+        ]
+        lines.append("  ".join(cells).rstrip())
+    for result in results:
+        if result.explanation is not None:
+            lines += ["", f"{result.name}: {explanation_text(result.explanation)}"]
+    return "\n".join(lines)
+
+
+def explanation_text(explanation: Any) -> str:
+    """One paragraph saying why a spec is violated (what ``Explanation`` renders as text)."""
+    return str(explanation)

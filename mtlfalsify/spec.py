@@ -1,0 +1,241 @@
+"""The :class:`Spec` facade: a named, resolved formula that evaluates traces.
+
+``parse``/``load``/``load_all`` turn ``.mtl`` text into :class:`Spec` objects; a Spec compiles
+its monitor once, on first use, and answers the questions users ask of a trace:
+
+* :meth:`Spec.robustness` -- rho(phi, 0), the robustness at the first sample (the paper's
+  eq. (4)); a float, or shape ``(B,)`` for a batched trace;
+* :meth:`Spec.satisfied` -- the Boolean verdict at the first sample (Boolean semantics, so
+  ``x >= 0`` holds at ``x = 0`` although its robustness is 0);
+* :meth:`Spec.first_violation_time` -- the first sample time at which the top-level formula
+  is false;
+* the whole signals (:meth:`Spec.robustness_signal`, :meth:`Spec.satisfaction_signal`) and
+  :meth:`Spec.explain` (the critical witness of a verdict).
+
+>>> from mtlfalsify import Trace, parse
+>>> spec = parse("G[0, 1] (x > 0)")
+>>> trace = Trace([0.0, 0.5, 1.0, 1.5], {"x": [3.0, 2.0, 1.0, -1.0]})
+>>> float(spec.robustness(trace)), bool(spec.satisfied(trace)), spec.first_violation_time(trace)
+(1.0, True, 0.5)
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mtlfalsify.errors import SpecError, TraceError, UnknownNameError, did_you_mean
+from mtlfalsify.semantics._common import check_until_variant
+from mtlfalsify.semantics.robustness import UNTIL_VARIANTS, Monitor, compile_formula
+from mtlfalsify.syntax.ast import Formula, signals_of
+from mtlfalsify.syntax.module import ConstDecl, LetDecl
+from mtlfalsify.syntax.parser import parse_module
+from mtlfalsify.syntax.printer import format_formula
+from mtlfalsify.syntax.resolve import resolve_module
+from mtlfalsify.trace import Trace
+
+if TYPE_CHECKING:
+    from mtlfalsify.semantics.explain import Explanation
+
+__all__ = ["UNTIL_VARIANTS", "Spec", "load", "load_all", "parse", "read_spec_text"]
+
+
+class Spec:
+    """A named specification: a resolved formula plus where it came from.
+
+    Args:
+        name: The spec's name (``spec NAME = ...``, or the file stem for a bare formula).
+        formula: The resolved formula (constants folded, ``let`` inlined).
+        path: The ``.mtl`` file it was read from, or ``"<string>"``.
+        until: The until/since variant, one of :data:`UNTIL_VARIANTS` (default: the paper's
+            strict until).
+        definitions: The ``let`` and ``const`` names of its file; a signal missing from a trace
+            that looks like a misspelt definition gets that suggestion.
+
+    Raises:
+        ConfigError: ``until`` is not a known variant.
+    """
+
+    __slots__ = ("_monitor", "definitions", "formula", "name", "path", "until")
+
+    def __init__(
+        self,
+        name: str,
+        formula: Formula,
+        *,
+        path: str = "<string>",
+        until: str = "strict",
+        definitions: frozenset[str] = frozenset(),
+    ) -> None:
+        self.until = check_until_variant(until)
+        self.name = name
+        self.formula = formula
+        self.path = path
+        self.definitions = definitions
+        self._monitor: Monitor | None = None
+
+    def __repr__(self) -> str:
+        return f"Spec(name={self.name!r}, formula={self.text!r}, until={self.until!r})"
+
+    @property
+    def signals(self) -> frozenset[str]:
+        """The names of the trace signals the formula reads."""
+        return signals_of(self.formula)
+
+    @property
+    def text(self) -> str:
+        """The formula in canonical text (``let`` definitions inlined, constants folded)."""
+        return format_formula(self.formula)
+
+    @property
+    def monitor(self) -> Monitor:
+        """The compiled monitor, built on first use and reused by every later call."""
+        if self._monitor is None:
+            self._monitor = compile_formula(self.formula, until=self.until)
+        return self._monitor
+
+    def check_signals(self, trace: Trace) -> None:
+        """Raise :class:`TraceError` unless ``trace`` has every signal the formula reads.
+
+        The message suggests the closest trace signal, or else the closest ``let``/``const``
+        of the spec file (a misspelt definition is read as a signal name).
+        """
+        if not isinstance(trace, Trace):
+            raise TypeError(f"expected a mtlfalsify.Trace, got {type(trace).__name__}")
+        for name in sorted(self.signals - set(trace.names)):
+            hint = did_you_mean(name, trace.names)
+            if not hint and self.definitions:
+                close = did_you_mean(name, self.definitions)
+                hint = close.replace("did you mean", "did you mean the definition")
+            raise TraceError(
+                f"spec '{self.name}' reads signal '{name}', which the trace lacks{hint} "
+                f"(signals: {', '.join(trace.names) or 'none'})",
+                path=trace.path,
+            )
+
+    def robustness_signal(self, trace: Trace) -> NDArray[np.float64]:
+        """rho(phi, i) at every sample i (the paper's eq. (4)): shape ``(T,)`` or ``(B, T)``."""
+        self.check_signals(trace)
+        return self.monitor.robustness_signal(trace)
+
+    def satisfaction_signal(self, trace: Trace) -> NDArray[np.bool_]:
+        """The Boolean semantics of phi at every sample: shape ``(T,)`` or ``(B, T)``."""
+        self.check_signals(trace)
+        return self.monitor.satisfaction_signal(trace)
+
+    def robustness(self, trace: Trace) -> Any:
+        """rho(phi, 0), the robustness at the first sample: a float, or ``(B,)`` if batched."""
+        values = self.robustness_signal(trace)[..., 0]
+        return float(values) if values.ndim == 0 else values
+
+    def satisfied(self, trace: Trace) -> Any:
+        """Whether phi holds at the first sample: a bool, or a ``(B,)`` bool array if batched."""
+        verdicts = self.satisfaction_signal(trace)[..., 0]
+        return bool(verdicts) if verdicts.ndim == 0 else verdicts
+
+    def first_violation_time(self, trace: Trace) -> Any:
+        """The time of the first sample at which phi is false.
+
+        Returns:
+            ``min {t_i : phi false at i}`` as a float, or None if phi holds at every sample;
+            for a batched trace an array ``(B,)`` with NaN where phi always holds.
+        """
+        violated = ~self.satisfaction_signal(trace)
+        first = np.argmax(violated, axis=-1)  # index of the first True (0 when there is none)
+        ever = violated.any(axis=-1)
+        if violated.ndim == 1:
+            return float(trace.times[first]) if ever else None
+        return np.where(ever, trace.times[first], np.nan)
+
+    def explain(self, trace: Trace) -> Explanation:
+        """The critical witness of the verdict at the first sample (see ``semantics.explain``)."""
+        from mtlfalsify.semantics.explain import explain
+
+        self.check_signals(trace)
+        return explain(self.formula, trace, until=self.until)
+
+
+def parse(
+    text: str, *, name: str | None = None, path: str = "<string>", until: str = "strict"
+) -> Spec:
+    """Parse ``.mtl`` text and return one spec.
+
+    Args:
+        text: A single formula, or declarations with one or more ``spec NAME = ...``.
+        name: Which spec to return when the text defines several (for a bare formula, the
+            name it is given; default ``"spec"``).
+        path: The file name shown in error messages.
+        until: The until/since variant of the returned spec.
+
+    Raises:
+        SpecError: The text does not parse or resolve (located), or it defines several specs
+            and ``name`` is None.
+        UnknownNameError: No spec is called ``name`` (with a suggestion).
+    """
+    return _select(_parse_all(text, path, name or "spec", until), name, path)
+
+
+def load(path: str | os.PathLike[str], *, name: str | None = None, until: str = "strict") -> Spec:
+    """Read a ``.mtl`` file and return one spec (a bare formula is named after the file).
+
+    Raises:
+        SpecError: The file is unreadable, does not parse or resolve, or defines several
+            specs and ``name`` is None (the message lists them).
+        UnknownNameError: No spec is called ``name``.
+    """
+    specs = load_all(path, until=until)
+    return _select(specs, name, str(path))
+
+
+def load_all(path: str | os.PathLike[str], *, until: str = "strict") -> dict[str, Spec]:
+    """Read a ``.mtl`` file and return every spec in it, in file order, by name.
+
+    Raises:
+        SpecError: The file is unreadable or does not parse or resolve.
+    """
+    return _parse_all(read_spec_text(path), str(path), Path(path).stem, until)
+
+
+def read_spec_text(path: str | os.PathLike[str]) -> str:
+    """Return the text of a ``.mtl`` file; raise a :class:`SpecError` naming it if unreadable."""
+    where = str(path)
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError("no such file", path=where) from None
+    except IsADirectoryError:
+        raise SpecError("is a directory, not a .mtl file", path=where) from None
+    except UnicodeDecodeError:
+        raise SpecError("not UTF-8 text", path=where) from None
+    except OSError as exc:
+        raise SpecError(f"cannot read the file: {exc.strerror}", path=where) from None
+
+
+def _parse_all(text: str, path: str, default_name: str, until: str) -> dict[str, Spec]:
+    module = parse_module(text, path)
+    formulas = resolve_module(module, default_name=default_name)
+    definitions = frozenset(
+        decl.name for decl in module.declarations if isinstance(decl, (ConstDecl, LetDecl))
+    )
+    return {
+        name: Spec(name, formula, path=path, until=until, definitions=definitions)
+        for name, formula in formulas.items()
+    }
+
+
+def _select(specs: dict[str, Spec], name: str | None, path: str) -> Spec:
+    if name is not None:
+        if name not in specs:
+            raise UnknownNameError("spec", name, specs)
+        return specs[name]
+    if len(specs) == 1:
+        return next(iter(specs.values()))
+    raise SpecError(
+        f"the file defines {len(specs)} specs ({', '.join(specs)}); choose one with "
+        "name=... (or read them all with load_all)",
+        path=path,
+    )
