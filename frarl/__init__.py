@@ -1,0 +1,45 @@
+"""frarl: falsification-based robust adversarial RL on car-following environments.
+
+Importing the package registers the gymnasium environments (the STYLE's longer names are
+aliases of the same environments)::
+
+    frarl/BA-v0    frarl/BrakingAssist-v0             braking assistance, reward eq. (13)
+    frarl/ACC-v0   frarl/AdaptiveCruiseControl-v0     adaptive cruise control, reward eq. (14)
+
+``gymnasium.make("frarl:frarl/ACC-v0")`` imports this package first.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+#: Registered environment id -> system name.
+ENV_IDS: dict[str, str] = {
+    "frarl/BA-v0": "ba",
+    "frarl/BrakingAssist-v0": "ba",
+    "frarl/ACC-v0": "acc",
+    "frarl/AdaptiveCruiseControl-v0": "acc",
+}
+
+
+def _register_envs() -> None:
+    """Register :data:`ENV_IDS` with gymnasium (skipped when gymnasium is not installed)."""
+    try:
+        import gymnasium
+    except ImportError:  # the scenario and simulator modules work without the rl extra
+        return
+    from frarl.envs.dynamics import DEFAULT_PARAMS
+
+    for env_id, system in ENV_IDS.items():
+        if env_id not in gymnasium.registry:  # re-import must not warn "overriding"
+            gymnasium.register(
+                id=env_id,
+                entry_point="frarl.envs.car_following:CarFollowingEnv",
+                max_episode_steps=DEFAULT_PARAMS.max_steps,
+                kwargs={"system": system},
+            )
+
+
+_register_envs()
+
+__all__ = ["ENV_IDS", "__version__"]

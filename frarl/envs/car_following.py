@@ -1,0 +1,203 @@
+"""The gymnasium environment of the BA and ACC systems (paper, section "Environment").
+
+One ego/leader pair, stepped by the batched simulator with B = 1, so the env and every
+batched path share one implementation of the physics.
+
+>>> import numpy as np
+>>> from frarl.scenarios import ScenarioSet
+>>> env = CarFollowingEnv("acc", ScenarioSet(np.zeros((1, 500)), [30.0], [20.0]))
+>>> obs, info = env.reset(seed=0)
+>>> obs.tolist() == [0.4, 0.0, 1.0, 0.0, 0.0], info["gap"]
+(True, 20.0)
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from frarl.envs.dynamics import (
+    DEFAULT_PARAMS,
+    OBSERVATION_BOUND,
+    SIGNAL_NAMES,
+    CarFollowingBatch,
+    CarFollowingParams,
+    Outcome,
+    action_to_accel,
+)
+from frarl.envs.rewards import check_system, step_reward
+from frarl.scenarios.base import Scenario, ScenarioSet, ScenarioSource
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.trace import Trace
+
+TERMINAL = (Outcome.COLLISION, Outcome.REVERSE)
+
+
+def observation_space() -> spaces.Box:
+    """The float32 Box of the 5 scaled Table I features (bounds +-OBSERVATION_BOUND)."""
+    return spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, shape=(5,), dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    """The normalised ego action Box [-1, 1] (float32), mapped by ``action_to_accel``."""
+    return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+
+def default_scenarios() -> ScenarioSource:
+    """The training split of the synthetic naturalistic dataset (generated once, cached)."""
+    from frarl.scenarios.synthetic import naturalistic_split
+
+    return naturalistic_split("train")
+
+
+class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """Car following on a straight 600 m lane behind a scripted leading vehicle.
+
+    ## Description
+    The ego (the agent) follows a leader whose accelerations come from a scenario (synthetic
+    naturalistic by default, HighD, random, or adversarial). ``system="ba"`` is the braking
+    assistant (reward eq. 13), ``system="acc"`` adaptive cruise control (eq. 14). Physics,
+    coordinates and constants: :mod:`frarl.envs.dynamics` (point masses, 25 Hz, exact
+    constant-acceleration steps, gap = leader rear bumper - ego front bumper).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: u = +-1 are the ego acceleration bounds (default
+    [-10, 10] m/s^2), piecewise linear with u = 0 -> 0 m/s^2.
+
+    ## Observation Space
+    ``Box(-50, 50, (5,), float32)``: Table I features (gap, v_ego - v_lead, v_ego, a_lead,
+    a_ego) divided by (50 m, 10 m/s, 30 m/s, 10 m/s^2, 10 m/s^2); the accelerations are
+    those applied over the previous step (0 after reset).
+
+    ## Rewards
+    BA: -1 on collision (gap <= 0) or reverse driving (v_ego < 0), else 0. ACC: the same, else
+    -0.1 exp(-5 s / s_safe) if s < s_safe, else -0.05 exp(-5 v_ego / v_lead) if
+    v_ego < v_lead, else 0 (:mod:`frarl.envs.rewards`).
+
+    ## Starting State
+    Ego at s = 10 m with the scenario's initial velocity (default: the leader's); leader at
+    the scenario's gap, or at s_safe + U[0, 40] m when the scenario leaves it open, and never
+    closer than max(s_safe, 1 m).
+
+    ## Episode End
+    Terminated on collision or reverse driving. Truncated when the leader's rear bumper
+    reaches the lane end, or the leader's acceleration sequence runs out (500 steps, the
+    same step at which ``max_episode_steps=500`` of the registered ids truncates).
+
+    ## Arguments
+    ``system`` ("ba" | "acc"), ``scenarios`` (a ScenarioSet or any ScenarioSource; None =
+    the synthetic training split), ``params`` (:class:`CarFollowingParams`), ``render_mode``
+    (None | "ansi"). ``reset(options={"scenario": Scenario | ScenarioSet})`` plays a given
+    scenario. :meth:`episode_trace` exports the episode as an :class:`mtlfalsify.Trace`.
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi"], "render_fps": 25}
+
+    def __init__(
+        self,
+        system: str = "ba",
+        scenarios: ScenarioSource | None = None,
+        params: CarFollowingParams = DEFAULT_PARAMS,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"unknown render_mode '{render_mode}' (known: ansi)")
+        self.system = check_system(system)
+        self.params = params
+        self.render_mode = render_mode
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        self._scenarios = scenarios
+        self._sim = CarFollowingBatch(1, params)
+        self._record = np.zeros((params.max_steps + 1, len(SIGNAL_NAMES)))
+        self._samples = 0
+
+    @property
+    def scenarios(self) -> ScenarioSource:
+        """Where reset draws scenarios from (the synthetic training split unless given)."""
+        if self._scenarios is None:
+            self._scenarios = default_scenarios()
+        return self._scenarios
+
+    def set_scenario_source(self, source: ScenarioSource) -> None:
+        """Draw the scenarios of later resets from ``source``."""
+        self._scenarios = source
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Start an episode with a scenario drawn with ``self.np_random`` (or the given one)."""
+        super().reset(seed=seed)
+        given = (options or {}).get("scenario")
+        if given is None:
+            scenario = self.scenarios.sample(1, self.np_random)
+        elif isinstance(given, Scenario):
+            scenario = ScenarioSet.from_scenarios([given])
+        elif isinstance(given, ScenarioSet) and len(given) == 1:
+            scenario = given
+        else:
+            raise ConfigError("options['scenario'] must be a Scenario or a ScenarioSet of one")
+        self._sim.reset(
+            scenario.gap0,
+            scenario.v_lead0,
+            scenario.v_ego0,
+            np.asarray(scenario.lead_accel, dtype=np.float64),
+            rng=self.np_random,
+        )
+        self._samples = 0
+        self._store()
+        return self._sim.observe()[0], self._info(Outcome.RUNNING)
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Apply the ego acceleration for dt; see the class docstring for rewards and ends."""
+        accel = action_to_accel(np.asarray(action).reshape(-1)[:1], self.params.ego_accel_bounds)
+        outcome = Outcome(int(self._sim.step(accel)[0]))
+        self._store()
+        sim = self._sim
+        terminated = outcome in TERMINAL
+        reward = step_reward(
+            self.system, np.array([terminated]), sim.gap, sim.s_safe, sim.v_ego, sim.v_lead
+        )
+        truncated = outcome in (Outcome.LANE_END, Outcome.TIME_LIMIT)
+        return sim.observe()[0], float(reward[0]), terminated, truncated, self._info(outcome)
+
+    def _store(self) -> None:
+        if self._samples < self._record.shape[0]:
+            signals = self._sim.signals()
+            self._record[self._samples] = [signals[name][0] for name in SIGNAL_NAMES]
+            self._samples += 1
+
+    def _info(self, outcome: Outcome) -> dict[str, Any]:
+        sim = self._sim
+        gap, s_safe = float(sim.gap[0]), float(sim.s_safe[0])
+        return {
+            "outcome": outcome.name.lower(),
+            "gap": gap,
+            "s_safe": s_safe,
+            "safe_distance_violation": gap < s_safe,
+        }
+
+    def episode_trace(self) -> Trace:
+        """The episode so far as a Trace: times 0, 0.04, ..., signals ``SIGNAL_NAMES``."""
+        n = self._samples
+        times = np.arange(n) * self.params.dt
+        return Trace(times, {name: self._record[:n, j] for j, name in enumerate(SIGNAL_NAMES)})
+
+    def render(self) -> str | None:
+        """``"ansi"``: one line with time, gap, safe distance and both velocities."""
+        if self.render_mode != "ansi":
+            return None
+        sim = self._sim
+        return (
+            f"t={sim.t[0] * self.params.dt:5.2f}s gap={sim.gap[0]:7.2f}m "
+            f"s_safe={sim.s_safe[0]:6.2f}m v_ego={sim.v_ego[0]:6.2f} v_lead={sim.v_lead[0]:6.2f}"
+        )

@@ -1,0 +1,79 @@
+"""Step rewards of the braking-assistance (BA) and adaptive-cruise-control (ACC) systems.
+
+Both are evaluated on the state *after* a step (the transition's result), batched over pairs.
+Paper: shared/paper/frarl.tex, eqs. (13) and (14).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mtlfalsify.errors import UnknownNameError
+
+FloatArray = NDArray[np.float64]
+
+#: The two systems of the paper.
+SYSTEMS: tuple[str, ...] = ("ba", "acc")
+
+
+def check_system(system: str) -> str:
+    """Return ``system`` lower-cased, or raise :class:`UnknownNameError` with a suggestion."""
+    name = system.lower()
+    if name not in SYSTEMS:
+        raise UnknownNameError("system", system, SYSTEMS)
+    return name
+
+
+def ba_reward(failed: NDArray[np.bool_]) -> FloatArray:
+    """Eq. (13): ``r_BA = -1`` if the ego drives in reverse or collides, else 0.
+
+    Args:
+        failed: ``collision | reverse`` per pair, shape (B,).
+    """
+    return np.where(failed, -1.0, 0.0)
+
+
+def acc_reward(
+    failed: NDArray[np.bool_],
+    gap: FloatArray,
+    s_safe: FloatArray,
+    v_ego: FloatArray,
+    v_lead: FloatArray,
+) -> FloatArray:
+    """Eq. (14), whose cases are tried in order (the first that holds gives the reward).
+
+    - ``-1`` if the ego drives in reverse or collides;
+    - ``-0.1 exp(-5 s / s_safe)`` if ``s < s_safe`` (s = gap);
+    - ``-0.05 exp(-5 v_ego / v_lead)`` if ``v_ego < v_lead`` (reached only when s >= s_safe:
+      the paper's text says this term penalises driving slower than the leader "if the
+      distance is greater than the safe distance");
+    - ``0`` otherwise.
+
+    Division is safe: s < s_safe with s > 0 implies s_safe > 0, and v_ego < v_lead with
+    v_ego >= 0 (no reverse) implies v_lead > 0.
+    """
+    too_close = ~failed & (gap < s_safe)
+    too_slow = ~failed & ~too_close & (v_ego < v_lead)
+    # Evaluate each term only where it applies, so unused entries cannot overflow or divide by 0.
+    close_term = -0.1 * np.exp(
+        -5.0 * np.where(too_close, gap / np.where(too_close, s_safe, 1.0), 0.0)
+    )
+    slow_term = -0.05 * np.exp(
+        -5.0 * np.where(too_slow, v_ego / np.where(too_slow, v_lead, 1.0), 0.0)
+    )
+    return np.select([failed, too_close, too_slow], [-1.0, close_term, slow_term], 0.0)
+
+
+def step_reward(
+    system: str,
+    failed: NDArray[np.bool_],
+    gap: FloatArray,
+    s_safe: FloatArray,
+    v_ego: FloatArray,
+    v_lead: FloatArray,
+) -> FloatArray:
+    """Dispatch to :func:`ba_reward` (``"ba"``) or :func:`acc_reward` (``"acc"``)."""
+    if check_system(system) == "ba":
+        return ba_reward(failed)
+    return acc_reward(failed, gap, s_safe, v_ego, v_lead)
