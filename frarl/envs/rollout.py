@@ -1,0 +1,203 @@
+"""Batched closed-loop rollouts of a policy over many scenarios (evaluation, falsification).
+
+One loop, :func:`run_closed_loop`, steps a :class:`~frarl.envs.dynamics.CarFollowingBatch`
+with a policy until every pair's episode has ended, accumulating per-episode returns, outcomes,
+lengths and safe-distance violations (the paper's evaluation counts, section "Evaluation"),
+and optionally recording every signal as a batched :class:`mtlfalsify.Trace`. After its
+episode ends a pair is frozen: every signal holds its value at the terminal sample, so a
+collision stays visible to ``G(...)`` specifications until the end of the trace.
+
+A policy is any callable ``obs (B, 5) float32 -> actions (B, 1)`` in [-1, 1] (numpy or
+anything ``np.asarray`` accepts). Only the pairs still running are passed to it.
+
+>>> import numpy as np
+>>> from frarl.scenarios import ScenarioSet
+>>> coast = lambda obs: np.zeros((len(obs), 1), dtype=np.float32)
+>>> res = rollout("ba", coast, ScenarioSet(np.zeros((2, 500)), [20.0, 30.0], [30.0, 30.0]))
+>>> res.outcome_names()
+['time_limit', 'lane_end']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from frarl.envs.dynamics import (
+    DEFAULT_PARAMS,
+    SIGNAL_NAMES,
+    CarFollowingBatch,
+    CarFollowingParams,
+    Outcome,
+    action_to_accel,
+)
+from frarl.envs.rewards import check_system, step_reward
+from frarl.scenarios.base import ScenarioSet
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.trace import Trace
+
+Policy = Callable[[NDArray[np.float32]], object]
+TERMINAL_CODES = np.array([Outcome.COLLISION, Outcome.REVERSE], dtype=np.int8)
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Per-episode results of a batched rollout (arrays of shape (N,)).
+
+    Attributes:
+        returns: Undiscounted episode return (sum of step rewards).
+        outcomes: Final :class:`Outcome` code (int8).
+        steps: Episode length in steps.
+        safe_distance_violations: Number of steps after which ``gap < s_safe``.
+        collided: ``gap <= 0`` at the end.
+        reversed: ``v_ego < 0`` at the end (both can hold at once).
+        gap0: The initial gaps used (sampled ones included).
+        trace: The batched trace (N, T) when recorded, else None.
+    """
+
+    returns: NDArray[np.float64]
+    outcomes: NDArray[np.int8]
+    steps: NDArray[np.int64]
+    safe_distance_violations: NDArray[np.int64]
+    collided: NDArray[np.bool_]
+    reversed: NDArray[np.bool_]
+    gap0: NDArray[np.float64]
+    trace: Trace | None = None
+
+    def __len__(self) -> int:
+        return int(self.returns.size)
+
+    def outcome_names(self) -> list[str]:
+        """Outcome codes as lower-case names (``"collision"``, ``"lane_end"``, ...)."""
+        return [Outcome(int(c)).name.lower() for c in self.outcomes]
+
+    @property
+    def collision_rate(self) -> float:
+        """Share of episodes that ended in a collision."""
+        return float(np.mean(self.collided)) if len(self) else 0.0
+
+    @property
+    def reverse_rate(self) -> float:
+        """Share of episodes in which the ego drove backwards."""
+        return float(np.mean(self.reversed)) if len(self) else 0.0
+
+
+def run_closed_loop(
+    system: str, policy: Policy, sim: CarFollowingBatch, n_steps: int, *, record: bool = False
+) -> tuple[dict[str, NDArray], dict[str, NDArray] | None]:
+    """Step ``sim`` (already reset) under ``policy`` for at most ``n_steps`` steps.
+
+    Returns:
+        ``(stats, signals)``: stats has returns, outcomes, steps, safe_distance_violations,
+        collided, reversed (each (B,)); signals maps ``SIGNAL_NAMES`` to (B, n_steps + 1)
+        arrays when ``record`` (frozen after each pair's end), else None.
+    """
+    system = check_system(system)
+    n = sim.n
+    bounds = sim.params.ego_accel_bounds
+    returns = np.zeros(n)
+    steps = np.zeros(n, dtype=np.int64)
+    violations = np.zeros(n, dtype=np.int64)
+    outcomes = sim.outcome()
+    active = outcomes == Outcome.RUNNING
+    out: dict[str, NDArray] | None = None
+    if record:
+        out = {k: np.empty((n, n_steps + 1)) for k in SIGNAL_NAMES}
+        _write(out, sim, 0)
+    last = 0
+    for k in range(n_steps):
+        if not active.any():
+            break
+        obs = sim.observe()
+        rows = None if active.all() else np.flatnonzero(active)
+        if rows is None:
+            accel = action_to_accel(np.asarray(policy(obs), dtype=np.float64).reshape(n), bounds)
+            code = sim.step(accel)
+        else:
+            accel = np.zeros(n)
+            chosen = np.asarray(policy(obs[rows]), dtype=np.float64).reshape(rows.size)
+            accel[rows] = action_to_accel(chosen, bounds)
+            code = sim.step(accel, active)
+        failed = np.isin(code, TERMINAL_CODES)
+        gap, s_safe = sim.gap, sim.s_safe
+        reward = step_reward(system, failed, gap, s_safe, sim.v_ego, sim.v_lead)
+        returns += np.where(active, reward, 0.0)
+        steps += active
+        violations += active & (gap < s_safe)
+        ended = active & (code != Outcome.RUNNING)
+        outcomes = np.where(ended, code, outcomes)
+        active &= ~ended
+        last = k + 1
+        if out is not None:
+            _write(out, sim, last)
+    if out is not None and last < n_steps:  # everyone ended early: hold the final sample
+        for v in out.values():
+            v[:, last + 1 :] = v[:, last : last + 1]
+    stats = {
+        "returns": returns,
+        "outcomes": outcomes.astype(np.int8),
+        "steps": steps,
+        "safe_distance_violations": violations,
+        "collided": sim.gap <= 0.0,
+        "reversed": sim.v_ego < 0.0,
+    }
+    return stats, out
+
+
+def _write(out: dict[str, NDArray], sim: CarFollowingBatch, k: int) -> None:
+    for name, value in sim.signals().items():
+        out[name][:, k] = value
+
+
+def rollout(
+    system: str,
+    policy: Policy,
+    scenarios: ScenarioSet,
+    batch_size: int | None = None,
+    *,
+    seed: int = 0,
+    record: bool = False,
+    params: CarFollowingParams = DEFAULT_PARAMS,
+) -> RolloutResult:
+    """Run ``policy`` on every scenario of ``scenarios`` (batched) and collect the results.
+
+    Args:
+        system: ``"ba"`` or ``"acc"`` (selects the reward).
+        policy: ``obs (B, 5) float32 -> actions (B, 1)`` in [-1, 1].
+        scenarios: The scenarios; NaN initial gaps are sampled from ``seed``.
+        batch_size: Scenarios simulated together (None = all at once).
+        seed: Seed for sampled initial gaps (same seed, same gaps).
+        record: Also return the batched trace of every episode (memory: 8 signals x N x
+            (max_steps + 1) float64, about 900 MB for 28,037 scenarios).
+        params: World constants.
+    """
+    n = len(scenarios)
+    if n == 0:
+        raise ConfigError("rollout needs at least one scenario")
+    size = n if batch_size is None else max(1, int(batch_size))
+    rng = np.random.default_rng(seed)
+    parts, gaps, signals = [], [], []
+    for start in range(0, n, size):
+        chunk = scenarios[start : start + size]
+        sim = CarFollowingBatch(len(chunk), params)
+        gaps.append(
+            sim.reset(
+                chunk.gap0,
+                chunk.v_lead0,
+                chunk.v_ego0,
+                np.asarray(chunk.lead_accel, dtype=np.float64),
+                rng=rng,
+            )
+        )
+        stats, sig = run_closed_loop(system, policy, sim, params.max_steps, record=record)
+        parts.append(stats)
+        signals.append(sig)
+    joined = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    trace = None
+    if record:
+        times = np.arange(params.max_steps + 1) * params.dt
+        trace = Trace(times, {k: np.concatenate([s[k] for s in signals]) for k in SIGNAL_NAMES})
+    return RolloutResult(gap0=np.concatenate(gaps), trace=trace, **joined)
