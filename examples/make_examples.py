@@ -88,17 +88,16 @@ def follow(
     return {name: np.round(column, 4) for name, column in zip(names, columns, strict=True)}
 
 
-def save(columns: dict[str, np.ndarray], relative: str) -> None:
-    """Write the columns as a CSV trace under examples/ (overwriting the committed file)."""
-    times = columns.pop("time")
-    path = HERE / relative
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_trace(Trace(times, columns), path, force=True)
-    print(f"wrote {path.relative_to(HERE.parent)} ({times.size} rows)")
+def main(out_dir: Path = HERE) -> None:
+    """Generate every example trace under ``out_dir`` (overwriting the files there)."""
 
+    def save(columns: dict[str, np.ndarray], relative: str) -> None:
+        times = columns.pop("time")
+        path = out_dir / relative
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_trace(Trace(times, columns), path, force=True)
+        print(f"wrote {path} ({times.size} rows)")
 
-def main() -> None:
-    """Generate every example trace."""
     rng = np.random.default_rng(SEED)
     n = 250  # 10 s
 

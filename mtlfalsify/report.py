@@ -146,23 +146,35 @@ def to_text(results: Sequence[SpecResult], *, trace: Trace, spec_path: str, unti
             (
                 result.name,
                 format_number(result.robustness),
-                "satisfied" if result.satisfied else "VIOLATED",
+                verdict_word(result.satisfied),
                 "-" if when is None else f"t = {format_number(when)}",
             )
         )
-    widths = [max(len(row[k]) for row in rows) for k in range(4)]
-    for row in rows:
-        cells = [
-            row[0].ljust(widths[0]),
-            row[1].rjust(widths[1]),
-            row[2].ljust(widths[2]),
-            row[3],
-        ]
-        lines.append("  ".join(cells).rstrip())
+    lines += format_table(rows, right_aligned={1})
     for result in results:
         if result.explanation is not None:
             lines += ["", f"{result.name}: {explanation_text(result.explanation)}"]
     return "\n".join(lines)
+
+
+def verdict_word(satisfied: bool) -> str:
+    """``satisfied``, or ``VIOLATED`` in capitals so that it stands out in a table."""
+    return "satisfied" if satisfied else "VIOLATED"
+
+
+def format_table(rows: Sequence[Sequence[str]], *, right_aligned: set[int]) -> list[str]:
+    """Align the cells of ``rows`` (the first row is the heading) in columns two spaces apart.
+
+    Columns listed in ``right_aligned`` (numbers) are right-aligned, the others left-aligned.
+    """
+    widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
+    return [
+        "  ".join(
+            cell.rjust(width) if k in right_aligned else cell.ljust(width)
+            for k, (cell, width) in enumerate(zip(row, widths, strict=True))
+        ).rstrip()
+        for row in rows
+    ]
 
 
 def explanation_text(explanation: Any) -> str:

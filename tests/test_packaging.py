@@ -1,0 +1,66 @@
+"""The installed package: metadata, console script, package data, quick start and CI entry."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.resources
+import re
+
+import pytest
+
+import mtlfalsify
+from mtlfalsify.cli import main
+from mtlfalsify.resources import REPOSITORY_ROOT, shipped_spec
+
+
+def test_installed_version_matches_the_package():
+    assert importlib.metadata.version("mtlfalsify") == mtlfalsify.__version__
+
+
+def test_console_script_points_at_cli_main():
+    (script,) = [
+        entry
+        for entry in importlib.metadata.entry_points(group="console_scripts")
+        if entry.name == "mtlfalsify"
+    ]
+    assert script.value == "mtlfalsify.cli:main"
+    assert script.load() is main
+
+
+def test_grammar_is_package_data():
+    grammar = importlib.resources.files("mtlfalsify.syntax") / "grammars" / "mtl.lark"
+    assert grammar.is_file()
+    assert "spec_decl" in grammar.read_text()
+
+
+def test_shipped_specs_are_found():
+    assert shipped_spec("frarl/ba.mtl").is_file()
+    assert shipped_spec("frarl/acc.mtl").is_file()
+
+
+def test_test_extra_has_the_oracles():
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    project = tomllib.loads((REPOSITORY_ROOT / "pyproject.toml").read_text())["project"]
+    test_extra = {
+        re.split(r"[<>=\[ ]", requirement)[0]
+        for requirement in project["optional-dependencies"]["test"]
+    }
+    assert {"pytest", "hypothesis", "rtamt"} <= test_extra
+
+
+def test_readme_quick_start_is_the_two_make_commands():
+    readme = (REPOSITORY_ROOT / "README.md").read_text()
+    quick_start = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = re.findall(r"^\s*(make \S+)\s*$", quick_start, flags=re.MULTILINE)
+    assert commands == ["make demo", "make test"]
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    lines = (REPOSITORY_ROOT / ".ci" / "run").read_text().splitlines()
+    commands = [line for line in lines if line and not line.startswith(("#", "set ", "cd "))]
+    assert commands == ["make test"]
+    makefile = (REPOSITORY_ROOT / "Makefile").read_text()
+    # torch goes in first, pinned, so that nothing later pulls another build
+    setup = makefile.split("$(VENV)/.installed:", 1)[1]
+    assert setup.index("torch==2.13.0") < setup.index("-e '.[")
+    assert "demo: setup\n\t$(BIN)/python -m mtlfalsify.demo" in makefile
