@@ -131,8 +131,9 @@ class FalsificationConfig:
         max_runs: Falsifier runs per round at most (each run stops at its first
             counterexample; runs continue with new seeds until ``n_scenarios`` are found).
         spec: Spec file; None selects ``specs/frarl/<system>.mtl``.
-        spec_name: Spec inside the file; None takes the file's only/first spec.
-        control_points: Leader acceleration control points over the horizon.
+        spec_name: Spec inside the file (default ``safety``, eq. 9).
+        control_points: Leader acceleration control points over the 20 s horizon (11: a
+            knot every 2 s).
         interpolation: Control-point interpolation (``constant``, ``linear``, ``pchip``).
         accel_bounds: Leader acceleration range in m/s^2.
         gap_bounds: Range of the initial gap above the safe distance, m (paper: [0, 40]).
@@ -152,8 +153,8 @@ class FalsificationConfig:
     budget: int = 500
     max_runs: int = 20
     spec: str | None = None
-    spec_name: str | None = None
-    control_points: int = 10
+    spec_name: str = "safety"
+    control_points: int = 11
     interpolation: str = "pchip"
     accel_bounds: tuple[float, float] = (-10.0, 3.0)
     gap_bounds: tuple[float, float] = (0.0, 40.0)

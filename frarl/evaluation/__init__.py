@@ -1,0 +1,13 @@
+"""Evaluation of trained policies: batched deterministic rollouts and the paper's metrics."""
+
+from frarl.evaluation.evaluate import deterministic_policy, evaluate, system_specs
+from frarl.evaluation.metrics import EvaluationMetrics, RobustnessSummary, summarize_episodes
+
+__all__ = [
+    "EvaluationMetrics",
+    "RobustnessSummary",
+    "deterministic_policy",
+    "evaluate",
+    "summarize_episodes",
+    "system_specs",
+]

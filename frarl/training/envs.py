@@ -1,0 +1,108 @@
+"""The training side's view of the car-following world: envs, policies, closed loop, spec.
+
+Everything training needs from :mod:`frarl.envs` and :mod:`mtlfalsify` goes through here, so
+the trainer, the adversaries and the evaluation agree on one construction of each:
+
+- :func:`make_vec_env`: the native batched VecEnv, wrapped in SB3's ``VecMonitor`` (episode
+  statistics for the ``rollout/*`` log keys);
+- :func:`closed_loop_system` and :func:`search_space`: the falsification problem of eq. (7);
+- :func:`spec_for`: the safety spec of the run's system (``specs/frarl/<system>.mtl``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+
+from frarl.envs.closed_loop import ClosedLoopSystem
+from frarl.envs.dynamics import DEFAULT_PARAMS, start_gap_floor
+from frarl.envs.vec_env import CarFollowingVecEnv
+from frarl.evaluation.evaluate import deterministic_policy
+from frarl.scenarios.adversarial import adversarial_scenarios
+from frarl.scenarios.base import ScenarioSet, ScenarioSource
+from frarl.training.config import FalsificationConfig, TrainConfig
+from mtlfalsify.falsify.space import InputSignal, SearchSpace
+from mtlfalsify.resources import shipped_spec
+from mtlfalsify.spec import Spec, load
+
+
+def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> VecEnv:
+    """The run's training VecEnv: ``env.n_envs`` pairs drawing from ``scenarios``."""
+    return VecMonitor(CarFollowingVecEnv(cfg.env.n_envs, cfg.system, scenarios, seed=seed))
+
+
+def base_env(env: VecEnv) -> CarFollowingVecEnv:
+    """The native car-following VecEnv under any SB3 wrappers."""
+    while isinstance(env, VecEnvWrapper):
+        env = env.venv
+    if not isinstance(env, CarFollowingVecEnv):
+        raise TypeError(f"expected a CarFollowingVecEnv underneath, got {type(env).__name__}")
+    return env
+
+
+def set_scenario_source(env: VecEnv, source: ScenarioSource) -> None:
+    """Make every episode that starts from now on draw its scenario from ``source``."""
+    base_env(env).set_scenario_source(source)
+
+
+def env_generator(env: VecEnv) -> np.random.Generator:
+    """The Generator the env draws scenarios and initial gaps from (saved in checkpoints)."""
+    return base_env(env)._rng  # no public accessor yet; see docs/training.md
+
+
+def override_leader_accel(env: VecEnv, accel: np.ndarray) -> None:
+    """Set the leader acceleration (B,) that the next step applies (RARL's adversary).
+
+    The batched simulator applies ``lead_accel[row, t]`` at step t, so writing that column
+    just before the step hands the leader's control to the caller for this step only.
+    """
+    sim = base_env(env)._sim  # no public accessor yet; see docs/training.md
+    lo, hi = sim.params.lead_accel_bounds
+    column = np.minimum(sim.t, sim.params.max_steps - 1)
+    sim.lead_accel[np.arange(sim.n), column] = np.clip(accel, lo, hi)
+
+
+def spec_for(cfg: TrainConfig) -> Spec:
+    """The falsification spec of a run (``falsification.spec``/``spec_name`` or the default)."""
+    f = cfg.falsification
+    path = f.spec or shipped_spec(f"frarl/{cfg.system}.mtl")
+    return load(path, name=f.spec_name)
+
+
+def search_space(f: FalsificationConfig) -> SearchSpace:
+    """The falsifier's search space of eq. (7) for the closed loop.
+
+    x0: ``gap_offset`` in ``gap_bounds`` metres above the start floor max(s_safe, 1 m) (the
+    paper's [s_safe, s_safe + 40]) and ``v_lead0`` in ``velocity_bounds``; u: ``a_lead`` in
+    ``accel_bounds`` with ``control_points`` knots over the 20 s episode, sampled at 25 Hz.
+    """
+    params = DEFAULT_PARAMS
+    return SearchSpace(
+        initial={"gap_offset": f.gap_bounds, "v_lead0": f.velocity_bounds},
+        inputs={"a_lead": InputSignal(f.accel_bounds, f.control_points, f.interpolation)},
+        horizon=params.max_steps * params.dt,
+        dt=params.dt,
+    )
+
+
+def closed_loop_system(model: Any, system: str) -> ClosedLoopSystem:
+    """The black box Sigma of the paper: the deterministic policy in the car-following loop."""
+    return ClosedLoopSystem(system, deterministic_policy(model))
+
+
+def candidates_to_scenarios(
+    x0: dict[str, np.ndarray], inputs: dict[str, np.ndarray]
+) -> ScenarioSet:
+    """Turn falsifier candidates (closed-loop x0 and inputs, batched) into env scenarios.
+
+    The gap is ``start_gap_floor + gap_offset`` exactly as :class:`ClosedLoopSystem` places
+    the leader, and the first ``max_steps`` input samples are the per-step accelerations, so
+    the env replays the falsifier's simulation step for step.
+    """
+    params = DEFAULT_PARAMS
+    v_lead0 = np.maximum(np.asarray(x0["v_lead0"], dtype=np.float64), 0.0)
+    gap0 = start_gap_floor(v_lead0, v_lead0, params) + np.maximum(x0["gap_offset"], 0.0)
+    accel = np.asarray(inputs["a_lead"], dtype=np.float64)[:, : params.max_steps]
+    return adversarial_scenarios(gap0, v_lead0, accel, params=params)

@@ -1,0 +1,318 @@
+"""Training runs: PPO, RARL and FRARL on the native VecEnv, with checkpoints and resume.
+
+All three methods share one loop structure. PPO iterations (a rollout of ``n_steps * n_envs``
+steps, then ``n_epochs`` of minibatch updates) are the unit of time; at every iteration
+boundary (SB3's ``on_rollout_start``, i.e. after the previous update) the trainer runs its hooks
+in a fixed order:
+
+1. the adversary's turn (FRARL: a falsification round every ``every_iterations`` iterations
+   once the warm-up of ``warmup_steps`` is over -- Algorithm 1, lines "if t > t_f");
+2. the learning-curve evaluation, every ``evaluation.every_steps`` steps;
+3. the checkpoint, every ``checkpoint.every_steps`` steps.
+
+``ppo`` and ``frarl`` are one ``model.learn`` call. ``rarl`` alternates ``learn`` calls of the
+protagonist (N_mu iterations) and of the adversary (N_nu iterations) after the warm-up, each on
+its own VecEnv so SB3's ``_last_obs`` of one model is never made stale by the other.
+
+A checkpoint taken at step n records that the hooks of step n already ran; a resumed run loads
+it, truncates the logs to step n and continues with ``learn(..., reset_num_timesteps=False)``.
+Episodes that were in flight at the kill restart (the env state is not saved).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from tqdm import tqdm
+
+from frarl.evaluation import evaluate
+from frarl.training import checkpoint as ckpt
+from frarl.training.config import TrainConfig, load_config, save_config
+from frarl.training.data import fixed_subset, scenario_set
+from frarl.training.envs import env_generator, make_vec_env
+from frarl.training.falsification import FalsificationAdversary
+from frarl.training.logs import append_row, make_logger, truncate_csv
+from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
+from frarl.training.rarl import RarlAdversary, make_role_env
+from frarl.training.run_folder import (
+    STATUS_FINISHED,
+    STATUS_RUNNING,
+    RunFolder,
+    create_run_folder,
+    write_json,
+)
+from mtlfalsify.errors import ConfigError
+
+
+class _BoundaryCallback(BaseCallback):
+    """Calls the trainer's hooks at each iteration boundary and advances the progress bar."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        super().__init__()
+        self.trainer = trainer
+
+    def _on_rollout_start(self) -> None:
+        self.trainer.on_boundary()
+
+    def _on_step(self) -> bool:
+        self.trainer.advance_progress(self.training_env.num_envs)
+        return self.trainer.keep_going()
+
+
+class Trainer:
+    """One training run in a run folder (use :func:`train` / :func:`resume`).
+
+    Args:
+        cfg: The run's config.
+        run: Its folder (already holding ``config.yaml``).
+        checkpoint: Checkpoint folder to resume from, or None for a fresh start.
+        progress: Show a tqdm bar on stderr.
+        stop_at: Stop (as if killed) once this many steps are done; for tests and benchmarks.
+    """
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        run: RunFolder,
+        *,
+        checkpoint: Path | None = None,
+        progress: bool = True,
+        stop_at: int | None = None,
+    ) -> None:
+        use_one_torch_thread()
+        self.cfg, self.run, self.stop_at = cfg, run, stop_at
+        self.train_set = scenario_set(cfg.env, "train")
+        ev = cfg.evaluation
+        self.curve_sets = {
+            name: fixed_subset(scenario_set(cfg.env, name), ev.n_scenarios, ev.seed)
+            for name in ("test", "random")
+        }
+        if cfg.method == "rarl":
+            self.env = make_role_env(cfg, self.train_set, seed=cfg.seed, role="protagonist")
+        else:
+            self.env = make_vec_env(cfg, self.train_set, seed=cfg.seed)
+        tb = str(run.root / "tensorboard") if cfg.tensorboard else None
+        self.state = ckpt.TrainingState()
+        if checkpoint is None:
+            self.model = make_ppo(cfg.ppo, self.env, seed=cfg.seed, tensorboard_log=tb)
+        else:
+            self.state = ckpt.load_state(checkpoint)
+            self.model = load_ppo(str(checkpoint / "model.zip"), self.env, device=cfg.ppo.device)
+            for path, column in (
+                (run.curves_csv, "step"),
+                (run.falsification_log, "step"),
+            ):
+                truncate_csv(path, column, self.state.steps)
+        self.model.set_logger(
+            make_logger(
+                run,
+                resume_step=self.state.steps if checkpoint else None,
+                tensorboard=cfg.tensorboard,
+            )
+        )
+        self.adversary: FalsificationAdversary | RarlAdversary | None = None
+        if cfg.method == "frarl":
+            self.adversary = FalsificationAdversary(cfg, self.env, self.train_set, run)
+        elif cfg.method == "rarl":
+            self.adversary = RarlAdversary(cfg, self.model, self.env, self.train_set)
+        if checkpoint is not None:
+            if self.adversary is not None:
+                self.adversary.load(checkpoint)
+            ckpt.restore_rng(ckpt.load_rng(checkpoint), self.generators())
+        self.bar = tqdm(
+            total=cfg.total_steps,
+            initial=self.state.steps,
+            unit="step",
+            file=sys.stderr,
+            disable=not progress or None,
+            desc=f"{cfg.system}/{cfg.method}",
+        )
+
+    # -- hooks ---------------------------------------------------------------------------
+    def generators(self) -> dict[str, np.random.Generator]:
+        """The numpy Generators whose state a checkpoint must carry."""
+        gens = {"env": env_generator(self.env)}
+        if self.adversary is not None:
+            gens.update(self.adversary.generators())
+        return gens
+
+    def advance_progress(self, steps: int) -> None:
+        """Move the progress bar by ``steps``."""
+        self.bar.update(steps)
+
+    def keep_going(self) -> bool:
+        """False once ``stop_at`` steps are reached (a simulated kill)."""
+        return self.stop_at is None or self.model.num_timesteps < self.stop_at
+
+    def on_boundary(self, *, final: bool = False) -> None:
+        """Run the adversary, evaluation and checkpoint hooks due at the current step.
+
+        Args:
+            final: The end of training: no adversary round (nothing would train on it).
+        """
+        step = self.model.num_timesteps
+        if step == self.state.last_boundary_step:
+            return  # a resumed run: these hooks ran before the checkpoint was written
+        self.state.steps = step
+        if self.adversary is not None and not final:
+            self.adversary.on_boundary(self.model, self.state)
+        if self.cfg.evaluation.every_steps and step >= self.state.next_eval_step:
+            self.evaluate_curves()
+            while self.state.next_eval_step <= step:
+                self.state.next_eval_step += self.cfg.evaluation.every_steps
+        self.state.last_boundary_step = step
+        if self.cfg.checkpoint.every_steps and step >= self.state.next_checkpoint_step:
+            while self.state.next_checkpoint_step <= step:
+                self.state.next_checkpoint_step += self.cfg.checkpoint.every_steps
+            if step > 0:
+                self.save_checkpoint()
+        self.model.logger.record("time/total_timesteps", step)
+
+    def evaluate_curves(self) -> None:
+        """Evaluate the deterministic policy on the fixed subsets; append to curves.csv."""
+        step = self.model.num_timesteps
+        for name, scenarios in self.curve_sets.items():
+            m = evaluate(self.model, scenarios, system=self.cfg.system, name=name, specs=False)
+            append_row(
+                self.run.curves_csv,
+                {
+                    "step": step,
+                    "scenarios": name,
+                    "mean_reward": m.mean_reward,
+                    "mean_safe_distance_violations": m.mean_safe_distance_violations,
+                    "collision_rate": m.collision_rate,
+                    "reverse_rate": m.reverse_rate,
+                },
+            )
+            self.model.logger.record(f"eval_{name}/mean_reward", m.mean_reward)
+            self.model.logger.record(f"eval_{name}/collision_rate", m.collision_rate)
+            self.model.logger.record(
+                f"eval_{name}/safe_distance_violations", m.mean_safe_distance_violations
+            )
+
+    def save_checkpoint(self) -> Path:
+        """Write a checkpoint at the current step."""
+        self.state.steps = self.model.num_timesteps
+        adversary_model = getattr(self.adversary, "model", None)
+        pool = (
+            self.adversary.pool_arrays()
+            if isinstance(self.adversary, FalsificationAdversary)
+            else None
+        )
+        path = ckpt.save_checkpoint(
+            self.run,
+            self.state,
+            model=self.model,
+            adversary=adversary_model,
+            pool=pool,
+            generators=self.generators(),
+            keep=self.cfg.checkpoint.keep,
+        )
+        self.run.write_status(steps=self.state.steps, checkpoint=path.name)
+        return path
+
+    # -- the loop ------------------------------------------------------------------------
+    def fit(self) -> bool:
+        """Train to ``total_steps`` (or ``stop_at``); return True if the run finished."""
+        self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=self.cfg.system)
+        started = time.perf_counter()
+        callback = _BoundaryCallback(self)
+        if isinstance(self.adversary, RarlAdversary):
+            self.adversary.fit(self, callback)
+        else:
+            remaining = self.cfg.total_steps - self.model.num_timesteps
+            if remaining > 0:
+                self.model.learn(remaining, callback=callback, reset_num_timesteps=False)
+        self.bar.close()
+        if self.model.num_timesteps < self.cfg.total_steps:
+            return False  # stopped early (stop_at): leave the run as a killed process would
+        self.on_boundary(final=True)  # the last learning-curve point
+        saved = ckpt.list_checkpoints(self.run)
+        if not saved or saved[-1] != ckpt.checkpoint_dir(self.run, self.model.num_timesteps):
+            self.save_checkpoint()
+        self.model.save(self.run.model)
+        if isinstance(self.adversary, RarlAdversary):
+            self.adversary.model.save(self.run.adversary)
+        elif isinstance(self.adversary, FalsificationAdversary):
+            self.adversary.save_pool()
+        self.run.write_status(
+            state=STATUS_FINISHED,
+            steps=self.model.num_timesteps,
+            wall_time_s=round(time.perf_counter() - started, 2),
+        )
+        return True
+
+
+def train(
+    cfg: TrainConfig,
+    out: str | Path,
+    *,
+    force: bool = False,
+    resume_if_exists: bool = False,
+    progress: bool = True,
+    stop_at: int | None = None,
+) -> Path:
+    """Train a run into folder ``out`` and return the folder.
+
+    Args:
+        cfg: The run's config.
+        out: Run folder; must not exist unless ``force`` (overwrite) or ``resume_if_exists``.
+        force: Delete an existing run folder first.
+        resume_if_exists: Resume (or skip, if finished) a run already in ``out`` (sweeps).
+        progress: Show the tqdm progress bar on stderr.
+        stop_at: Stop early at this step, leaving the run resumable (tests).
+
+    Raises:
+        ConfigError: If ``out`` exists and neither ``force`` nor ``resume_if_exists`` is set.
+    """
+    run = RunFolder(Path(out))
+    if resume_if_exists and run.status_file.is_file():
+        if run.read_status().get("state") == STATUS_FINISHED:
+            return run.root
+        if ckpt.list_checkpoints(run):
+            return resume(out, progress=progress, stop_at=stop_at)
+        force = True  # killed before its first checkpoint: start over
+    run = create_run_folder(out, force=force)
+    save_config(cfg, run.config)
+    run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=cfg.system)
+    Trainer(cfg, run, progress=progress, stop_at=stop_at).fit()
+    return run.root
+
+
+def resume(out: str | Path, *, progress: bool = True, stop_at: int | None = None) -> Path:
+    """Continue a killed run from its latest checkpoint (its saved config is authoritative).
+
+    Raises:
+        ConfigError: If ``out`` is not a run folder, is finished, or has no checkpoint.
+    """
+    run = RunFolder(Path(out))
+    status = run.read_status()
+    if status.get("state") == STATUS_FINISHED:
+        raise ConfigError(f"{run.root}: the run is already finished ({status.get('steps')} steps)")
+    cfg = load_config(run.config)
+    folder = ckpt.latest_checkpoint(run)
+    Trainer(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
+    return run.root
+
+
+def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> dict[str, Any]:
+    """Evaluate a run's final policy on ``test`` or ``random`` scenarios; save and return metrics.
+
+    The metrics are written to ``evaluation/<scenarios>.json`` when the full set is used
+    (``n`` None), so reports always show full-set numbers.
+    """
+    run = RunFolder(Path(out))
+    cfg = load_config(run.config)
+    path = run.model if run.model.is_file() else ckpt.latest_checkpoint(run) / "model.zip"
+    model = load_ppo(str(path), None, device=cfg.ppo.device)
+    scenario_data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
+    metrics = evaluate(model, scenario_data, system=cfg.system, name=scenarios).to_dict()
+    metrics["steps"] = int(model.num_timesteps)
+    if n is None:
+        write_json(run.evaluation(scenarios), metrics)
+    return metrics
