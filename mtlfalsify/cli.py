@@ -14,6 +14,7 @@ Data goes to stdout, diagnostics to stderr.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -26,8 +27,9 @@ from mtlfalsify.errors import MtlError, SpecError, TraceError
 SUBCOMMANDS = (check, fmt)
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-#: The shell's convention for a run stopped by Ctrl-C (128 + SIGINT).
-EXIT_INTERRUPTED = 130
+#: The shell's conventions for a run stopped by Ctrl-C (128 + SIGINT) and for a closed pipe
+#: (128 + SIGPIPE, e.g. ``mtlfalsify check ... | head -1``).
+EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 130, 141
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -71,6 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mtlfalsify: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except Exception as error:
         if args.debug:
             traceback.print_exc()
@@ -82,6 +87,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+
+
+def _silence_stdout() -> None:
+    # The reader of stdout has gone; point stdout at /dev/null so that the interpreter's final
+    # flush does not raise again (the recipe of the Python docs, "Note on SIGPIPE").
+    try:
+        descriptor = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # a replaced stdout (tests) has no descriptor
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, descriptor)
+    os.close(devnull)
 
 
 def _render_user_error(error: MtlError) -> str:

@@ -213,6 +213,19 @@ def test_debug_shows_the_traceback(monkeypatch, capsys, position):
     assert "RuntimeError: boom" in err
 
 
+@pytest.mark.parametrize(
+    ("error", "code", "message"),
+    [(KeyboardInterrupt, 130, "mtlfalsify: interrupted\n"), (BrokenPipeError, 141, "")],
+)
+def test_interrupt_and_closed_pipe(monkeypatch, capsys, error, code, message):
+    def stop(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr("mtlfalsify.commands.check.evaluate", stop)
+    assert main(["check", SAFE, BA]) == code
+    assert capsys.readouterr().err == message
+
+
 # --------------------------------------------------------------------------- fmt, version
 
 
