@@ -63,17 +63,16 @@ def read_trace(path: str | os.PathLike[str], *, time_column: str | None = None) 
     where = str(path)
     names = _read_header(where)
     time_name = _pick_time_column(names, time_column, where)
-    frame = _read_numeric(where, names)
-    frame = frame.iloc[: _data_length(frame.notna())]
-    if frame.empty:
+    values = _read_numeric(where, names).to_numpy(dtype=np.float64)  # (rows, columns)
+    values = values[: _data_length(~np.isnan(values))]
+    if values.size == 0:
         raise TraceError("no data rows after the header", path=where)
-    values = frame.to_numpy(dtype=np.float64)
     if not np.isfinite(values).all():
         _raise_first_bad_cell(where, names)
-    times = frame[time_name].to_numpy(dtype=np.float64)
+    columns = dict(zip(names, values.T, strict=True))
+    times = columns.pop(time_name)
     _check_increasing(times, time_name, where)
-    signals = {name: frame[name].to_numpy(dtype=np.float64) for name in names if name != time_name}
-    return Trace(times, signals, path=where)
+    return Trace(times, columns, path=where)
 
 
 def write_trace(trace: Trace, path: str | os.PathLike[str], *, force: bool = False) -> Path:
@@ -231,9 +230,14 @@ def _raise_parser_error(exc: pd.errors.ParserError, where: str) -> NoReturn:
     ) from None
 
 
-def _data_length(filled: pd.DataFrame) -> int:
-    """The number of rows up to the last one with a value: blank lines at the end are ignored."""
-    rows = np.flatnonzero(filled.any(axis=1).to_numpy())
+def _data_length(filled: np.ndarray) -> int:
+    """The number of rows up to the last one with a value: blank lines at the end are ignored.
+
+    ``filled`` is the (rows, columns) mask of cells that hold something.
+    """
+    if filled.size and filled[-1].any():  # the common case: no blank line at the end
+        return int(filled.shape[0])
+    rows = np.flatnonzero(filled.any(axis=1))
     return int(rows[-1]) + 1 if rows.size else 0
 
 
@@ -245,7 +249,7 @@ def _raise_first_bad_cell(where: str, names: list[str]) -> NoReturn:
     """
     text = _read_csv(where, names, dtype=str, na_filter=False, keep_default_na=False)
     text = text.apply(lambda column: column.str.strip())
-    text = text.iloc[: _data_length(text != "")]
+    text = text.iloc[: _data_length((text != "").to_numpy())]
     blank_rows = (text == "").all(axis=1).to_numpy()
     if blank_rows.any():
         row = int(np.argmax(blank_rows))
