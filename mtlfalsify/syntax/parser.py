@@ -331,7 +331,7 @@ def _syntax_error(error: UnexpectedInput, text: str, path: str) -> SpecSyntaxErr
         else:
             message = f"unexpected {_describe_token(token)}"
             if token.type == "EQUAL" and "__ANON_4" in acceptable:
-                expected += " (compare with '==')"
+                message += " (compare with '==')"
     elif isinstance(error, UnexpectedCharacters):
         message = f"unexpected character {error.char!r}"
     else:  # pragma: no cover - the LALR parser raises only the two kinds above

@@ -84,7 +84,12 @@ def format_number(value: float) -> str:
 
     Whole numbers below 1e16 print as integers (``10``), infinities as ``inf``/``-inf``,
     everything else as Python's shortest round-tripping ``repr``.
+
+    Raises:
+        ValueError: For NaN, which the language cannot write.
     """
+    if math.isnan(value):
+        raise ValueError("NaN cannot be written in the spec language")
     if math.isinf(value):
         return "inf" if value > 0 else "-inf"
     if value.is_integer() and abs(value) < 1e16:
@@ -187,8 +192,7 @@ def _check_name(name: str, what: str) -> str:
 
 
 def _number_node(value: float) -> Node:
-    if math.isnan(value):
-        raise ValueError("NaN cannot be written in the spec language")
+    """The surface node of a number: a negative one is a minus applied to its magnitude."""
     if value < 0 or (value == 0 and math.copysign(1, value) < 0):
         return Operation("neg", (Number(-value),))
     return Number(value)

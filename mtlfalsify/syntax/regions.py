@@ -127,11 +127,15 @@ class RegionBuilder:
                 f"this entry of {self.context} must be finite", node.span, "a finite number"
             )
 
-    def _same_length(self, values: tuple, expected: int, arg: SetArg, what: str) -> None:
+    def _same_length(
+        self, values: tuple, expected: int, node: Node | Vector, what: str, other: str
+    ) -> None:
+        """Require ``len(values) == expected``: ``what`` must match ``other`` (for the message)."""
         if len(values) != expected:
+            entries = "entry" if len(values) == 1 else "entries"
             raise self.resolver.error(
-                f"'{arg.key}' has {len(values)} entries, but {what} has {expected}",
-                arg.value.span,
+                f"{what} has {len(values)} {entries}, but {other} has {expected}",
+                node.span,
                 f"{expected} entries",
             )
 
@@ -139,7 +143,7 @@ class RegionBuilder:
     def _box(self, args: dict[str, SetArg], decl: SetDecl) -> ast.Box:
         lo = self._vector(args["lo"], finite=False)
         hi = self._vector(args["hi"], finite=False)
-        self._same_length(hi, len(lo), args["hi"], "'lo'")
+        self._same_length(hi, len(lo), args["hi"].value, "'hi'", "'lo'")
         for i, (low, high) in enumerate(zip(lo, hi, strict=True)):
             entry = args["lo"].value.items[i]  # type: ignore[union-attr]
             if low > high:
@@ -176,12 +180,12 @@ class RegionBuilder:
         for item in matrix.items:
             row = self._vector(SetArg("A", item, item.span), finite=True)
             if rows:
-                self._same_length(row, len(rows[0]), SetArg("A", item, item.span), "row 1")
+                self._same_length(row, len(rows[0]), item, f"row {len(rows) + 1} of 'A'", "row 1")
             if not any(row):
                 raise self.resolver.error("a row of 'A' is zero", item.span, "non-zero rows")
             rows.append(row)
         b = self._vector(args["b"], finite=True)
-        self._same_length(b, len(rows), args["b"], "'A' (rows)")
+        self._same_length(b, len(rows), args["b"].value, "'b'", "'A' (rows)")
         return ast.Polytope(tuple(rows), b)
 
     def _ball(self, args: dict[str, SetArg], decl: SetDecl) -> ast.Ball:

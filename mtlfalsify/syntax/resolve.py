@@ -210,9 +210,10 @@ class Resolver:
         if self.constant_context is not None:
             what = "let" if node.name in self.lets else "signal"
             raise self.error(
-                f"{self.constant_context} must be constant, but uses {what} '{node.name}'",
+                f"{self.constant_context} may use only numbers and constants, "
+                f"not {what} '{node.name}'",
                 node.span,
-                "numbers and constants defined above",
+                "a constant expression",
             )
         if node.name in self.lets:
             value = self.lets[node.name]

@@ -1,0 +1,176 @@
+"""Hypothesis strategies for *resolved* formulas: what parse_formula can return.
+
+Resolved formulas have every constant subexpression folded, so an arithmetic node (Neg,
+BinOp, Call) always has a non-constant operand, and negative numbers are Num leaves.
+Sets are drawn first (a name -> region mapping) so every InSet of one example agrees on
+its region, as parse_formula(..., sets=...) requires.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import strategies as st
+
+from mtlfalsify.syntax import ast
+
+#: Signal names, several of which start with or contain a keyword.
+SIGNAL_NAMES = (
+    "x",
+    "y",
+    "v_ego",
+    "Gx",
+    "F1",
+    "notice",
+    "Until_x",
+    "inflow",
+    "setpoint",
+    "spectrum",
+    "letter",
+    "constant",
+    "S_1",
+    "O2",
+    "H_",
+    "true_x",
+    "iff2",
+    "_",
+    "abs",
+)
+SET_NAMES = ("unsafe", "goal", "Gset", "in_zone")
+
+numbers = st.floats(allow_nan=False)
+finite = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e9, max_value=1e9)
+signals = st.sampled_from(SIGNAL_NAMES).map(ast.Signal)
+
+
+def _variable(expr: ast.Expr) -> ast.Expr:
+    """``expr`` itself if it reads a signal, else a signal: folding leaves no constant node."""
+    return ast.Signal("x") if isinstance(expr, ast.Num) else expr
+
+
+def _binop(op: str, left: ast.Expr, right: ast.Expr) -> ast.BinOp:
+    if isinstance(left, ast.Num) and isinstance(right, ast.Num):
+        left = ast.Signal("y")
+    return ast.BinOp(op, left, right)
+
+
+def _extend_expressions(children: st.SearchStrategy[ast.Expr]) -> st.SearchStrategy[ast.Expr]:
+    variables = children.map(_variable)
+    return st.one_of(
+        variables.map(ast.Neg),
+        st.builds(_binop, st.sampled_from(ast.ARITH_OPS), children, children),
+        st.builds(
+            lambda func, arg: ast.Call(func, (arg,)),
+            st.sampled_from(("abs", "sqrt", "exp")),
+            variables,
+        ),
+        st.builds(
+            lambda func, a, b: ast.Call(func, (_variable(a), b)),
+            st.sampled_from(("min", "max")),
+            children,
+            children,
+        ),
+    )
+
+
+expressions = st.recursive(
+    st.one_of(signals, numbers.map(ast.Num)), _extend_expressions, max_leaves=6
+)
+
+
+@st.composite
+def intervals(draw: st.DrawFn) -> ast.Interval:
+    """[0, inf] (the default), a point, a bounded or an unbounded interval."""
+    if draw(st.booleans()):
+        return ast.Interval()
+    lo = draw(st.floats(min_value=0, max_value=1e6, allow_nan=False))
+    hi = draw(st.one_of(st.just(math.inf), st.floats(min_value=0, max_value=1e6)))
+    return ast.Interval(lo, lo + hi)
+
+
+def _vector(dim: int, elements: st.SearchStrategy[float]) -> st.SearchStrategy[tuple]:
+    return st.lists(elements, min_size=dim, max_size=dim).map(tuple)
+
+
+@st.composite
+def boxes(draw: st.DrawFn, dim: int) -> ast.Box:
+    lo, hi = [], []
+    for _ in range(dim):
+        low = draw(st.one_of(st.just(-math.inf), finite))
+        high = draw(st.one_of(st.just(math.inf), st.floats(min_value=0, max_value=1e6)))
+        lo.append(low)
+        hi.append(high if math.isinf(low) else low + high)
+    return ast.Box(tuple(lo), tuple(hi))
+
+
+def _nonzero(dim: int) -> st.SearchStrategy[tuple]:
+    return _vector(dim, finite).map(lambda v: v if any(v) else (1.0, *v[1:]))
+
+
+def regions(dim: int) -> st.SearchStrategy[ast.ConvexSet]:
+    """Valid regions of one dimension, of all four kinds."""
+    polytopes = st.integers(1, 4).flatmap(
+        lambda rows: st.builds(
+            ast.Polytope,
+            st.lists(_nonzero(dim), min_size=rows, max_size=rows).map(tuple),
+            _vector(rows, finite),
+        )
+    )
+    balls = st.builds(ast.Ball, _vector(dim, finite), st.floats(min_value=0, max_value=1e6))
+    return st.one_of(boxes(dim), st.builds(ast.HalfSpace, _nonzero(dim), finite), polytopes, balls)
+
+
+set_tables = st.dictionaries(
+    st.sampled_from(SET_NAMES),
+    st.integers(1, 3).flatmap(regions),
+    min_size=0,
+    max_size=2,
+)
+
+
+def formulas(sets: dict[str, ast.ConvexSet]) -> st.SearchStrategy[ast.Formula]:
+    """Resolved formulas over every node type; InSet only over the given ``sets``."""
+    leaves = [
+        st.booleans().map(ast.Const),
+        st.builds(ast.Predicate, st.sampled_from(ast.COMPARISONS), expressions, expressions),
+    ]
+    for name, region in sets.items():
+        dim = (
+            len(region.lo)
+            if isinstance(region, ast.Box)
+            else len(region.a)
+            if isinstance(region, ast.HalfSpace)
+            else len(region.A[0])
+            if isinstance(region, ast.Polytope)
+            else len(region.center)
+        )
+        leaves.append(
+            st.builds(
+                lambda args, negated, name=name, region=region: ast.InSet(
+                    tuple(args), name, region, negated
+                ),
+                st.lists(expressions, min_size=dim, max_size=dim),
+                st.booleans(),
+            )
+        )
+
+    def extend(children: st.SearchStrategy[ast.Formula]) -> st.SearchStrategy[ast.Formula]:
+        binary = st.sampled_from((ast.And, ast.Or, ast.Implies, ast.Iff))
+        unary = st.sampled_from(ast.UNARY_TEMPORAL)
+        return st.one_of(
+            children.map(ast.Not),
+            st.builds(lambda op, a, b: op(a, b), binary, children, children),
+            st.builds(lambda op, a, i: op(a, i), unary, children, intervals()),
+            st.builds(
+                lambda op, a, b, i: op(a, b, i),
+                st.sampled_from(ast.BINARY_TEMPORAL),
+                children,
+                children,
+                intervals(),
+            ),
+        )
+
+    return st.recursive(st.one_of(leaves), extend, max_leaves=8)
+
+
+formulas_with_sets = set_tables.flatmap(lambda sets: st.tuples(formulas(sets), st.just(sets)))
