@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from mtlfalsify.csv_io import read_trace, write_trace
 from mtlfalsify.errors import TraceError
@@ -165,6 +168,30 @@ def test_round_trip_of_ten_thousand_rows_is_exact(tmp_path):
     back = read_trace(path)
     np.testing.assert_array_equal(back.times, times)
     assert back.names == tuple(signals)
+    for name, values in signals.items():
+        np.testing.assert_array_equal(back[name], values)
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+names = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True).filter(lambda n: n != "time")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    steps=arrays(np.float64, st.integers(1, 30), elements=st.floats(1e-6, 1e3)),
+    start=st.floats(-1e6, 1e6),
+    columns=st.lists(names, min_size=0, max_size=4, unique=True),
+    data=st.data(),
+)
+def test_round_trip_of_random_traces(tmp_path_factory, steps, start, columns, data):
+    times = start + np.cumsum(steps)
+    if np.any(np.diff(times) <= 0):  # steps lost to rounding at large offsets
+        return
+    signals = {name: data.draw(arrays(np.float64, times.size, elements=finite)) for name in columns}
+    path = tmp_path_factory.mktemp("rt") / "t.csv"
+    back = read_trace(write_trace(Trace(times, signals), path))
+    np.testing.assert_array_equal(back.times, times)
+    assert back.names == tuple(columns)
     for name, values in signals.items():
         np.testing.assert_array_equal(back[name], values)
 
