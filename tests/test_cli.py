@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -278,6 +279,14 @@ def test_plot_writes_one_figure_per_spec_and_never_overwrites(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- installed script
+
+
+def test_python_dash_m_exits_with_the_code_of_main(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["mtlfalsify", "check", COLLISION, BA])
+    with pytest.raises(SystemExit) as stop:
+        runpy.run_module("mtlfalsify", run_name="__main__")
+    assert stop.value.code == 1
+    assert "VIOLATED" in capsys.readouterr().out
 
 
 def test_installed_script_runs():
