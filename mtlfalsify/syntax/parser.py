@@ -326,7 +326,7 @@ def _syntax_error(error: UnexpectedInput, text: str, path: str) -> SpecSyntaxErr
                 line, column = token.end_line, token.end_column
             else:
                 line, column = 1, 1
-        elif token.type != "NAME" and str(token).isalpha() and "NAME" in acceptable:
+        elif token.type != "NAME" and str(token).isalpha() and acceptable == {"NAME"}:
             message = f"'{token}' is a keyword and cannot be used as a name"
         else:
             message = f"unexpected {_describe_token(token)}"

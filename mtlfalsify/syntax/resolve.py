@@ -359,8 +359,9 @@ class Resolver:
         region = self.sets.get(node.set_name)
         if region is None:
             if node.set_name in self.defined_at:
+                kind = "constant" if node.set_name in self.consts else "let"
                 raise self.error(
-                    f"'{node.set_name}' is not a set", node.set_span, "the name of a set"
+                    f"'{node.set_name}' is a {kind}, not a set", node.set_span, "the name of a set"
                 )
             self._check_defined_before(node.set_name, node.set_span)
             raise self.error(
