@@ -94,7 +94,8 @@ def run_task(task: SweepTask) -> dict[str, Any]:
 
     Runs in a worker process; imports the training stack lazily so spawning is cheap.
     """
-    from frarl.training.trainer import evaluate_run, train
+    from frarl.training.post import evaluate_run
+    from frarl.training.trainer import train
 
     cfg = config_from_dict(task.config)
     train(cfg, task.out, resume_if_exists=True, progress=False)

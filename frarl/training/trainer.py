@@ -24,7 +24,6 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -44,7 +43,6 @@ from frarl.training.run_folder import (
     STATUS_RUNNING,
     RunFolder,
     create_run_folder,
-    write_json,
 )
 from mtlfalsify.errors import ConfigError
 
@@ -221,17 +219,29 @@ class Trainer:
         """Train to ``total_steps`` (or ``stop_at``); return True if the run finished."""
         self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=self.cfg.system)
         started = time.perf_counter()
-        callback = _BoundaryCallback(self)
-        if isinstance(self.adversary, RarlAdversary):
-            self.adversary.fit(self, callback)
-        else:
-            remaining = self.cfg.total_steps - self.model.num_timesteps
-            if remaining > 0:
-                self.model.learn(remaining, callback=callback, reset_num_timesteps=False)
+        try:
+            callback = _BoundaryCallback(self)
+            if isinstance(self.adversary, RarlAdversary):
+                self.adversary.fit(self, callback)
+            else:
+                remaining = self.cfg.total_steps - self.model.num_timesteps
+                if remaining > 0:
+                    self.model.learn(remaining, callback=callback, reset_num_timesteps=False)
+            if self.model.num_timesteps < self.cfg.total_steps:
+                return False  # stopped early (stop_at): leave the run as a killed process would
+            self.finish(time.perf_counter() - started)
+            return True
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close the progress bar and the log files."""
         self.bar.close()
-        if self.model.num_timesteps < self.cfg.total_steps:
-            return False  # stopped early (stop_at): leave the run as a killed process would
-        self.on_boundary(final=True)  # the last learning-curve point
+        self.model.logger.close()
+
+    def finish(self, wall_time: float) -> None:
+        """Last curve point, final checkpoint, final models, status ``finished``."""
+        self.on_boundary(final=True)
         saved = ckpt.list_checkpoints(self.run)
         if not saved or saved[-1] != ckpt.checkpoint_dir(self.run, self.model.num_timesteps):
             self.save_checkpoint()
@@ -241,11 +251,8 @@ class Trainer:
         elif isinstance(self.adversary, FalsificationAdversary):
             self.adversary.save_pool()
         self.run.write_status(
-            state=STATUS_FINISHED,
-            steps=self.model.num_timesteps,
-            wall_time_s=round(time.perf_counter() - started, 2),
+            state=STATUS_FINISHED, steps=self.model.num_timesteps, wall_time_s=round(wall_time, 2)
         )
-        return True
 
 
 def train(
@@ -298,21 +305,3 @@ def resume(out: str | Path, *, progress: bool = True, stop_at: int | None = None
     folder = ckpt.latest_checkpoint(run)
     Trainer(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
     return run.root
-
-
-def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> dict[str, Any]:
-    """Evaluate a run's final policy on ``test`` or ``random`` scenarios; save and return metrics.
-
-    The metrics are written to ``evaluation/<scenarios>.json`` when the full set is used
-    (``n`` None), so reports always show full-set numbers.
-    """
-    run = RunFolder(Path(out))
-    cfg = load_config(run.config)
-    path = run.model if run.model.is_file() else ckpt.latest_checkpoint(run) / "model.zip"
-    model = load_ppo(str(path), None, device=cfg.ppo.device)
-    scenario_data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
-    metrics = evaluate(model, scenario_data, system=cfg.system, name=scenarios).to_dict()
-    metrics["steps"] = int(model.num_timesteps)
-    if n is None:
-        write_json(run.evaluation(scenarios), metrics)
-    return metrics

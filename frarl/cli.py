@@ -1,0 +1,213 @@
+"""The ``frarl`` command line: train, evaluate, falsify, sweep, report.
+
+Exit codes (as ``mtlfalsify``): 0 success (``falsify``: no counterexample found), 1
+``falsify`` found a counterexample, 2 bad input (config, run folder, arguments), 3 internal
+error (one line; ``--debug`` shows the traceback). Data goes to stdout, progress and
+diagnostics to stderr.
+
+Examples::
+
+    frarl train configs/ba_frarl.yaml --out runs/ba_frarl --seed 3
+    frarl train --resume runs/ba_frarl
+    frarl evaluate runs/ba_frarl --scenarios random --json
+    frarl falsify runs/ba_frarl --runs 5 --budget 1000
+    frarl sweep configs/ba_ppo.yaml --seeds 10 --systems ba,acc --workers 2 --out runs/sweep
+    frarl report runs/sweep --out reports/sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Sequence
+
+from mtlfalsify.errors import ConfigError, MtlError
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="frarl", description="Falsification-based robust RL (PPO, RARL, FRARL) on BA/ACC."
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train a run (or --resume a killed one)")
+    p.add_argument("config", nargs="?", help="YAML config (configs/*.yaml)")
+    p.add_argument("--out", help="run folder to create, e.g. runs/NAME")
+    p.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN")
+    p.add_argument("--seed", type=int, help="override the config's seed")
+    p.add_argument("--steps", type=int, help="override the config's total_steps")
+    p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-final-eval",
+        action="store_true",
+        help="skip the evaluation on the full test and random sets after training",
+    )
+
+    p = sub.add_parser("evaluate", help="evaluate a run's policy on test or random scenarios")
+    p.add_argument("run", help="run folder")
+    p.add_argument("--scenarios", choices=("test", "random"), default="test")
+    p.add_argument("--n", type=int, help="evaluate on a fixed subset of N scenarios")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+
+    p = sub.add_parser("falsify", help="falsify a run's deterministic policy")
+    p.add_argument("run", help="run folder")
+    p.add_argument("--runs", type=int, default=5, help="independent falsifier runs (default 5)")
+    p.add_argument("--budget", type=int, help="simulations per run (default: the config's)")
+    p.add_argument("--method", help="falsifier (default: the config's, cross-entropy)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="output folder (default RUN/falsification)")
+    p.add_argument("--force", action="store_true", help="overwrite the output folder")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    p = sub.add_parser("sweep", help="train and evaluate the grid systems x methods x seeds")
+    p.add_argument("config", help="base YAML config (hyper-parameters shared by all cells)")
+    p.add_argument("--out", required=True, help="sweep folder")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--methods", default="ppo,rarl,frarl")
+    p.add_argument("--systems", default="ba,acc")
+    p.add_argument("--steps", type=int, help="override total_steps of every cell")
+    p.add_argument("--workers", type=int, default=1, help="parallel training processes")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", help="Ray cluster address (backend ray; default: local Ray)")
+
+    p = sub.add_parser("report", help="Markdown tables and learning-curve PNGs of runs")
+    p.add_argument("runs", nargs="+", help="run folders or folders containing runs")
+    p.add_argument("--out", required=True, help="report folder")
+    return parser
+
+
+def _train(args: argparse.Namespace) -> int:
+    from frarl.training.config import load_config, override
+    from frarl.training.post import evaluate_run
+    from frarl.training.trainer import resume, train
+
+    progress = not args.no_progress
+    if args.resume:
+        if args.config or args.out:
+            raise ConfigError("--resume RUN takes no CONFIG or --out (the run keeps its config)")
+        out = resume(args.resume, progress=progress)
+    else:
+        if not args.config or not args.out:
+            raise ConfigError("train needs CONFIG and --out RUN (or --resume RUN)")
+        cfg = override(load_config(args.config), seed=args.seed, total_steps=args.steps)
+        out = train(cfg, args.out, force=args.force, progress=progress)
+    if not args.no_final_eval:
+        for scenarios in ("test", "random"):
+            metrics = evaluate_run(out, scenarios)
+            print(_metrics_line(scenarios, metrics))
+    print(f"run folder: {out}")
+    return 0
+
+
+def _metrics_line(scenarios: str, m: dict) -> str:
+    """One human-readable line of evaluation metrics."""
+    return (
+        f"{scenarios:>6}: {m['n_episodes']} episodes, collisions {100 * m['collision_rate']:.3f}%, "
+        f"reverse {100 * m['reverse_rate']:.3f}%, mean reward {m['mean_reward']:.4f}, "
+        f"safe-distance violations {m['mean_safe_distance_violations']:.2f} steps/episode"
+    )
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from frarl.training.post import evaluate_run
+
+    metrics = evaluate_run(args.run, args.scenarios, n=args.n)
+    print(
+        json.dumps(metrics, indent=2, allow_nan=False)
+        if args.json
+        else _metrics_line(args.scenarios, metrics)
+    )
+    return 0
+
+
+def _falsify(args: argparse.Namespace) -> int:
+    from frarl.training.post import falsify_run
+
+    summary = falsify_run(
+        args.run,
+        runs=args.runs,
+        budget=args.budget,
+        method=args.method,
+        seed=args.seed,
+        folder=args.out,
+        force=args.force,
+    )
+    if args.json:
+        print(json.dumps(summary, indent=2, allow_nan=False))
+    else:
+        print(
+            f"falsified {summary['n_falsified']}/{summary['n_runs']} runs "
+            f"({summary['method']}, budget {summary['budget']}), min robustness "
+            f"{summary['min_robustness']:.4g}, {summary['simulations']} simulations, "
+            f"{summary['wall_time_s']:.1f} s"
+        )
+    return 1 if summary["n_falsified"] else 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from frarl.sweep import plan_sweep, run_sweep
+    from frarl.training.config import load_config
+
+    tasks = plan_sweep(
+        load_config(args.config),
+        args.out,
+        seeds=args.seeds,
+        methods=args.methods,
+        systems=args.systems,
+        total_steps=args.steps,
+    )
+    print(f"sweep: {len(tasks)} runs on {args.workers} worker(s) ({args.backend})", file=sys.stderr)
+    report = run_sweep(
+        tasks, args.out, workers=args.workers, backend=args.backend, address=args.address
+    )
+    print(report.read_text(encoding="utf-8"))
+    print(f"report: {report}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from frarl.reporting import write_report
+
+    report = write_report(args.runs, args.out)
+    print(report.read_text(encoding="utf-8"))
+    print(f"report: {report}")
+    return 0
+
+
+COMMANDS = {
+    "train": _train,
+    "evaluate": _evaluate,
+    "falsify": _falsify,
+    "sweep": _sweep,
+    "report": _report,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``frarl`` command line; return the exit code (see the module docstring)."""
+    args = _build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except MtlError as exc:
+        print(f"frarl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("frarl: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the CLI's last line of defence: one line, no traceback
+        if args.debug:
+            traceback.print_exc()
+        print(
+            f"frarl {args.command}: internal error: {type(exc).__name__}: {exc} "
+            "(rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return 3
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,112 @@
+"""Commands on a finished (or checkpointed) run: evaluate its policy, falsify its policy.
+
+Both use the run's final policy (``model.zip``, else the latest checkpoint's) with
+deterministic actions, as the paper does for evaluation and falsification.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from frarl.evaluation import evaluate
+from frarl.training import checkpoint as ckpt
+from frarl.training.config import TrainConfig, load_config
+from frarl.training.data import fixed_subset, scenario_set
+from frarl.training.envs import closed_loop_system, search_space, spec_for
+from frarl.training.ppo import load_ppo
+from frarl.training.run_folder import RunFolder, write_json
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify.run import falsify
+
+
+def load_run_policy(out: str | Path) -> tuple[TrainConfig, Any]:
+    """The config and final PPO agent of a run (latest checkpoint if it has no final model).
+
+    Raises:
+        ConfigError: If ``out`` is not a run folder or has neither model nor checkpoint.
+    """
+    run = RunFolder(Path(out))
+    run.read_status()
+    cfg = load_config(run.config)
+    path = run.model if run.model.is_file() else ckpt.latest_checkpoint(run) / "model.zip"
+    return cfg, load_ppo(str(path), None, device=cfg.ppo.device)
+
+
+def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> dict[str, Any]:
+    """Evaluate a run's policy on ``test`` or ``random`` scenarios; return the metrics dict.
+
+    With the full set (``n`` None) the metrics are also written to
+    ``evaluation/<scenarios>.json``, so reports only ever show full-set numbers; ``n`` draws a
+    fixed subset (``evaluation.seed``).
+    """
+    cfg, model = load_run_policy(out)
+    data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
+    metrics = evaluate(model, data, system=cfg.system, name=scenarios).to_dict()
+    metrics["steps"] = int(model.num_timesteps)
+    if n is None:
+        write_json(RunFolder(Path(out)).evaluation(scenarios), metrics)
+    return metrics
+
+
+def falsify_run(
+    out: str | Path,
+    *,
+    runs: int = 5,
+    budget: int | None = None,
+    method: str | None = None,
+    seed: int = 0,
+    folder: str | Path | None = None,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Falsify a run's deterministic policy ``runs`` times; save every result and a summary.
+
+    Each run is an independent falsifier run (seed ``seed + i``) that stops at its first
+    counterexample, with the run config's search space, spec and (unless given) method and
+    budget. Results go to ``<folder>/run_<i>/`` (``result.json``, ``trace.csv``,
+    ``spec.mtl``: ``mtlfalsify check trace.csv spec.mtl`` confirms a counterexample) and
+    ``<folder>/summary.json``; ``folder`` defaults to the run's ``falsification/``.
+
+    Returns:
+        The summary: n_runs, n_falsified, min_robustness, simulations (total), wall time.
+
+    Raises:
+        ConfigError: If the output folder exists and ``force`` is false.
+    """
+    cfg, model = load_run_policy(out)
+    f = cfg.falsification
+    target = Path(folder) if folder is not None else RunFolder(Path(out)).falsification_dir
+    if target.exists() and not force:
+        raise ConfigError(f"{target}: exists; pass --force to overwrite it")
+    system = closed_loop_system(model, cfg.system)
+    space, spec = search_space(f), spec_for(cfg)
+    results = []
+    for i in range(runs):
+        result = falsify(
+            system, spec, space, method=method or f.method, budget=budget or f.budget, seed=seed + i
+        )
+        result.save(target / f"run_{i}", force=True)
+        results.append(result)
+    summary = {
+        "schema_version": 1,
+        "policy_steps": int(model.num_timesteps),
+        "method": method or f.method,
+        "budget": budget or f.budget,
+        "spec": spec.name,
+        "n_runs": runs,
+        "n_falsified": sum(r.falsified for r in results),
+        "min_robustness": min(r.robustness for r in results),
+        "simulations": sum(r.simulations for r in results),
+        "wall_time_s": sum(r.wall_time for r in results),
+        "runs": [
+            {
+                "folder": f"run_{i}",
+                "falsified": r.falsified,
+                "robustness": r.robustness,
+                "simulations": r.simulations,
+            }
+            for i, r in enumerate(results)
+        ],
+    }
+    write_json(target / "summary.json", summary)
+    return summary
