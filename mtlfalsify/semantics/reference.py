@@ -92,6 +92,21 @@ def past_window(times: list[float], i: int, interval: ast.Interval) -> list[int]
     return [j for j in range(i, -1, -1) if times[i] - c_hi <= times[j] <= times[i] - c_lo]
 
 
+def between_samples(i: int, j: int, past: bool, until: str) -> range:
+    """The samples k at which phi must hold when sample j witnesses ``phi U psi`` at i.
+
+    ``strict``: strictly between i and j; ``non-strict``: from i (included) to j (excluded);
+    ``inclusive``: from i to j, both included. For since (``past``), j <= i and the ranges
+    mirror (non-strict: from j excluded to i included).
+    """
+    step = -1 if past else 1
+    if until == "strict":
+        return range(i + step, j, step)
+    if until == "non-strict":
+        return range(i, j, step)
+    return range(i, j + step, step)
+
+
 class _Evaluator:
     """The recursion over one unbatched trace; ``truth`` selects the +-1 Boolean coding."""
 
@@ -147,19 +162,10 @@ class _Evaluator:
         for i in range(len(self.times)):
             best = -math.inf
             for j in window(self.times, i, node.interval):
-                between = [phi[k] for k in self._between(i, j, past)]
+                between = [phi[k] for k in between_samples(i, j, past, self.until)]
                 best = max(best, min(psi[j], min(between, default=math.inf)))
             out.append(best)
         return out
-
-    def _between(self, i: int, j: int, past: bool) -> range:
-        """The samples k at which phi must hold for witness j, by the until variant."""
-        step = -1 if past else 1
-        if self.until == "strict":  # strictly between i and j
-            return range(i + step, j, step)
-        if self.until == "non-strict":  # from i (included) to j (excluded)
-            return range(i, j, step)
-        return range(i, j + step, step)  # inclusive: from i to j, both included
 
     def _expr(self, expr: ast.Expr) -> FloatArray | float:
         return _common.evaluate_expr(expr, self.trace, self.trace.times)

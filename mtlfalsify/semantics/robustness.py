@@ -111,15 +111,35 @@ class Monitor:
 
     # ------------------------------------------------------------------ evaluation
 
+    def subformula_signals(self, trace: Trace) -> dict[ast.Formula, FloatArray]:
+        """Robustness signal of every distinct sub-formula (the root included), by node.
+
+        Diagnostics use it to follow the arg-min/arg-max chain; nodes compare structurally,
+        so a sub-formula written twice has one entry. Arrays are read-only views.
+        """
+        registers = self._registers(trace, truth=False)
+        return {
+            node: _readonly(self._shaped(registers[slot], trace))
+            for node, slot in self._slots.items()
+        }
+
     def _run(self, trace: Trace, *, truth: bool) -> FloatArray:
+        registers = self._registers(trace, truth=truth)
+        # a fresh, writable array the caller owns (registers may alias folded constants)
+        return np.array(self._shaped(registers[self._output], trace), dtype=np.float64)
+
+    def _registers(self, trace: Trace, *, truth: bool) -> list[Value]:
         trace.require(self.signals)
         context = _Context(trace, truth, self.until)
         registers: list[Value] = []
         for instruction in self._program:
             registers.append(instruction(registers, context))
+        return registers
+
+    @staticmethod
+    def _shaped(value: Value, trace: Trace) -> FloatArray:
         shape = (len(trace),) if trace.batch_size is None else (trace.batch_size, len(trace))
-        out = np.broadcast_to(np.asarray(registers[self._output], np.float64), shape)
-        return np.array(out, dtype=np.float64)  # a fresh, writable array the caller owns
+        return np.broadcast_to(np.asarray(value, np.float64), shape)
 
     # ------------------------------------------------------------------ compilation
 
@@ -232,6 +252,12 @@ def _full(value: Value, trace: Trace) -> FloatArray:
     if array.ndim == 0:
         return np.full(len(trace), float(array))
     return array
+
+
+def _readonly(array: FloatArray) -> FloatArray:
+    view = array.view()
+    view.setflags(write=False)
+    return view
 
 
 def _scalar(value: Value) -> float:

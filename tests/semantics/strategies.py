@@ -127,7 +127,7 @@ def _set_atoms() -> st.SearchStrategy[ast.Formula]:
     )
     args = (ast.Signal("x"), ast.Signal("y"))
     return st.builds(
-        lambda region, negated: ast.InSet(args, "S", region, negated), regions, st.booleans()
+        lambda region, negated: ast.InSet(args, "unsafe", region, negated), regions, st.booleans()
     )
 
 

@@ -1,0 +1,221 @@
+"""Diagnostics: why a formula has the robustness it has at the first sample.
+
+Robustness is built from min and max only (paper eq. (4)), so the value at the first sample
+equals the value of one predicate at one sample: the *critical witness*. :func:`explain`
+finds it by following the arg-min/arg-max chain from the root: at ``and``/``G``/``H`` the
+child (and sample) that attains the minimum, at ``or``/``F``/``O`` the maximum, at ``U``/``S``
+the witness sample j and then whichever of ``psi_j`` or ``phi_k`` attains the inner minimum.
+Ties go to the left operand and the earliest sample. The chain stops early at ``true``/
+``false`` or at an empty window (robustness +-inf, no predicate decides it).
+
+>>> from mtlfalsify.syntax import ast
+>>> from mtlfalsify.trace import Trace
+>>> gap_pos = ast.Predicate(">", ast.Signal("gap"), ast.Num(0.0))
+>>> why = explain(ast.Always(gap_pos), Trace([0.0, 0.5, 1.0], {"gap": [3.0, -1.0, 2.0]}))
+>>> why.robustness, why.first_violation_time, why.witness.time
+(-1.0, 0.0, 0.5)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import InitVar, dataclass
+
+import numpy as np
+
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.semantics import _common
+from mtlfalsify.semantics.reference import between_samples
+from mtlfalsify.semantics.robustness import compile_formula
+from mtlfalsify.syntax import ast
+from mtlfalsify.trace import Trace
+
+
+@dataclass(frozen=True)
+class Step:
+    """One link of the chain: ``formula`` evaluated at sample ``index`` is ``robustness``.
+
+    The AST node is the attribute ``node`` (not a dataclass field, so JSON exports of an
+    :class:`Explanation` hold the formula text rather than the nested node structure).
+    """
+
+    operator: str
+    formula: str
+    index: int
+    time: float
+    robustness: float
+    node_: InitVar[ast.Formula | None] = None
+
+    def __post_init__(self, node_: ast.Formula | None) -> None:
+        object.__setattr__(self, "node", node_)
+
+
+@dataclass(frozen=True)
+class Witness:
+    """The predicate and sample whose value is the robustness at the first sample.
+
+    ``line``/``column`` locate the predicate in the spec source (None when unknown); the
+    predicate node itself, with its span, is the attribute ``node``.
+    """
+
+    predicate: str
+    line: int | None
+    column: int | None
+    index: int
+    time: float
+    robustness: float
+    node_: InitVar[ast.Predicate | ast.InSet | None] = None
+
+    def __post_init__(self, node_: ast.Predicate | ast.InSet | None) -> None:
+        object.__setattr__(self, "node", node_)
+
+
+@dataclass(frozen=True)
+class Explanation:
+    """The verdict at the first sample and what determines it.
+
+    Attributes:
+        formula: The formula's canonical text.
+        robustness: Robustness at the first sample.
+        satisfied: The Boolean verdict at the first sample.
+        first_violation_time: Time of the first sample where the formula is false, or None.
+        witness: The critical predicate and sample, or None when no predicate decides the
+            value (a constant, or an empty window).
+        chain: The arg-min/arg-max path from the root to the witness.
+    """
+
+    formula: str
+    robustness: float
+    satisfied: bool
+    first_violation_time: float | None
+    witness: Witness | None
+    chain: tuple[Step, ...]
+
+    def __str__(self) -> str:
+        """One paragraph: the verdict, the first violation, and the critical witness."""
+        verdict = "satisfied" if self.satisfied else "violated"
+        text = f"robustness {self.robustness:g} at the first sample ({verdict})"
+        if self.first_violation_time is not None:
+            text += f"; first violated at t={self.first_violation_time:g}"
+        if self.witness is None:
+            return text + "; no predicate determines the value (constant or empty window)"
+        w = self.witness
+        where = f" (spec line {w.line}, column {w.column})" if w.line is not None else ""
+        path = " -> ".join(step.operator for step in self.chain)
+        return (
+            f"{text}; determined by '{w.predicate}'{where} at t={w.time:g} "
+            f"(sample {w.index}), whose robustness is {w.robustness:g}; chain: {path}"
+        )
+
+
+def explain(formula: ast.Formula, trace: Trace, *, until: str = "strict") -> Explanation:
+    """Explain the robustness of ``formula`` at the first sample of an unbatched trace.
+
+    Raises:
+        ConfigError: For a batched trace (explain one trace: ``trace.select(b)``) or an
+            unknown ``until`` variant.
+        TraceError: For a missing signal or non-finite arithmetic.
+    """
+    if trace.is_batched:
+        raise ConfigError("explain() needs an unbatched trace; pick one with trace.select(b)")
+    monitor = compile_formula(formula, until=until)
+    signals = monitor.subformula_signals(trace)
+    holds = monitor.satisfaction_signal(trace)
+    violated = np.flatnonzero(~holds)
+    chain, witness = _Follower(trace, signals, until).follow(formula)
+    return Explanation(
+        formula=_text(formula),
+        robustness=float(signals[formula][0]),
+        satisfied=bool(holds[0]),
+        first_violation_time=float(trace.times[violated[0]]) if violated.size else None,
+        witness=witness,
+        chain=tuple(chain),
+    )
+
+
+class _Follower:
+    """Walks the arg-min/arg-max chain over precomputed sub-formula signals."""
+
+    def __init__(self, trace: Trace, signals: dict[ast.Formula, np.ndarray], until: str) -> None:
+        self.times = trace.times
+        self.signals = signals
+        self.until = until
+
+    def follow(self, root: ast.Formula) -> tuple[list[Step], Witness | None]:
+        chain: list[Step] = []
+        node: ast.Formula | None = root
+        index = 0
+        while node is not None:
+            value = float(self.signals[node][index])
+            time = float(self.times[index])
+            chain.append(Step(_operator(node), _text(node), index, time, value, node))
+            if isinstance(node, (ast.Predicate, ast.InSet)):
+                span = node.span
+                line, column = (span.line, span.column) if span is not None else (None, None)
+                return chain, Witness(_text(node), line, column, index, time, value, node)
+            node, index = self._next(node, index, value)
+        return chain, None
+
+    def _next(self, node: ast.Formula, i: int, value: float) -> tuple[ast.Formula | None, int]:
+        """The child and sample that attain ``value`` (None at constants and empty windows)."""
+        if isinstance(node, ast.Not):
+            return node.child, i
+        if isinstance(node, (ast.And, ast.Or)):
+            return (node.left if self._at(node.left, i) == value else node.right), i
+        if isinstance(node, ast.Implies):  # max(-left, right)
+            return (node.left if -self._at(node.left, i) == value else node.right), i
+        if isinstance(node, ast.Iff):  # min(max(-l, r), max(-r, l))
+            if max(-self._at(node.left, i), self._at(node.right, i)) == value:
+                return (node.left if -self._at(node.left, i) == value else node.right), i
+            return (node.right if -self._at(node.right, i) == value else node.left), i
+        if isinstance(node, ast.UNARY_TEMPORAL):
+            window = self._window(node, i)
+            matches = [j for j in window if self._at(node.child, j) == value]
+            return (node.child, matches[0]) if matches else (None, i)
+        if isinstance(node, ast.BINARY_TEMPORAL):
+            return self._until_next(node, i, value)
+        return None, i  # Const
+
+    def _until_next(
+        self, node: ast.Until | ast.Since, i: int, value: float
+    ) -> tuple[ast.Formula | None, int]:
+        past = isinstance(node, ast.Since)
+        for j in self._window(node, i):
+            psi = self._at(node.right, j)
+            between = list(between_samples(i, j, past, self.until))
+            phis = [self._at(node.left, k) for k in between]
+            if min(psi, min(phis, default=math.inf)) != value:
+                continue
+            if psi == value:
+                return node.right, j
+            return node.left, between[phis.index(value)]
+        return None, i
+
+    def _at(self, node: ast.Formula, index: int) -> float:
+        return float(self.signals[node][index])
+
+    def _window(self, node: ast.Formula, i: int) -> range:
+        """The samples of the operator's window at sample i, by the rule of the engines."""
+        c_lo, c_hi = _common.window_constants(node.interval)
+        t, ti = self.times, self.times[i]
+        if isinstance(node, (ast.Historically, ast.Once, ast.Since)):
+            lo = int(np.searchsorted(t, ti - c_hi, side="left"))
+            hi = min(i, int(np.searchsorted(t, ti - c_lo, side="right")) - 1)
+            return range(lo, hi + 1)
+        lo = max(i, int(np.searchsorted(t, ti + c_lo, side="left")))
+        hi = int(np.searchsorted(t, ti + c_hi, side="right")) - 1
+        return range(lo, hi + 1)
+
+
+def _operator(node: ast.Formula) -> str:
+    name = type(node).__name__.lower()
+    interval = getattr(node, "interval", None)
+    if interval is not None and not interval.is_unbounded:
+        name += f"[{interval.lo:g},{interval.hi:g}]"
+    return name
+
+
+def _text(node: ast.Formula) -> str:
+    from mtlfalsify.syntax.printer import format_formula  # lazy: the printer pulls in lark
+
+    return format_formula(node)
