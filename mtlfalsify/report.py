@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from mtlfalsify.semantics.explain import Explanation
 from mtlfalsify.spec import Spec
 from mtlfalsify.trace import Trace
 
@@ -38,7 +39,9 @@ class SpecResult:
         robustness: rho(phi, 0), the robustness at the first sample (may be +-inf).
         satisfied: The Boolean verdict at the first sample.
         first_violation_time: The first sample time at which phi is false, or None.
-        explanation: The critical witness (``Spec.explain``) when asked for and violated.
+        explanation: The :class:`~mtlfalsify.semantics.explain.Explanation` of the verdict
+            (``Spec.explain``: first violation, critical witness, chain) when asked for and
+            violated, else None.
     """
 
     name: str
@@ -46,7 +49,7 @@ class SpecResult:
     robustness: float
     satisfied: bool
     first_violation_time: float | None
-    explanation: Any = None
+    explanation: Explanation | None = None
 
 
 def evaluate(spec: Spec, trace: Trace, *, explain: bool = False) -> SpecResult:
@@ -153,8 +156,27 @@ def to_text(results: Sequence[SpecResult], *, trace: Trace, spec_path: str, unti
     lines += format_table(rows, right_aligned={1})
     for result in results:
         if result.explanation is not None:
-            lines += ["", f"{result.name}: {explanation_text(result.explanation)}"]
+            lines += ["", *explanation_lines(result.name, result.explanation, spec_path)]
     return "\n".join(lines)
+
+
+def explanation_lines(name: str, explanation: Explanation, spec_path: str) -> list[str]:
+    """Say which predicate, at which sample, decides the robustness at the first sample.
+
+    The witness is located as ``file:line:col`` in the spec file (clickable in editors); the
+    chain lists the operators followed from the root by arg-min/arg-max.
+    """
+    witness = explanation.witness
+    if witness is None:
+        return [f"{name}: no predicate decides the value (a constant or an empty window)"]
+    where = f"{spec_path}:{witness.line}:{witness.column}" if witness.line is not None else ""
+    return [
+        f"{name}: robustness {format_number(explanation.robustness)} is decided by "
+        f"'{witness.predicate}' at t = {format_number(witness.time)} (sample {witness.index}), "
+        f"where it is {format_number(witness.robustness)}",
+        *([f"    predicate at {where}"] if where else []),
+        f"    chain: {' -> '.join(step.operator for step in explanation.chain)}",
+    ]
 
 
 def verdict_word(satisfied: bool) -> str:
@@ -175,8 +197,3 @@ def format_table(rows: Sequence[Sequence[str]], *, right_aligned: set[int]) -> l
         ).rstrip()
         for row in rows
     ]
-
-
-def explanation_text(explanation: Any) -> str:
-    """One paragraph saying why a spec is violated (what ``Explanation`` renders as text)."""
-    return str(explanation)

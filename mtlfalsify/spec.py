@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mtlfalsify.errors import SpecError, TraceError, UnknownNameError, did_you_mean
 from mtlfalsify.semantics._common import check_until_variant
+from mtlfalsify.semantics.explain import Explanation, explain
 from mtlfalsify.semantics.robustness import UNTIL_VARIANTS, Monitor, compile_formula
 from mtlfalsify.syntax.ast import Formula, signals_of
 from mtlfalsify.syntax.module import ConstDecl, LetDecl
@@ -37,9 +38,6 @@ from mtlfalsify.syntax.parser import parse_module
 from mtlfalsify.syntax.printer import format_formula
 from mtlfalsify.syntax.resolve import resolve_module
 from mtlfalsify.trace import Trace
-
-if TYPE_CHECKING:
-    from mtlfalsify.semantics.explain import Explanation
 
 __all__ = ["UNTIL_VARIANTS", "Spec", "load", "load_all", "parse", "read_spec_text"]
 
@@ -152,9 +150,12 @@ class Spec:
         return np.where(ever, trace.times[first], np.nan)
 
     def explain(self, trace: Trace) -> Explanation:
-        """The critical witness of the verdict at the first sample (see ``semantics.explain``)."""
-        from mtlfalsify.semantics.explain import explain
+        """Why phi has its robustness at the first sample: the critical witness and its chain.
 
+        Robustness is built from min and max only (eq. (4)), so rho(phi, 0) is the value of
+        one predicate at one sample; :func:`mtlfalsify.semantics.explain.explain` follows the
+        arg-min/arg-max chain from the root to it. The trace must be unbatched.
+        """
         self.check_signals(trace)
         return explain(self.formula, trace, until=self.until)
 

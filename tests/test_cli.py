@@ -133,6 +133,52 @@ def test_json_minus_infinity(tmp_path, trace_csv, capsys):
     assert (result["name"], result["robustness"], result["satisfied"]) == ("f", "-inf", False)
 
 
+def test_explain_text_locates_the_critical_predicate(capsys):
+    assert main(["check", COLLISION, BA, "--explain", "--spec-name", "safety"]) == 1
+    out = capsys.readouterr().out
+    # min over samples of min(gap, v_ego) is gap = -0.32 at the last sample, t = 4.24
+    explanation = out.split("\n\n")[2].splitlines()
+    assert explanation == [
+        "safety: robustness -0.32 is decided by 'gap <= 0' at t = 4.24 (sample 106), "
+        "where it is 0.32",
+        f"    predicate at {BA}:16:17",  # in `let collision = gap <= 0`
+        "    chain: always -> and -> not -> predicate",
+    ]
+    assert Path(BA).read_text().splitlines()[15][16:24] == "gap <= 0"
+
+
+def test_explain_json_has_an_explanation_per_result(capsys):
+    assert (
+        main(["check", COLLISION, str(SPECS_DIR / "frarl" / "acc.mtl"), "--explain", "--json"]) == 1
+    )
+    results = {r["name"]: r for r in strict_json(capsys.readouterr().out)["results"]}
+    assert results["keep_up"]["satisfied"] is True
+    assert results["keep_up"]["explanation"] is None  # only violations are explained
+    explanation = results["safety"]["explanation"]
+    assert list(explanation) == [
+        "formula",
+        "robustness",
+        "satisfied",
+        "first_violation_time",
+        "witness",
+        "chain",
+    ]
+    assert explanation["witness"] == {
+        "predicate": "gap <= 0",
+        "line": 20,
+        "column": 17,
+        "index": 106,
+        "time": 4.24,
+        "robustness": 0.32,
+    }
+    assert [step["operator"] for step in explanation["chain"]] == [
+        "always",
+        "and",
+        "not",
+        "predicate",
+    ]
+
+
 # --------------------------------------------------------------------------- exit code 2
 
 

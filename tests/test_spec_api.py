@@ -150,6 +150,23 @@ def test_a_trace_is_required():
         parse("x > 0").robustness({"x": [1.0]})
 
 
+def test_explain_follows_the_argmin_to_the_critical_sample():
+    spec = parse("spec s = G[0, 1] (x > 0) | F (y > 10)", until="non-strict")
+    trace = Trace(RAMP.times, {"x": RAMP["x"], "y": [0.0, 1.0, 2.0, 3.0]})
+    why = spec.explain(trace)
+    # max(min(3, 2, 1), max(-10, -9, -8, -7)) = 1, attained by x > 0 at t = 1.0
+    assert why.robustness == 1.0 == spec.robustness(trace)
+    assert why.satisfied is True
+    assert (why.witness.predicate, why.witness.time, why.witness.robustness) == ("x > 0", 1.0, 1.0)
+    assert (why.witness.line, why.witness.column) == (1, 19)
+    assert [step.operator for step in why.chain] == ["or", "always[0,1]", "predicate"]
+
+
+def test_explain_checks_signals_first():
+    with pytest.raises(TraceError, match="reads signal 'z'"):
+        parse("G (z > 0)").explain(RAMP)
+
+
 # --------------------------------------------------------------------------- loading
 
 
