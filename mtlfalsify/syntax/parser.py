@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import functools
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer_NonRecursive, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
 from mtlfalsify.errors import SpecSyntaxError
@@ -90,7 +90,7 @@ def _present(children: list[object]) -> tuple:
 
 
 @v_args(meta=True)
-class _SurfaceBuilder(Transformer):
+class _SurfaceBuilder(Transformer_NonRecursive):
     """Turn the lark parse tree into surface nodes, one method per aliased grammar rule."""
 
     # ------------------------------------------------------------------ file structure
@@ -378,5 +378,6 @@ def parse_module(text: str, path: str = "<string>", *, single_formula: bool = Fa
         tree = _lark().parse(text, start="formula" if single_formula else "start")
     except UnexpectedInput as error:
         raise _syntax_error(error, text, path) from None
+    # non-recursive: a chain of thousands of '&' must not hit Python's recursion limit
     declarations = _SurfaceBuilder().transform(tree)
     return Module(tuple(declarations), path, text, _comments(text))

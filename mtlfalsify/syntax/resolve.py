@@ -27,6 +27,7 @@ from mtlfalsify.syntax.module import (
     BareFormula,
     CallExpr,
     ConstDecl,
+    Declaration,
     IntervalExpr,
     LetDecl,
     Membership,
@@ -56,6 +57,8 @@ _TEMPORAL_PREFIX = {
 _FORMULA_OPS = frozenset(
     {*_FORMULA_BINARY, *_TEMPORAL_BINARY, *_TEMPORAL_PREFIX, "!", *ast.COMPARISONS}
 )
+#: Python's recursion limit bounds how deeply operators nest (about 300 levels here).
+_TOO_DEEP = "the formula nests operators too deeply (more than a few hundred levels)"
 _NEEDS_FORMULA_HINT = "a comparison such as 'x > 0', a set membership, true or false"
 
 
@@ -108,22 +111,10 @@ class Resolver:
         specs: dict[str, ast.Formula] = {}
         spec_lines: dict[str, ast.Span | None] = {}
         for decl in self.module.declarations:
-            if isinstance(decl, BareFormula):
-                specs[default_name] = self.formula(decl.formula)
-            elif isinstance(decl, SpecDecl):
-                if decl.name in specs:
-                    first = spec_lines[decl.name]
-                    raise self.error(
-                        f"spec '{decl.name}' is defined twice (first on line {first.line})"
-                        if first
-                        else f"spec '{decl.name}' is defined twice",
-                        decl.name_span,
-                        "a new spec name",
-                    )
-                spec_lines[decl.name] = decl.name_span
-                specs[decl.name] = self.formula(decl.formula)
-            else:
-                self._define(decl)
+            try:
+                self._declare(decl, specs, spec_lines, default_name)
+            except RecursionError:
+                raise self.error(_TOO_DEEP, decl.span) from None
         if not specs:
             raise self.error(
                 "the file defines no spec",
@@ -131,6 +122,28 @@ class Resolver:
                 "'spec NAME = <formula>' or a single formula",
             )
         return specs
+
+    def _declare(
+        self,
+        decl: Declaration,
+        specs: dict[str, ast.Formula],
+        spec_lines: dict[str, ast.Span | None],
+        default_name: str,
+    ) -> None:
+        """Resolve one declaration: add a spec to ``specs`` or a name to the scope."""
+        if isinstance(decl, BareFormula):
+            specs[default_name] = self.formula(decl.formula)
+        elif isinstance(decl, SpecDecl):
+            if decl.name in specs:
+                first = spec_lines[decl.name]
+                where = f" (first on line {first.line})" if first else ""
+                raise self.error(
+                    f"spec '{decl.name}' is defined twice{where}", decl.name_span, "a new spec name"
+                )
+            spec_lines[decl.name] = decl.name_span
+            specs[decl.name] = self.formula(decl.formula)
+        else:
+            self._define(decl)
 
     def _define(self, decl: ConstDecl | LetDecl | SetDecl) -> None:
         """Resolve a const, let or set declaration and enter it in scope."""

@@ -380,3 +380,10 @@ def test_syntax_error_on_a_later_line_quotes_that_line():
         parse_specs("const k = 1\nspec a = x > k\nspec b = (y < 2", "f.mtl")
     assert str(caught.value).splitlines()[1] == "    spec b = (y < 2"
     assert caught.value.line == 3
+
+
+def test_too_deep_nesting_is_a_located_error_not_a_crash():
+    text = "spec ok = x > 0\nspec deep = " + " & ".join(f"x > {i}" for i in range(3000))
+    with pytest.raises(SpecSemanticError, match="nests operators too deeply") as caught:
+        parse_specs(text)
+    assert caught.value.line == 2
