@@ -74,9 +74,11 @@ def exit_code(results: Sequence[SpecResult]) -> int:
 
 
 def json_value(value: Any) -> Any:
-    """Convert to strict-JSON-ready data: +-inf -> ``"inf"``/``"-inf"``, NaN -> ``"nan"``.
+    """Convert to strict-JSON-ready data: +inf -> ``"inf"``, -inf -> ``"-inf"``.
 
-    Dataclasses become objects, tuples and arrays lists, numpy scalars Python numbers.
+    Dataclasses become objects (their fields in order), tuples and arrays lists, numpy scalars
+    Python numbers. NaN is left as it is, so that ``json.dumps(..., allow_nan=False)`` refuses
+    it: no robustness is NaN, and one would be a bug to report, not a value to print.
     """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: json_value(getattr(value, f.name)) for f in dataclasses.fields(value)}
@@ -86,8 +88,8 @@ def json_value(value: Any) -> Any:
         return [json_value(item) for item in value]
     if hasattr(value, "tolist"):  # numpy arrays and scalars
         return json_value(value.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
     return str(value)  # AST nodes and other objects: their text

@@ -179,6 +179,26 @@ def test_explain_json_has_an_explanation_per_result(capsys):
     ]
 
 
+def test_json_value_conversions_and_nan_refused():
+    import dataclasses
+
+    import numpy as np
+
+    from mtlfalsify.report import SpecResult, json_value, to_json
+
+    @dataclasses.dataclass
+    class Inner:
+        values: tuple
+        where: float
+
+    converted = json_value({"a": Inner((np.float64(1.5), np.inf), -np.inf), 3: np.arange(2)})
+    assert converted == {"a": {"values": [1.5, "inf"], "where": "-inf"}, "3": [0, 1]}
+    assert json.dumps(converted, allow_nan=False)
+    bad = SpecResult("s", "x > 0", float("nan"), False, None)
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        to_json([bad], trace_path="t.csv", spec_path="s.mtl", until="strict")
+
+
 # --------------------------------------------------------------------------- exit code 2
 
 
