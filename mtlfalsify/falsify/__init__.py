@@ -1,1 +1,33 @@
-"""Falsification: search spaces, batched systems, and falsifiers that minimise robustness."""
+"""Falsification: search spaces, batched systems, and falsifiers that minimise robustness.
+
+``falsify(system, spec, space, method=..., budget=..., seed=...)`` runs one search; the
+falsifiers (``uniform``, ``montecarlo``, ``cross-entropy`` and plugins) share the ask/tell
+protocol of :class:`Falsifier`.
+"""
+
+from mtlfalsify.falsify.adapters import CallableSystem
+from mtlfalsify.falsify.base import FalsificationResult, Falsifier, RoundRecord
+from mtlfalsify.falsify.cross_entropy import CrossEntropy
+from mtlfalsify.falsify.montecarlo import SimulatedAnnealing
+from mtlfalsify.falsify.registry import available_falsifiers, get_falsifier, make_falsifier
+from mtlfalsify.falsify.run import falsify
+from mtlfalsify.falsify.space import InputSignal, SearchSpace
+from mtlfalsify.falsify.system import System
+from mtlfalsify.falsify.uniform import UniformRandom
+
+__all__ = [
+    "CallableSystem",
+    "CrossEntropy",
+    "FalsificationResult",
+    "Falsifier",
+    "InputSignal",
+    "RoundRecord",
+    "SearchSpace",
+    "SimulatedAnnealing",
+    "System",
+    "UniformRandom",
+    "available_falsifiers",
+    "falsify",
+    "get_falsifier",
+    "make_falsifier",
+]

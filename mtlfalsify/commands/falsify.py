@@ -1,0 +1,214 @@
+"""``mtlfalsify falsify --system NAME --spec SPEC``: search for a counterexample.
+
+Runs ``--runs`` independent falsification runs (seeds ``S, S+1, ...``) of one spec on a
+built-in system (``chasing-cars``) or any ``package.module:Class`` whose instances have
+``simulate`` and ``default_search_space()``. Progress (best robustness so far) goes to stderr,
+a summary table to stdout; ``--out DIR`` saves each run (result.json, trace.csv, spec.mtl).
+Exit status: 1 if some run falsified the spec, 0 if none did within the budget, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from mtlfalsify.errors import ConfigError, SpecError, UnknownNameError
+from mtlfalsify.falsify.base import FalsificationResult
+from mtlfalsify.falsify.registry import available_falsifiers, get_falsifier
+from mtlfalsify.falsify.run import falsify
+from mtlfalsify.falsify.space import SearchSpace
+from mtlfalsify.spec import Spec, load_all
+from mtlfalsify.systems import SYSTEMS, load_system
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``falsify`` sub-parser (its ``func`` is :func:`run`)."""
+    parser = subparsers.add_parser(
+        "falsify",
+        help="search for inputs that violate a spec",
+        description="Falsify SPEC on a system. Exit status: 1 falsified (by any run), "
+        "0 not falsified within the budget, 2 bad input.",
+    )
+    parser.add_argument(
+        "--system",
+        required=True,
+        metavar="NAME|module:Class",
+        help=f"built-in system ({', '.join(SYSTEMS)}) or an importable class",
+    )
+    parser.add_argument("--spec", required=True, metavar="SPEC", help=".mtl file")
+    parser.add_argument("--spec-name", metavar="NAME", help="the spec of the file (if several)")
+    parser.add_argument(
+        "--method",
+        default="cross-entropy",
+        metavar="NAME",
+        help=f"falsifier (default: cross-entropy; built in: {', '.join(available_falsifiers())})",
+    )
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="falsifier option (VALUE read as JSON, else a string); repeat for several",
+    )
+    parser.add_argument("--budget", type=int, default=1000, help="simulations per run")
+    parser.add_argument("--runs", type=int, default=1, help="independent runs (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of run 1 (run i: seed + i - 1)")
+    parser.add_argument(
+        "--instance", type=int, help="the system's input instance (chasing-cars: 1 or 2, default 2)"
+    )
+    parser.add_argument(
+        "--keep-searching",
+        action="store_true",
+        help="spend the whole budget minimising robustness (default: stop when falsified)",
+    )
+    parser.add_argument("--out", metavar="DIR", help="save results here (DIR/run-i if --runs > 1)")
+    parser.add_argument("--force", action="store_true", help="let --out overwrite DIR")
+    parser.add_argument(
+        "--workers", type=int, default=1, metavar="K", help="run the runs in K processes"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the falsification runs; print a summary; return 1 if any run falsified, else 0."""
+    if args.budget < 1 or args.runs < 1 or args.workers < 1:
+        raise ConfigError("--budget, --runs and --workers must be positive")
+    options = _parse_options(args.option)
+    get_falsifier(args.method)  # fail on an unknown name before any simulation
+    spec = _select_spec(args.spec, args.spec_name)
+    system = load_system(args.system)
+    space = _search_space(system, args.system, args.instance)
+    folders = _output_folders(args.out, args.runs, force=args.force)
+    jobs = [
+        dict(
+            system=system,
+            spec=spec,
+            space=space,
+            method=args.method,
+            budget=args.budget,
+            seed=args.seed + i,
+            options=options,
+            stop_on_falsification=not args.keep_searching,
+        )
+        for i in range(args.runs)
+    ]
+    results = _run_jobs(jobs, args.workers, progress=not args.no_progress)
+    for result, folder in zip(results, folders, strict=False):
+        result.save(folder, force=args.force)
+    print(summary_table(results))
+    for folder in folders:
+        print(f"wrote {folder}", file=sys.stderr)
+    return 1 if any(r.falsified for r in results) else 0
+
+
+def _parse_options(items: list[str]) -> dict[str, Any]:
+    options: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--option needs KEY=VALUE, got '{item}'")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    return options
+
+
+def _select_spec(path: str, name: str | None) -> Spec:
+    specs = load_all(path)
+    if not specs:
+        raise SpecError("the file defines no spec", path=path)
+    if name is None:
+        if len(specs) > 1:
+            raise ConfigError(
+                f"{path} defines several specs ({', '.join(specs)}); pick one with --spec-name"
+            )
+        return next(iter(specs.values()))
+    if name not in specs:
+        raise UnknownNameError("spec", name, specs)
+    return specs[name]
+
+
+def _search_space(system: object, reference: str, instance: int | None) -> SearchSpace:
+    if not hasattr(system, "simulate"):
+        raise ConfigError(f"system '{reference}' has no simulate(x0, inputs, times) method")
+    make_space = getattr(system, "default_search_space", None)
+    if make_space is None:
+        raise ConfigError(
+            f"system '{reference}' has no default_search_space(); give the search space through "
+            "the Python API, mtlfalsify.falsify.falsify(system, spec, space)"
+        )
+    space = make_space() if instance is None else make_space(instance=instance)
+    if not isinstance(space, SearchSpace):
+        raise ConfigError(f"{reference}.default_search_space() did not return a SearchSpace")
+    return space
+
+
+def _output_folders(out: str | None, runs: int, *, force: bool) -> list[Path]:
+    """The result folders, refused up front (before any simulation) if they exist."""
+    if out is None:
+        if force:
+            raise ConfigError("--force applies only together with --out")
+        return []
+    root = Path(out)
+    if root.exists() and not force:
+        raise ConfigError(f"{root}: output folder exists; refusing to overwrite it without --force")
+    return [root] if runs == 1 else [root / f"run-{i + 1}" for i in range(runs)]
+
+
+def _run_jobs(
+    jobs: list[dict[str, Any]], workers: int, *, progress: bool
+) -> list[FalsificationResult]:
+    from tqdm import tqdm
+
+    if workers == 1:
+        results = []
+        for i, job in enumerate(jobs):
+            with tqdm(
+                total=job["budget"],
+                desc=f"run {i + 1}/{len(jobs)}",
+                unit="sim",
+                file=sys.stderr,
+                disable=None if progress else True,
+                leave=False,
+            ) as bar:
+
+                def update(used: int, best: float, bar: tqdm = bar) -> None:
+                    bar.update(used - bar.n)
+                    bar.set_postfix(best=f"{best:.4g}")
+
+                results.append(falsify(**job, progress=update))
+        return results
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(falsify, **job) for job in jobs]
+        bar = tqdm(
+            total=len(jobs), desc="runs", file=sys.stderr, disable=None if progress else True
+        )
+        results = []
+        for future in futures:
+            results.append(future.result())
+            bar.update(1)
+        bar.close()
+        return results
+
+
+def summary_table(results: list[FalsificationResult]) -> str:
+    """One line per run: seed, verdict, best robustness, simulations, wall time."""
+    lines = [
+        f"{'run':>4} {'seed':>6} {'falsified':>9} {'robustness':>12} {'sims':>6} {'time_s':>8}"
+    ]
+    for i, r in enumerate(results):
+        sims = r.simulations_to_falsification if r.falsified else r.simulations
+        seed = "-" if r.seed is None else r.seed
+        verdict = "yes" if r.falsified else "no"
+        lines.append(
+            f"{i + 1:>4} {seed:>6} {verdict:>9} {r.robustness:>12.5g} {sims:>6} {r.wall_time:>8.2f}"
+        )
+    hits = sum(r.falsified for r in results)
+    lines.append(f"falsified {hits}/{len(results)} runs")
+    return "\n".join(lines)

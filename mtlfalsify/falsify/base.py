@@ -1,0 +1,267 @@
+"""The falsifier ask/tell protocol and the result of a falsification run.
+
+A falsifier minimises robustness over the unit box [0, 1]^d (the paper's eq. (7) after the
+:class:`~mtlfalsify.falsify.space.SearchSpace` change of variables). It never sees the system:
+``ask(n)`` proposes ``n`` points, the caller simulates and monitors them, ``tell(points, rho)``
+reports their robustness. Constructors store parameters only (the scikit-learn rule);
+:meth:`Falsifier.reset` builds the state, so one instance can run many times, and the same
+seed gives the same sequence of proposals.
+
+>>> import numpy as np
+>>> from mtlfalsify.falsify.uniform import UniformRandom
+>>> opt = UniformRandom(seed=1)
+>>> opt.reset(dim=2)
+>>> points = opt.ask(3)
+>>> points.shape, bool(((0 <= points) & (points <= 1)).all())
+((3, 2), True)
+>>> opt.tell(points, np.array([1.0, -0.5, 2.0]))
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import os
+import shutil
+import tempfile
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.trace import Trace
+
+FloatArray = NDArray[np.float64]
+Seed = int | np.random.Generator | None
+SCHEMA_VERSION = 1
+
+
+class Falsifier(ABC):
+    """Base class of the ask/tell falsifiers.
+
+    Args:
+        seed: An int (reproducible), a Generator (consumed; reproducible only if the caller
+            re-seeds it), or None (fresh entropy).
+
+    Subclasses implement :meth:`_start`, :meth:`ask` and :meth:`tell`, and set
+    :attr:`batch_size`, the number of points they like to be asked for at once.
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, *, seed: Seed = 0) -> None:
+        self.seed = seed
+
+    def reset(self, dim: int, seed: Seed = None) -> None:
+        """Start a fresh search over [0, 1]^dim (``seed`` overrides the constructor's)."""
+        if not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise ConfigError(f"the search space needs dimension >= 1, got {dim!r}")
+        self.dim = int(dim)
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
+        self._start()
+
+    @property
+    @abstractmethod
+    def batch_size(self) -> int:
+        """How many points one round proposes."""
+
+    @abstractmethod
+    def _start(self) -> None:
+        """Initialise the search state after :meth:`reset` set ``dim`` and ``rng``."""
+
+    @abstractmethod
+    def ask(self, n: int) -> FloatArray:
+        """Propose ``n`` points of the unit box, shape ``(n, dim)``."""
+
+    @abstractmethod
+    def tell(self, points: FloatArray, robustness: FloatArray) -> None:
+        """Report the robustness ``(n,)`` of the ``points`` last returned by :meth:`ask`."""
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor's keyword parameters and their values, seed excluded."""
+        names = inspect.signature(type(self).__init__).parameters
+        return {name: getattr(self, name) for name in names if name not in {"self", "seed"}}
+
+
+def check_told(
+    points: FloatArray, robustness: FloatArray, dim: int
+) -> tuple[FloatArray, FloatArray]:
+    """Validate a ``tell``: ``(n, dim)`` points and ``(n,)`` non-NaN robustness."""
+    p = np.asarray(points, dtype=np.float64)
+    rho = np.asarray(robustness, dtype=np.float64).reshape(-1)
+    if p.ndim != 2 or p.shape[1] != dim or p.shape[0] != rho.size:
+        raise ConfigError(
+            f"tell() needs points (n, {dim}) and robustness (n,); got {p.shape}, {rho.shape}"
+        )
+    if np.isnan(rho).any():
+        raise ConfigError("tell() got a NaN robustness")
+    return p, rho
+
+
+@dataclass(frozen=True)
+class RoundRecord:
+    """One ask/simulate/tell round: totals so far and the round's own minimum."""
+
+    round: int
+    simulations: int
+    round_min: float
+    best_robustness: float
+    elapsed: float
+
+
+@dataclass(frozen=True)
+class FalsificationResult:
+    """What a falsification run found (see :func:`mtlfalsify.falsify`).
+
+    ``falsified`` is ``robustness < 0`` (never set for robustness >= 0). ``simulations`` counts
+    every simulated candidate; ``simulations_to_falsification`` is the 1-based position of the
+    first falsifying candidate in proposal order (what a one-at-a-time run of the same
+    falsifier would have used), None when not falsified. ``simulation_time`` is spent in
+    ``System.simulate``, ``robustness_time`` in the monitor, ``falsifier_time`` in everything
+    else (proposals, decoding, bookkeeping).
+    """
+
+    falsified: bool
+    robustness: float
+    point: FloatArray
+    x0: dict[str, float]
+    controls: dict[str, dict[str, list[float]]]
+    trace: Trace
+    simulations: int
+    simulations_to_falsification: int | None
+    history: tuple[RoundRecord, ...]
+    wall_time: float
+    simulation_time: float
+    robustness_time: float
+    falsifier_time: float
+    method: str
+    options: dict[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+    spec_name: str = ""
+    spec_text: str = ""
+    input_names: tuple[str, ...] = ()
+
+    @property
+    def inputs(self) -> dict[str, FloatArray]:
+        """The best input signals, name -> ``(T,)`` sampled at ``trace.times``."""
+        return {name: self.trace[name] for name in self.input_names if name in self.trace.names}
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (infinities as the strings ``"inf"``/``"-inf"``), no trace."""
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "falsified": self.falsified,
+            "robustness": _encode_float(self.robustness),
+            "point": self.point.tolist(),
+            "x0": self.x0,
+            "controls": self.controls,
+            "input_names": list(self.input_names),
+            "simulations": self.simulations,
+            "simulations_to_falsification": self.simulations_to_falsification,
+            "wall_time": self.wall_time,
+            "simulation_time": self.simulation_time,
+            "robustness_time": self.robustness_time,
+            "falsifier_time": self.falsifier_time,
+            "method": self.method,
+            "options": self.options,
+            "seed": self.seed,
+            "spec_name": self.spec_name,
+            "spec_text": self.spec_text,
+            "history": [
+                {
+                    **vars(r),
+                    "round_min": _encode_float(r.round_min),
+                    "best_robustness": _encode_float(r.best_robustness),
+                }
+                for r in self.history
+            ],
+        }
+
+    def save(self, folder: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write ``result.json``, the best trace ``trace.csv`` and ``spec.mtl`` into ``folder``.
+
+        ``mtlfalsify check folder/spec.mtl folder/trace.csv`` re-checks the counterexample.
+
+        Raises:
+            ConfigError: ``folder`` exists and ``force`` is false.
+        """
+        from mtlfalsify.csv_io import write_trace
+
+        target = Path(folder)
+        if target.exists() and not force:
+            raise ConfigError(
+                f"{target}: output folder exists; refusing to overwrite it without --force"
+            )
+        target.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+        try:  # write everything first, so a failure never leaves half a result behind
+            text = json.dumps(self.to_dict(), indent=2, allow_nan=False)
+            (staging / "result.json").write_text(text + "\n", encoding="utf-8")
+            if self.spec_text:
+                spec_line = f"spec {self.spec_name or 'falsified'} = {self.spec_text}\n"
+                (staging / "spec.mtl").write_text(spec_line, encoding="utf-8")
+            write_trace(self.trace, staging / "trace.csv")
+            target.mkdir(exist_ok=True)
+            for path in staging.iterdir():
+                os.replace(path, target / path.name)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return target
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike[str]) -> FalsificationResult:
+        """Read a result written by :meth:`save`."""
+        from mtlfalsify.csv_io import read_trace
+
+        target = Path(folder)
+        try:
+            data = json.loads((target / "result.json").read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"{target}: cannot read result.json: {exc}") from None
+        if data.get("schema_version") != SCHEMA_VERSION:
+            raise ConfigError(f"{target}: unsupported result schema {data.get('schema_version')!r}")
+        history = tuple(
+            RoundRecord(
+                **{
+                    **r,
+                    "round_min": _decode_float(r["round_min"]),
+                    "best_robustness": _decode_float(r["best_robustness"]),
+                }
+            )
+            for r in data["history"]
+        )
+        return cls(
+            falsified=data["falsified"],
+            robustness=_decode_float(data["robustness"]),
+            point=np.asarray(data["point"], dtype=np.float64),
+            x0=data["x0"],
+            controls=data["controls"],
+            trace=read_trace(target / "trace.csv"),
+            simulations=data["simulations"],
+            simulations_to_falsification=data["simulations_to_falsification"],
+            history=history,
+            wall_time=data["wall_time"],
+            simulation_time=data["simulation_time"],
+            robustness_time=data["robustness_time"],
+            falsifier_time=data["falsifier_time"],
+            method=data["method"],
+            options=data["options"],
+            seed=data["seed"],
+            spec_name=data["spec_name"],
+            spec_text=data["spec_text"],
+            input_names=tuple(data["input_names"]),
+        )
+
+
+def _encode_float(value: float) -> float | str:
+    """JSON has no infinities: write them as strings (NaN never occurs here)."""
+    return value if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+
+
+def _decode_float(value: float | str) -> float:
+    return float(value)

@@ -1,0 +1,161 @@
+"""Cross-entropy falsification (Sankaranarayanan and Fainekos, HSCC 2012; the paper's eq. (8)).
+
+The cross-entropy method fits a sampling distribution ``p_theta`` to the unknown distribution of
+low-robustness points by minimising the Kullback-Leibler divergence ``D(q, p_theta)`` (eq. (8))
+over samples: draw ``N_s`` points from ``p_theta``, keep the ``m`` least robust (the elite), set
+``theta`` to the maximum-likelihood fit of the elite, and smooth it toward the old ``theta``:
+``theta <- alpha theta_old + (1 - alpha) theta_elite``. For a product family the fit is per
+dimension:
+
+* ``piecewise``: each coordinate piecewise uniform over ``cells`` equal cells; the fit is the
+  elite's cell frequencies (S-TaLiRo: 25 cells, 50 samples a round, elite the lowest 20%,
+  smoothing 0.5). A cell never empties completely, so no region is ever ruled out for good.
+* ``gaussian``: each coordinate normal with the elite's mean and standard deviation (floored
+  at ``min_std``), samples clipped to [0, 1] (or resampled when ``truncate``): clipping puts
+  mass on the bounds, where bang-bang counterexamples live.
+* ``mixed`` (the default; the paper combines both families): a mixture, each sample drawn
+  from the piecewise family with probability ``mixture_weight`` and from the Gaussian
+  otherwise; both are refitted to the same elite. The piecewise part keeps exploring the
+  whole box while the Gaussian part concentrates fast around the elite.
+
+The first round is uniform in every family (the piecewise family starts uniform; the Gaussian
+starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify.base import Falsifier, FloatArray, Seed, check_told
+
+FAMILIES = ("piecewise", "gaussian", "mixed")
+
+
+class CrossEntropy(Falsifier):
+    """The cross-entropy method over [0, 1]^d (module docstring).
+
+    Args:
+        family: ``"piecewise"``, ``"gaussian"`` or ``"mixed"``.
+        samples: Points per round ``N_s``.
+        elite_fraction: Share of a round kept as the elite, ``m = ceil(fraction * N_s)``.
+        smoothing: ``alpha``, the weight of the old parameters in each update.
+        cells: Cells per coordinate of the piecewise family.
+        mixture_weight: Probability of drawing from the piecewise family in ``mixed``.
+        min_std: Floor of the Gaussian standard deviations.
+        truncate: Resample (instead of clip) Gaussian coordinates outside [0, 1].
+        keep_elite: Select the elite from this round and the previous elite together
+            (elitist cross-entropy), instead of from this round alone.
+        seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
+    """
+
+    name = "cross-entropy"
+
+    def __init__(
+        self,
+        *,
+        family: str = "mixed",
+        samples: int = 50,
+        elite_fraction: float = 0.2,
+        smoothing: float = 0.5,
+        cells: int = 25,
+        mixture_weight: float = 0.5,
+        min_std: float = 0.02,
+        truncate: bool = False,
+        keep_elite: bool = False,
+        seed: Seed = 0,
+    ) -> None:
+        super().__init__(seed=seed)
+        self.family = family
+        self.samples = samples
+        self.elite_fraction = elite_fraction
+        self.smoothing = smoothing
+        self.cells = cells
+        self.mixture_weight = mixture_weight
+        self.min_std = min_std
+        self.truncate = truncate
+        self.keep_elite = keep_elite
+
+    @property
+    def batch_size(self) -> int:
+        """Points per round: ``samples``."""
+        return self.samples
+
+    def _start(self) -> None:
+        if self.family not in FAMILIES:
+            raise ConfigError(
+                f"cross-entropy: unknown family '{self.family}' (known: {', '.join(FAMILIES)})"
+            )
+        if not isinstance(self.samples, int) or self.samples < 1:
+            raise ConfigError(
+                f"cross-entropy: samples must be a positive integer, got {self.samples!r}"
+            )
+        if not isinstance(self.cells, int) or self.cells < 1:
+            raise ConfigError(
+                f"cross-entropy: cells must be a positive integer, got {self.cells!r}"
+            )
+        for name in ("elite_fraction", "mixture_weight"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ConfigError(f"cross-entropy: {name} must lie in (0, 1]")
+        if not 0 <= self.smoothing < 1:
+            raise ConfigError("cross-entropy: smoothing must lie in [0, 1)")
+        if not self.min_std > 0:
+            raise ConfigError("cross-entropy: min_std must be positive")
+        self.probabilities = np.full((self.dim, self.cells), 1.0 / self.cells)
+        self.mean = np.full(self.dim, 0.5)
+        self.std = np.full(self.dim, 1.0 / math.sqrt(12.0))
+        self._first_round = True
+        self._elite = np.empty((0, self.dim))
+        self._elite_rho = np.empty(0)
+
+    def ask(self, n: int) -> FloatArray:
+        """``n`` points from the current distribution (uniform in the first round)."""
+        if self._first_round or self.family == "piecewise":
+            return self._sample_piecewise(n)
+        if self.family == "gaussian":
+            return self._sample_gaussian(n)
+        from_piecewise = self.rng.random(n) < self.mixture_weight
+        points = self._sample_gaussian(n)
+        points[from_piecewise] = self._sample_piecewise(int(from_piecewise.sum()))
+        return points
+
+    def _sample_piecewise(self, n: int) -> FloatArray:
+        """Inverse-CDF choice of a cell per coordinate, then uniform inside the cell."""
+        cdf = np.cumsum(self.probabilities, axis=1)
+        u = self.rng.random((n, self.dim))
+        cell = (u[:, :, None] * cdf[None, :, -1:] >= cdf[None, :, :]).sum(axis=2)
+        cell = np.minimum(cell, self.cells - 1)
+        return (cell + self.rng.random((n, self.dim))) / self.cells
+
+    def _sample_gaussian(self, n: int) -> FloatArray:
+        points = self.mean + self.std * self.rng.standard_normal((n, self.dim))
+        if self.truncate:
+            for _ in range(50):  # rejection: P(outside) per coordinate is bounded away from 1
+                outside = (points < 0) | (points > 1)
+                if not outside.any():
+                    break
+                redraw = self.mean + self.std * self.rng.standard_normal((n, self.dim))
+                points = np.where(outside, redraw, points)
+        return np.clip(points, 0.0, 1.0)
+
+    def tell(self, points: FloatArray, robustness: FloatArray) -> None:
+        """Fit both families to the elite of this round and smooth toward the old fit."""
+        p, rho = check_told(points, robustness, self.dim)
+        n_elite = max(1, math.ceil(self.elite_fraction * len(rho)))
+        if self.keep_elite:
+            p = np.concatenate([self._elite, p])
+            rho = np.concatenate([self._elite_rho, rho])
+        order = np.argsort(rho, kind="stable")[:n_elite]
+        elite = p[order]
+        self._elite, self._elite_rho = elite, rho[order]
+        a = self.smoothing
+        cell = np.minimum((elite * self.cells).astype(np.int64), self.cells - 1)
+        counts = np.zeros((self.dim, self.cells))
+        np.add.at(counts, (np.broadcast_to(np.arange(self.dim), cell.shape), cell), 1.0)
+        self.probabilities = a * self.probabilities + (1 - a) * counts / n_elite
+        self.mean = a * self.mean + (1 - a) * elite.mean(axis=0)
+        elite_std = elite.std(axis=0) if n_elite > 1 else np.zeros(self.dim)
+        self.std = np.maximum(a * self.std + (1 - a) * elite_std, self.min_std)
+        self._first_round = False

@@ -1,0 +1,176 @@
+"""``falsify()``: the ask -> decode -> simulate -> monitor -> tell loop of eq. (7).
+
+>>> import numpy as np
+>>> from mtlfalsify import Trace
+>>> from mtlfalsify.falsify import InputSignal, SearchSpace, falsify
+>>> class Gain:  # y(t) = k * u(t); the spec G (y < 0.9) fails when k u(t) >= 0.9
+...     def simulate(self, x0, inputs, times):
+...         return Trace(times, {"y": x0["k"][:, None] * inputs["u"]})
+>>> class Spec:  # stands in for mtlfalsify.parse("G (y < 0.9)")
+...     signals = frozenset({"y"})
+...     def robustness(self, trace):
+...         return (0.9 - trace["y"]).min(axis=1)
+>>> space = SearchSpace({"k": (0.0, 1.0)}, {"u": InputSignal((0, 1), 3, "linear")},
+...                     horizon=1.0, dt=0.5)
+>>> result = falsify(Gain(), Spec(), space, method="uniform", budget=500, seed=1)
+>>> result.falsified, result.robustness < 0
+(True, True)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
+
+import numpy as np
+
+from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify.base import FalsificationResult, Falsifier, FloatArray, RoundRecord, Seed
+from mtlfalsify.falsify.registry import make_falsifier
+from mtlfalsify.falsify.space import SearchSpace
+from mtlfalsify.falsify.system import System
+from mtlfalsify.trace import Trace
+
+#: ``progress(simulations_so_far, best_robustness)`` is called after every round.
+ProgressCallback = Callable[[int, float], None]
+
+
+class RobustnessSpec(Protocol):
+    """What ``falsify`` needs of a spec: :class:`mtlfalsify.spec.Spec` or a stand-in."""
+
+    def robustness(self, trace: Trace) -> Any:
+        """rho(phi, 0) per trace of a batch, shape ``(B,)``."""
+        ...
+
+
+def falsify(
+    system: System,
+    spec: RobustnessSpec,
+    space: SearchSpace,
+    method: str | Falsifier = "cross-entropy",
+    budget: int = 1000,
+    seed: Seed = 0,
+    options: Mapping[str, Any] | None = None,
+    progress: ProgressCallback | None = None,
+    *,
+    stop_on_falsification: bool = True,
+) -> FalsificationResult:
+    """Search ``space`` for an initial state and input that minimise ``spec``'s robustness.
+
+    Solves ``min_{x0, u} rho(phi, y(x0, u), 0)`` (the paper's eq. (7)) by black-box search:
+    each round the falsifier proposes a batch of unit-box points, they are decoded by
+    ``space``, simulated in one ``system.simulate`` call and monitored, and their robustness
+    is told back. The run stops after ``budget`` simulations, or at the first round with a
+    robustness < 0 when ``stop_on_falsification``.
+
+    Args:
+        system: The batched :class:`~mtlfalsify.falsify.system.System`.
+        spec: Anything with ``robustness(trace) -> (B,)``, e.g. a :class:`mtlfalsify.Spec`.
+        space: The search space.
+        method: A registered falsifier name, or a :class:`Falsifier` instance.
+        budget: Maximum number of simulations.
+        seed: Seed of the falsifier (with ``method`` an instance: overrides its own seed).
+        options: Constructor options of a named falsifier.
+        progress: Called as ``progress(simulations, best_robustness)`` after each round.
+        stop_on_falsification: Stop at the first falsifying round (else spend the budget
+            minimising robustness further).
+
+    Returns:
+        The :class:`FalsificationResult`; ``falsified`` iff its robustness is < 0.
+
+    Raises:
+        ConfigError: Bad budget, options, or a system/spec that returns bad shapes.
+        UnknownNameError: Unknown falsifier name.
+    """
+    if not isinstance(budget, (int, np.integer)) or budget < 1:
+        raise ConfigError(f"budget must be a positive number of simulations, got {budget!r}")
+    if isinstance(method, Falsifier):
+        if options:
+            raise ConfigError("options apply to a falsifier given by name, not to an instance")
+        falsifier = method
+    else:
+        falsifier = make_falsifier(method, dict(options or {}), seed=seed)
+    start = time.perf_counter()
+    falsifier.reset(space.dim, seed)
+    simulation_time = robustness_time = 0.0
+    best_rho, best_point, best_trace = math.inf, None, None
+    first_falsifying: int | None = None
+    history: list[RoundRecord] = []
+    used = 0
+    while used < budget:
+        points = falsifier.ask(min(falsifier.batch_size, budget - used))
+        x0, inputs = space.decode(points)
+        tick = time.perf_counter()
+        traces = system.simulate(x0, inputs, space.times)
+        tock = time.perf_counter()
+        rho = _robustness(spec, traces, len(points))
+        simulation_time += tock - tick
+        robustness_time += time.perf_counter() - tock
+        falsifier.tell(points, rho)
+        i = int(np.argmin(rho))
+        if best_point is None or rho[i] < best_rho:
+            best_rho, best_point = float(rho[i]), points[i].copy()
+            best_trace = _with_inputs(traces.select(i) if traces.is_batched else traces, inputs, i)
+        negative = np.flatnonzero(rho < 0)
+        if first_falsifying is None and negative.size:
+            first_falsifying = used + int(negative[0]) + 1
+        used += len(points)
+        history.append(
+            RoundRecord(
+                len(history) + 1, used, float(rho[i]), best_rho, time.perf_counter() - start
+            )
+        )
+        if progress is not None:
+            progress(used, best_rho)
+        if stop_on_falsification and first_falsifying is not None:
+            break
+    wall = time.perf_counter() - start
+    x0_best, controls = space.decode_controls(best_point)
+    return FalsificationResult(
+        falsified=best_rho < 0,
+        robustness=best_rho,
+        point=best_point,
+        x0={name: float(v[0]) for name, v in x0_best.items()},
+        controls={
+            name: {"times": t[0].tolist(), "values": v[0].tolist()}
+            for name, (t, v) in controls.items()
+        },
+        trace=best_trace,
+        simulations=used,
+        simulations_to_falsification=first_falsifying,
+        history=tuple(history),
+        wall_time=wall,
+        simulation_time=simulation_time,
+        robustness_time=robustness_time,
+        falsifier_time=max(wall - simulation_time - robustness_time, 0.0),
+        method=falsifier.name,
+        options=falsifier.get_params(),
+        seed=seed if isinstance(seed, int) else None,
+        spec_name=str(getattr(spec, "name", "")),
+        spec_text=str(getattr(spec, "text", "")),
+        input_names=tuple(space.inputs),
+    )
+
+
+def _robustness(spec: RobustnessSpec, traces: Trace, n: int) -> FloatArray:
+    """``spec.robustness`` as a checked ``(n,)`` float array with no NaN."""
+    if not isinstance(traces, Trace):
+        raise ConfigError(f"System.simulate must return a Trace, got {type(traces).__name__}")
+    if traces.batch_size not in (n, None if n == 1 else n):
+        raise ConfigError(f"System.simulate returned a batch of {traces.batch_size}; expected {n}")
+    rho = np.asarray(spec.robustness(traces), dtype=np.float64).reshape(-1)
+    if rho.size != n:
+        raise ConfigError(f"spec.robustness returned {rho.size} values for {n} traces")
+    if np.isnan(rho).any():
+        raise ConfigError("spec.robustness returned NaN")
+    return rho
+
+
+def _with_inputs(trace: Trace, inputs: Mapping[str, FloatArray], i: int) -> Trace:
+    """Add the inputs of candidate ``i`` the system did not echo, so a saved trace is complete."""
+    missing = {name: values[i] for name, values in inputs.items() if name not in trace.names}
+    if not missing:
+        return trace
+    return Trace(trace.times, {**trace, **missing}, path=trace.path)
