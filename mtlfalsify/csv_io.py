@@ -140,6 +140,13 @@ def _read_header(where: str) -> list[str]:
     except OSError as exc:
         raise TraceError(f"cannot read the file: {exc.strerror}", path=where) from None
     names = [name.strip() for name in next(csv.reader([first]))]
+    other = [sep for sep in ";\t|" if len(names) == 1 and sep in names[0]]
+    if other:
+        raise TraceError(
+            f"the header has no comma but {other[0]!r}; the columns must be separated by commas",
+            path=where,
+            row=1,
+        )
     if all(_is_number(name) for name in names):
         raise TraceError(
             "the first line holds numbers, not column names; a header line such as "

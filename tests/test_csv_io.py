@@ -75,6 +75,8 @@ def test_single_row_and_no_trailing_newline(tmp_path):
             "trace.csv: line 1: error: duplicate column names in the header: 'x'",
         ),
         ("time,,x\n0,1,2\n", "trace.csv: line 1: error: column 2 of the header has no name"),
+        ("time;x\n0;1\n", "trace.csv: line 1: error: the header has no comma but ';'; the"),
+        ("time\tx\n0\t1\n", "trace.csv: line 1: error: the header has no comma but '\\t'"),
         ("time,x\n", "trace.csv: error: no data rows after the header"),
         ("time,x\n\n\n", "trace.csv: error: no data rows after the header"),
         ("time,x\n0,1\n1,\n2,3\n", "trace.csv: line 3: column 'x': error: missing value"),
