@@ -55,6 +55,7 @@ OBSERVATION_FEATURES: tuple[str, ...] = ("gap", "v_ego - v_lead", "v_ego", "a_le
 OBSERVATION_SCALE = np.array([50.0, 10.0, 30.0, 10.0, 10.0], dtype=np.float32)
 #: Scaled observations are clipped to [-OBSERVATION_BOUND, OBSERVATION_BOUND] (finite Box).
 OBSERVATION_BOUND = 50.0
+_INVERSE_SCALE = (1.0 / OBSERVATION_SCALE).astype(np.float32)
 
 
 class Outcome(IntEnum):
@@ -223,7 +224,9 @@ class CarFollowingBatch:
         s_ego, v_ego, a_ego, s_lead, v_lead, a_lead: State arrays, shape (B,), float64.
         t: Steps taken since each pair's reset, shape (B,), int64.
         horizon: Steps each pair may take, ``min(max_steps, len(lead_accel))``, shape (B,).
-        lead_accel: The leader's (clipped) acceleration sequences, shape (B, max_steps).
+        lead_accel: The leader's (clipped) acceleration sequences, shape (B, max_steps): a
+            writable view of time-major storage (step k of every pair is contiguous, so a
+            synchronous batch reads one row per step instead of gathering B strided values).
     """
 
     def __init__(self, n: int, params: CarFollowingParams = DEFAULT_PARAMS) -> None:
@@ -239,8 +242,24 @@ class CarFollowingBatch:
         self.a_lead = np.zeros(n)
         self.t = np.zeros(n, dtype=np.int64)
         self.horizon = np.full(n, params.max_steps, dtype=np.int64)
-        self.lead_accel = np.zeros((n, params.max_steps))
+        self._accel_by_step = np.zeros((params.max_steps, n))
         self._rows = np.arange(n)
+
+    @property
+    def lead_accel(self) -> FloatArray:
+        """The leader accelerations as (B, max_steps), a writable view."""
+        return self._accel_by_step.T
+
+    def set_next_lead_accel(self, accel: ArrayLike) -> None:
+        """Replace the leader acceleration (B,) that the next :meth:`step` applies.
+
+        For adversaries that control the leader online (RARL): the value is clipped to
+        ``lead_accel_bounds`` and overrides the scenario for this step only.
+        """
+        lo, hi = self.params.lead_accel_bounds
+        column = np.minimum(self.t, self.params.max_steps - 1)
+        value = np.asarray(accel, dtype=np.float64).reshape(self.n)
+        self._accel_by_step[column, self._rows] = np.minimum(np.maximum(value, lo), hi)
 
     def reset(
         self,
@@ -271,7 +290,7 @@ class CarFollowingBatch:
         k = idx.size
         v_lead0 = np.broadcast_to(np.asarray(v_lead0, dtype=np.float64), (k,))
         v_ego0 = np.broadcast_to(np.asarray(v_ego0, dtype=np.float64), (k,))
-        acc = np.asarray(lead_accel, dtype=np.float64)
+        acc = np.asarray(lead_accel)
         if acc.ndim != 2 or acc.shape[0] != k or acc.shape[1] < 1:
             raise ConfigError(f"lead_accel must have shape ({k}, L >= 1), got {acc.shape}")
         if not (
@@ -290,8 +309,14 @@ class CarFollowingBatch:
         self.a_lead[idx] = 0.0
         self.t[idx] = 0
         self.horizon[idx] = length
-        self.lead_accel[idx, :length] = np.clip(acc[:, :length], *p.lead_accel_bounds)
-        self.lead_accel[idx, length:] = 0.0
+        lo, hi = p.lead_accel_bounds
+        clipped = np.minimum(np.maximum(acc[:, :length].T, lo), hi)
+        if rows is None:
+            self._accel_by_step[:length] = clipped
+            self._accel_by_step[length:] = 0.0
+        else:
+            self._accel_by_step[:length, idx] = clipped
+            self._accel_by_step[length:, idx] = 0.0
         return gap
 
     @property
@@ -310,11 +335,15 @@ class CarFollowingBatch:
         Features: gap / 50 m, (v_ego - v_lead) / 10 m/s, v_ego / 30 m/s, a_lead / 10 m/s^2,
         a_ego / 10 m/s^2, clipped to +-``OBSERVATION_BOUND`` so they always lie in the Box.
         """
-        features = np.stack(
-            [self.gap, self.v_ego - self.v_lead, self.v_ego, self.a_lead, self.a_ego], axis=1
-        ).astype(np.float32)
-        features /= OBSERVATION_SCALE
-        return np.clip(features, -OBSERVATION_BOUND, OBSERVATION_BOUND, out=features)
+        features = np.empty((self.n, 5), dtype=np.float32)
+        features[:, 0] = self.s_lead - self.s_ego
+        features[:, 1] = self.v_ego - self.v_lead
+        features[:, 2] = self.v_ego
+        features[:, 3] = self.a_lead
+        features[:, 4] = self.a_ego
+        features *= _INVERSE_SCALE
+        np.maximum(features, -OBSERVATION_BOUND, out=features)
+        return np.minimum(features, OBSERVATION_BOUND, out=features)
 
     def signals(self) -> dict[str, FloatArray]:
         """The current sample of every recorded signal (copies), names as ``SIGNAL_NAMES``."""
@@ -342,11 +371,15 @@ class CarFollowingBatch:
             :class:`Outcome` codes (B,) after the step (see :meth:`outcome`).
         """
         p = self.params
-        a_ego = np.clip(
-            np.asarray(ego_accel, dtype=np.float64).reshape(self.n), *p.ego_accel_bounds
+        lo, hi = p.ego_accel_bounds
+        a_ego = np.minimum(
+            np.maximum(np.asarray(ego_accel, dtype=np.float64).reshape(self.n), lo), hi
         )
-        column = np.minimum(self.t, p.max_steps - 1)
-        a_cmd = self.lead_accel[self._rows, column]
+        first, last = int(self.t.min()), int(self.t.max())
+        if first == last:  # synchronous batch (rollouts): one contiguous row
+            a_cmd = self._accel_by_step[min(first, p.max_steps - 1)]
+        else:
+            a_cmd = self._accel_by_step[np.minimum(self.t, p.max_steps - 1), self._rows]
         s_ego, v_ego = advance(self.s_ego, self.v_ego, a_ego, p.dt, stop_at_zero=False)
         s_lead, v_lead = advance(self.s_lead, self.v_lead, a_cmd, p.dt, stop_at_zero=True)
         a_lead = (v_lead - self.v_lead) / p.dt

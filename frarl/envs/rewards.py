@@ -55,14 +55,16 @@ def acc_reward(
     """
     too_close = ~failed & (gap < s_safe)
     too_slow = ~failed & ~too_close & (v_ego < v_lead)
-    # Evaluate each term only where it applies, so unused entries cannot overflow or divide by 0.
-    close_term = -0.1 * np.exp(
-        -5.0 * np.where(too_close, gap / np.where(too_close, s_safe, 1.0), 0.0)
+    # Divide only where a term applies (elsewhere the ratio is 0), so unused entries can
+    # neither divide by zero nor overflow the exponential.
+    zeros = np.zeros(np.shape(gap))
+    close = np.divide(gap, s_safe, out=zeros.copy(), where=too_close)
+    slow = np.divide(v_ego, v_lead, out=zeros, where=too_slow)
+    close_term = -0.1 * np.exp(-5.0 * close)
+    slow_term = -0.05 * np.exp(-5.0 * slow)
+    return np.where(
+        failed, -1.0, np.where(too_close, close_term, np.where(too_slow, slow_term, 0.0))
     )
-    slow_term = -0.05 * np.exp(
-        -5.0 * np.where(too_slow, v_ego / np.where(too_slow, v_lead, 1.0), 0.0)
-    )
-    return np.select([failed, too_close, too_slow], [-1.0, close_term, slow_term], 0.0)
 
 
 def step_reward(

@@ -40,7 +40,6 @@ from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
 
 Policy = Callable[[NDArray[np.float32]], object]
-TERMINAL_CODES = np.array([Outcome.COLLISION, Outcome.REVERSE], dtype=np.int8)
 
 
 @dataclass(frozen=True)
@@ -121,7 +120,7 @@ def run_closed_loop(
             chosen = np.asarray(policy(obs[rows]), dtype=np.float64).reshape(rows.size)
             accel[rows] = action_to_accel(chosen, bounds)
             code = sim.step(accel, active)
-        failed = np.isin(code, TERMINAL_CODES)
+        failed = (code == Outcome.COLLISION) | (code == Outcome.REVERSE)
         gap, s_safe = sim.gap, sim.s_safe
         reward = step_reward(system, failed, gap, s_safe, sim.v_ego, sim.v_lead)
         returns += np.where(active, reward, 0.0)
@@ -188,7 +187,7 @@ def rollout(
                 chunk.gap0,
                 chunk.v_lead0,
                 chunk.v_ego0,
-                np.asarray(chunk.lead_accel, dtype=np.float64),
+                chunk.lead_accel,
                 rng=rng,
             )
         )

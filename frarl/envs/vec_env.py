@@ -77,6 +77,20 @@ class CarFollowingVecEnv(VecEnv):
             self._scenarios = default_scenarios()
         return self._scenarios
 
+    @property
+    def simulator(self) -> CarFollowingBatch:
+        """The batched simulator (e.g. for ``set_next_lead_accel`` by an online adversary)."""
+        return self._sim
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator that draws scenarios and sampled gaps (checkpoint it to resume)."""
+        return self._rng
+
+    @rng.setter
+    def rng(self, generator: np.random.Generator) -> None:
+        self._rng = generator
+
     def set_scenario_source(self, source: ScenarioSource) -> None:
         """Draw the scenarios of every episode that starts from now on from ``source``."""
         self._scenarios = source

@@ -255,8 +255,19 @@ class MixtureSource:
         self.probabilities = w / w.sum()
 
     def sample(self, n: int, rng: np.random.Generator) -> ScenarioSet:
-        """Draw ``n`` scenarios; row j comes from the source chosen for it."""
-        choice = rng.choice(len(self.sources), size=n, p=self.probabilities)
+        """Draw ``n`` scenarios; row j comes from the source chosen for it.
+
+        Sources that are empty right now (a :class:`ScenarioPool` before the first
+        falsification) are skipped and the other weights renormalised.
+
+        Raises:
+            ConfigError: If every source with a positive weight is empty.
+        """
+        sizes = [len(s) if hasattr(s, "__len__") else 1 for s in self.sources]
+        p = np.where(np.array(sizes) > 0, self.probabilities, 0.0)
+        if not p.sum() > 0:
+            raise ConfigError("every scenario source of the mixture is empty")
+        choice = rng.choice(len(self.sources), size=n, p=p / p.sum())
         parts, positions = [], []
         for i, source in enumerate(self.sources):
             rows = np.flatnonzero(choice == i)

@@ -188,3 +188,14 @@ def test_reset_rejects_bad_input():
         sim.reset([10.0, 10.0], [-1.0, 1.0], [1.0, 1.0], np.zeros((2, 5)))
     with pytest.raises(ConfigError, match="finite"):
         sim.reset([10.0, 10.0], [1.0, 1.0], [1.0, 1.0], np.full((2, 5), np.nan))
+
+
+def test_set_next_lead_accel_overrides_one_step_per_row():
+    sim = make(np.array([20.0, 20.0]), np.array([20.0, 20.0]), np.array([30.0, 30.0]), 0.0)
+    sim.step(np.zeros(2), active=np.array([True, False]))  # rows now at different steps
+    sim.set_next_lead_accel(np.array([2.0, -30.0]))
+    sim.step(np.zeros(2))
+    assert sim.a_lead.tolist() == pytest.approx([2.0, -10.0])  # clipped to the bounds
+    sim.step(np.zeros(2))
+    assert sim.a_lead.tolist() == [0.0, 0.0]  # the scenario resumes
+    assert sim.lead_accel.shape == (2, 500)

@@ -117,3 +117,20 @@ def test_pool_is_fifo_and_samples():
     assert len(pool) == 3
     assert pool.scenarios.v_lead0.tolist() == [1.0, 2.0, 2.0]
     assert set(pool.sample(20, np.random.default_rng(0)).v_lead0) <= {1.0, 2.0}
+
+
+def test_mixture_skips_an_empty_pool_until_it_fills():
+    pool = ScenarioPool()
+    mix = MixtureSource([tagged(3, 1), pool], [0.5, 0.5])
+    assert set(mix.sample(50, np.random.default_rng(0)).v_lead0) == {1.0}
+    pool.add(tagged(2, 2))
+    assert set(mix.sample(200, np.random.default_rng(0)).v_lead0) == {1.0, 2.0}
+    with pytest.raises(ConfigError, match="empty"):
+        MixtureSource([ScenarioPool()], [1.0]).sample(1, np.random.default_rng(0))
+
+
+def test_concatenate_needs_equal_lengths():
+    joined = ScenarioSet.concatenate([tagged(2, 1), tagged(3, 2)])
+    assert len(joined) == 5
+    with pytest.raises(ConfigError, match="lengths"):
+        ScenarioSet.concatenate([tagged(1, 1, length=5), tagged(1, 1, length=6)])
