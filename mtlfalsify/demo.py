@@ -3,7 +3,8 @@
 Every car-following trace under ``examples/frarl/`` is checked against every spec of
 ``specs/frarl/ba.mtl`` and ``specs/frarl/acc.mtl``, and the generic ``examples/basic/``
 trace against ``examples/basic/spec.mtl``. The table lists, per trace and spec, the
-robustness at t = 0, the verdict, the first violation time, and whether the verdict is the one
+robustness at t = 0, the verdict, the critical witness of a violation (the predicate and
+sample that decide the robustness, see :meth:`Spec.explain`), and whether the verdict is the one
 the trace was built to show (:data:`EXPECTED`, written by hand from the scenarios that
 ``examples/make_examples.py`` simulates). The exit status is 0 when every verdict is the
 expected one, else 1.
@@ -41,42 +42,57 @@ EXPECTED: dict[str, dict[str, bool]] = {
 
 
 def check_examples() -> Iterator[tuple[Path, Path, SpecResult]]:
-    """Yield ``(trace file, spec file, result)`` for every example trace and shipped spec."""
+    """Yield ``(trace file, spec file, result)`` for every shipped spec and example trace.
+
+    Violated specs carry their explanation (the critical witness).
+    """
     for trace_dir, spec_dir in SUITES:
-        spec_files = sorted(spec_dir.glob("*.mtl"))
-        for trace_path in sorted(trace_dir.glob("*.csv")):
-            trace = read_trace(trace_path)
-            for spec_path in spec_files:
-                for spec in load_all(spec_path).values():
-                    yield trace_path, spec_path, evaluate(spec, trace)
+        traces = {path: read_trace(path) for path in sorted(trace_dir.glob("*.csv"))}
+        for spec_path in sorted(spec_dir.glob("*.mtl")):
+            for spec in load_all(spec_path).values():
+                for trace_path, trace in traces.items():
+                    yield trace_path, spec_path, evaluate(spec, trace, explain=True)
 
 
 def main() -> int:
-    """Print the verdict table; return 0 if every verdict is the expected one, else 1."""
-    rows = [("trace", "spec file", "spec", "robustness", "verdict", "first violation", "as built")]
+    """Print the verdict tables; return 0 if every verdict is the expected one, else 1."""
+    heading = (
+        "spec",
+        "trace",
+        "robustness",
+        "verdict",
+        "decided by (critical witness)",
+        "as built",
+    )
+    tables: dict[Path, list[tuple[str, ...]]] = {}
     unexpected = 0
     for trace_path, spec_path, result in check_examples():
         expected = EXPECTED.get(trace_path.stem, {}).get(result.name)
         matches = expected is None or expected == result.satisfied
         unexpected += not matches
-        when = result.first_violation_time
-        rows.append(
+        witness = result.explanation.witness if result.explanation is not None else None
+        decided = "-"
+        if witness is not None:
+            decided = f"{witness.predicate} at t = {format_number(witness.time)}"
+        tables.setdefault(spec_path, [heading]).append(
             (
-                str(trace_path.relative_to(REPOSITORY_ROOT)),
-                str(spec_path.relative_to(REPOSITORY_ROOT)),
                 result.name,
+                trace_path.name,
                 format_number(result.robustness),
                 verdict_word(result.satisfied),
-                "-" if when is None else f"t = {format_number(when)}",
+                decided,
                 "?" if expected is None else ("yes" if matches else "NO"),
             )
         )
-    print("Shipped example traces checked against the shipped specs (robustness at t = 0):\n")
-    print("\n".join(format_table(rows, right_aligned={3})))
+    print("The shipped example traces checked against the shipped specs (robustness at t = 0)")
+    for spec_path, rows in tables.items():
+        print(f"\n{spec_path.relative_to(REPOSITORY_ROOT)}")
+        print("\n".join("  " + line for line in format_table(rows, right_aligned={2})))
+    count = sum(len(rows) - 1 for rows in tables.values())
     if unexpected:
-        print(f"\n{unexpected} verdict(s) differ from what the traces were built to show")
+        print(f"\n{unexpected} of {count} verdicts differ from what the traces were built to show")
         return 1
-    print(f"\nall {len(rows) - 1} verdicts are the ones the example traces were built to show")
+    print(f"\nall {count} verdicts are the ones the example traces were built to show")
     return 0
 
 

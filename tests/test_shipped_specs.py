@@ -87,10 +87,38 @@ def test_fast_engine_agrees_with_the_reference_engine(trace_path):
 def test_demo_prints_every_verdict_and_exits_0(capsys):
     assert demo_main() == 0
     out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith("examples/")]
-    assert len(rows) == len(list(check_examples()))
-    assert all(line.rstrip().endswith("yes") for line in rows)
-    assert "all 27 verdicts are the ones the example traces were built to show" in out
+    sections = out.split("\n\n")
+    assert [section.splitlines()[0] for section in sections[1:-1]] == [
+        "specs/frarl/acc.mtl",
+        "specs/frarl/ba.mtl",
+        "examples/basic/spec.mtl",
+    ]
+    rows = [line.split() for line in out.splitlines() if line.startswith("  ")]
+    rows = [row for row in rows if row[0] != "spec"]  # drop the headings
+    assert len(rows) == len(list(check_examples())) == 27
+    assert all(row[-1] == "yes" for row in rows)
+    collision = [row for row in rows if row[:2] == ["safety", "collision.csv"]]
+    assert (
+        collision
+        == [
+            [
+                "safety",
+                "collision.csv",
+                "-0.32",
+                "VIOLATED",
+                "gap",
+                "<=",
+                "0",
+                "at",
+                "t",
+                "=",
+                "4.24",
+                "yes",
+            ]
+        ]
+        * 2
+    )
+    assert sections[-1] == "all 27 verdicts are the ones the example traces were built to show\n"
     assert {spec_dir for _, spec_dir in SUITES} == {
         shipped_spec("frarl/ba.mtl").parent,
         EXAMPLES_DIR / "basic",
