@@ -64,3 +64,11 @@ def test_ci_runs_exactly_the_readme_test_command():
     setup = makefile.split("$(VENV)/.installed:", 1)[1]
     assert setup.index("torch==2.13.0") < setup.index("-e '.[")
     assert "demo: setup\n\t$(BIN)/python -m mtlfalsify.demo" in makefile
+
+
+def test_readme_links_point_at_existing_files():
+    readme = (REPOSITORY_ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(([^)#]+)\)", readme)
+    assert links, "the README links its docs"
+    for link in links:
+        assert (REPOSITORY_ROOT / link).is_file(), link
