@@ -15,7 +15,7 @@ its monitor once, on first use, and answers the questions users ask of a trace:
 >>> from mtlfalsify import Trace, parse
 >>> spec = parse("G[0, 1] (x > 0)")
 >>> trace = Trace([0.0, 0.5, 1.0, 1.5], {"x": [3.0, 2.0, 1.0, -1.0]})
->>> float(spec.robustness(trace)), bool(spec.satisfied(trace)), spec.first_violation_time(trace)
+>>> spec.robustness(trace), spec.satisfied(trace), spec.first_violation_time(trace)
 (1.0, True, 0.5)
 """
 
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -125,17 +124,17 @@ class Spec:
         self.check_signals(trace)
         return self.monitor.satisfaction_signal(trace)
 
-    def robustness(self, trace: Trace) -> Any:
+    def robustness(self, trace: Trace) -> float | NDArray[np.float64]:
         """rho(phi, 0), the robustness at the first sample: a float, or ``(B,)`` if batched."""
         values = self.robustness_signal(trace)[..., 0]
         return float(values) if values.ndim == 0 else values
 
-    def satisfied(self, trace: Trace) -> Any:
+    def satisfied(self, trace: Trace) -> bool | NDArray[np.bool_]:
         """Whether phi holds at the first sample: a bool, or a ``(B,)`` bool array if batched."""
         verdicts = self.satisfaction_signal(trace)[..., 0]
         return bool(verdicts) if verdicts.ndim == 0 else verdicts
 
-    def first_violation_time(self, trace: Trace) -> Any:
+    def first_violation_time(self, trace: Trace) -> float | NDArray[np.float64] | None:
         """The time of the first sample at which phi is false.
 
         Returns:
