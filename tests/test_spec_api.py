@@ -210,3 +210,13 @@ def test_load_errors_are_located(tmp_path):
 def test_public_functions_are_the_spec_module_ones():
     assert mtlfalsify.parse is parse
     assert mtlfalsify.UNTIL_VARIANTS == ("strict", "non-strict", "inclusive")
+
+
+@pytest.mark.parametrize("module_name", ["mtlfalsify", "mtlfalsify.spec", "mtlfalsify.csv_io"])
+def test_docstring_examples_run(module_name):
+    import doctest
+    import importlib
+
+    outcome = doctest.testmod(importlib.import_module(module_name))
+    assert outcome.attempted > 0
+    assert outcome.failed == 0
