@@ -129,18 +129,46 @@ def _non_finite_message(
     return text + "; robustness is undefined there"
 
 
+#: Operations that can turn a non-finite operand into a finite result (``exp(-inf) = 0``,
+#: ``1 / inf = 0``, ``nan ^ 0 = 1``, ``min(inf, 1) = 1``): their operands are checked.
+#: Every other operation propagates nan/inf to its result, which is checked further up.
+_MASKING = frozenset({"exp", "/", "^", "min", "max"})
+
+
 def evaluate_expr(
     expr: ast.Expr,
     signals: Mapping[str, FloatArray],
     times: FloatArray,
     cache: dict[ast.Expr, FloatArray | float] | None = None,
 ) -> FloatArray | float:
-    """Evaluate an arithmetic expression elementwise over the samples.
+    """Evaluate an arithmetic expression elementwise over the samples; all values finite.
 
-    Every node's value is checked with :func:`check_finite`, so an intermediate nan/inf that a
-    later operation would hide (``exp(-exp(1000))``) is still reported. ``cache`` (keyed by
-    node) lets a caller evaluate shared sub-expressions once.
+    The result is checked with :func:`check_finite`, and so are the operands of operations
+    that could hide a non-finite intermediate (:data:`_MASKING`), so ``exp(-exp(1000))`` is
+    reported although it evaluates to 0. On failure the expression is re-evaluated checking
+    every node, so the message names the innermost offending sub-expression. ``cache``
+    (keyed by node) lets a caller evaluate shared sub-expressions once.
+
+    Raises:
+        TraceError: At the first non-finite value (see :func:`check_finite`).
     """
+    value = _evaluate(expr, signals, times, cache, check_all=False)
+    try:
+        return check_finite(expr, value, times)
+    except TraceError:
+        _evaluate(expr, signals, times, None, check_all=True)  # raises at the innermost culprit
+        raise
+
+
+def _evaluate(
+    expr: ast.Expr,
+    signals: Mapping[str, FloatArray],
+    times: FloatArray,
+    cache: dict[ast.Expr, FloatArray | float] | None,
+    *,
+    check_all: bool,
+) -> FloatArray | float:
+    """Evaluate ``expr``; check the operands of masking operations, or every node."""
     if cache is not None and expr in cache:
         return cache[expr]
     if isinstance(expr, ast.Num):
@@ -148,11 +176,26 @@ def evaluate_expr(
     elif isinstance(expr, ast.Signal):
         value = signals[expr.name]
     else:
-        operands = [evaluate_expr(child, signals, times, cache) for child in ast.children(expr)]
-        value = check_finite(expr, apply_arith(expr, operands), times)
+        children = ast.children(expr)
+        operands = [
+            _evaluate(child, signals, times, cache, check_all=check_all) for child in children
+        ]
+        if not check_all and _operation(expr) in _MASKING:
+            for child, operand in zip(children, operands, strict=True):
+                if not isinstance(child, (ast.Num, ast.Signal)):
+                    check_finite(child, operand, times)
+        value = apply_arith(expr, operands)
+        if check_all:
+            check_finite(expr, value, times)
     if cache is not None:
         cache[expr] = value
     return value
+
+
+def _operation(expr: ast.Expr) -> str:
+    if isinstance(expr, ast.BinOp):
+        return expr.op
+    return expr.func if isinstance(expr, ast.Call) else "neg"
 
 
 # --------------------------------------------------------------------------- predicates
@@ -170,6 +213,8 @@ def predicate_robustness(
         if op in ("<", "<="):
             return np.subtract(right, left)
         if op in (">", ">="):
+            if isinstance(right, float) and right == 0.0:
+                return left  # x - 0 is x, bit for bit; saves a pass over the trace
             return np.subtract(left, right)
         return np.negative(np.abs(np.subtract(left, right)))
 

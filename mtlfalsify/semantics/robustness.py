@@ -125,8 +125,16 @@ class Monitor:
 
     def _run(self, trace: Trace, *, truth: bool) -> FloatArray:
         registers = self._registers(trace, truth=truth)
-        # a fresh, writable array the caller owns (registers may alias folded constants)
-        return np.array(self._shaped(registers[self._output], trace), dtype=np.float64)
+        out = registers[self._output]
+        if (
+            isinstance(out, np.ndarray)
+            and out.flags.owndata
+            and out.flags.writeable
+            and out.shape == self._shape(trace)
+        ):
+            return out  # computed by this call and referenced nowhere else: no copy needed
+        # otherwise (trace data, a constant, a view) the caller gets its own writable copy
+        return np.array(self._shaped(out, trace), dtype=np.float64)
 
     def _registers(self, trace: Trace, *, truth: bool) -> list[Value]:
         trace.require(self.signals)
@@ -137,9 +145,11 @@ class Monitor:
         return registers
 
     @staticmethod
-    def _shaped(value: Value, trace: Trace) -> FloatArray:
-        shape = (len(trace),) if trace.batch_size is None else (trace.batch_size, len(trace))
-        return np.broadcast_to(np.asarray(value, np.float64), shape)
+    def _shape(trace: Trace) -> tuple[int, ...]:
+        return (len(trace),) if trace.batch_size is None else (trace.batch_size, len(trace))
+
+    def _shaped(self, value: Value, trace: Trace) -> FloatArray:
+        return np.broadcast_to(np.asarray(value, np.float64), self._shape(trace))
 
     # ------------------------------------------------------------------ compilation
 

@@ -145,11 +145,13 @@ def _sliding_until(p: FloatArray, q: FloatArray, length: int) -> FloatArray:
     pb, qb = _blocks(p, length, -INF, total), _blocks(q, length, INF, total)
     suffix_p, suffix_q = _scan_suffix_blocks(pb, qb)
     prefix_p = _scan_prefix_blocks(pb, qb)
-    shape = p.shape
-    suffix_p = _unblock(suffix_p, shape, total)[..., :n]
-    suffix_q = _unblock(suffix_q, shape, total)[..., :n]
-    prefix_p = _unblock(prefix_p, shape, total)[..., length - 1 : length - 1 + n]
-    return np.maximum(suffix_p, np.minimum(suffix_q, prefix_p))
+    # Sample i = offset k of block c: its window is the suffix from k composed with the
+    # prefix up to offset k - 1 of block c + 1 (k = 0: the whole block c, i.e. the suffix).
+    # Combined in block layout, so only one array is transposed back.
+    tail = suffix_p[1:, :-1]
+    np.minimum(suffix_q[1:, :-1], prefix_p[:-1, 1:], out=prefix_p[:-1, 1:])
+    np.maximum(tail, prefix_p[:-1, 1:], out=tail)
+    return _unblock(suffix_p, p.shape, total)[..., :n]
 
 
 def _suffix_until(p: FloatArray, q: FloatArray) -> FloatArray:

@@ -138,22 +138,28 @@ def window_reduce(values: FloatArray, windows: Windows, op: np.ufunc) -> FloatAr
     n = windows.n
     if windows.offsets is not None:
         k, m = windows.offsets
-        out = np.full(values.shape, identity)
         if k >= n or (m is not None and m < k):
-            return out
+            return np.full(values.shape, identity)
         shifted = values[..., k:]
         if m is None:
-            out[..., : n - k] = _suffix_accumulate(shifted, op)
+            reduced = _suffix_accumulate(shifted, op)
         else:
-            out[..., : n - k] = _sliding_reduce(shifted, m - k + 1, op, identity)
+            reduced = _sliding_reduce(shifted, m - k + 1, op, identity)
+        if k == 0:
+            return reduced
+        out = np.empty(values.shape)  # windows start k samples ahead: the last k are empty
+        out[..., : n - k] = reduced
+        out[..., n - k :] = identity
         return out
     lo, hi = windows.bounds()
     return _range_reduce(values, lo, hi, op, identity)
 
 
 def _suffix_accumulate(values: FloatArray, op: np.ufunc) -> FloatArray:
-    """``out[..., i] = op.reduce(values[..., i:])``."""
-    return op.accumulate(values[..., ::-1], axis=-1)[..., ::-1]
+    """``out[..., i] = op.reduce(values[..., i:])`` (a contiguous result)."""
+    out = np.empty(values.shape)
+    op.accumulate(values[..., ::-1], axis=-1, out=out[..., ::-1])
+    return out
 
 
 def _sliding_reduce(values: FloatArray, length: int, op: np.ufunc, identity: float) -> FloatArray:
