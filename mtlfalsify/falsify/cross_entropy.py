@@ -18,6 +18,11 @@ dimension:
   otherwise; both are refitted to the same elite. The piecewise part keeps exploring the
   whole box while the Gaussian part concentrates fast around the elite.
 
+Elitism (``keep_elite``, on by default; S-TaLiRo's method has it off): the elite is chosen
+from this round's samples *and the previous elite*, so the fitted distribution never forgets
+the best points found so far. On the ARCH-COMP chasing-cars benchmark it is what makes CC4
+falsifiable within budget (measurements in ``docs/falsification.md``).
+
 The first round is uniform in every family (the piecewise family starts uniform; the Gaussian
 starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
 """
@@ -64,7 +69,7 @@ class CrossEntropy(Falsifier):
         mixture_weight: float = 0.5,
         min_std: float = 0.02,
         truncate: bool = False,
-        keep_elite: bool = False,
+        keep_elite: bool = True,
         seed: Seed = 0,
     ) -> None:
         super().__init__(seed=seed)

@@ -263,11 +263,12 @@ class SearchSpace:
                 knots = starts[0]
                 idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
                 w = (t - knots[idx]) / (knots[idx + 1] - knots[idx])
-                out[name] = values[:, idx] * (1 - w) + values[:, idx + 1] * w
+                curve = values[:, idx] * (1 - w) + values[:, idx + 1] * w
             else:
                 curve = PchipInterpolator(starts[0], values, axis=1)(t)
-                lo, hi = sig.bounds  # rounding only: pchip stays within its knot values
-                out[name] = np.clip(curve, lo, hi)
+            if sig.interpolation != "constant":
+                # clip only removes rounding: both interpolants stay within their knot values
+                out[name] = np.clip(curve, *sig.bounds)
         return out
 
     def decode(self, points: ArrayLike) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:

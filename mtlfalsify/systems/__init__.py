@@ -41,4 +41,7 @@ def load_system(reference: str) -> object:
         raise ConfigError(f"module '{module_name}' has no attribute '{attribute}'") from None
     if not callable(factory):
         raise ConfigError(f"'{reference}' is not a class or factory")
-    return factory()
+    try:
+        return factory()
+    except TypeError as exc:  # it needs arguments: the CLI can only build argument-less systems
+        raise ConfigError(f"cannot create '{reference}' without arguments: {exc}") from None

@@ -1,0 +1,282 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mtlfalsify.errors import ConfigError, UnknownNameError
+from mtlfalsify.falsify import (
+    CrossEntropy,
+    SimulatedAnnealing,
+    UniformRandom,
+    falsify,
+    make_falsifier,
+    registry,
+)
+from mtlfalsify.falsify.base import Falsifier
+
+from .conftest import AlwaysAbove, Bowl
+
+METHODS = ["uniform", "montecarlo", "cross-entropy"]
+BUDGET = 2000
+
+
+def sims_needed(problem, method, seed, options=None):
+    system, spec, space = problem
+    result = falsify(system, spec, space, method=method, budget=BUDGET, seed=seed, options=options)
+    return result.simulations_to_falsification or BUDGET + 1
+
+
+@pytest.mark.parametrize(
+    ("method", "options"),
+    [
+        ("montecarlo", None),
+        ("cross-entropy", None),
+        ("cross-entropy", {"family": "piecewise"}),
+        ("cross-entropy", {"family": "gaussian"}),
+        ("cross-entropy", {"keep_elite": False}),
+    ],
+)
+def test_guided_falsifiers_beat_uniform_on_a_planted_region(bowl_problem, method, options):
+    # The region is a 4-ball of radius 0.1 in the initial states (volume 4.9e-4 of their
+    # box): uniform sampling needs ~2000 simulations on average (median 1082 over these seeds).
+    seeds = range(5)
+    guided = np.median([sims_needed(bowl_problem, method, s, options) for s in seeds])
+    uniform = np.median([sims_needed(bowl_problem, "uniform", s) for s in seeds])
+    assert guided <= BUDGET
+    assert guided < uniform / 2
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_uniform_region_is_found_by_every_method(method):
+    # A violation region covering a quarter of the box: everyone finds it fast.
+    system = Bowl([0.0, 0.0, 0.0, 0.0])
+    from mtlfalsify.falsify.space import InputSignal, SearchSpace
+
+    space = SearchSpace(
+        {f"x{j}": (0.0, 1.0) for j in range(4)},
+        {"u": InputSignal((0.0, 1.0), 2, "linear")},
+        horizon=1.0,
+        dt=0.5,
+    )
+    result = falsify(system, AlwaysAbove(0.5), space, method=method, budget=500, seed=0)
+    assert result.falsified
+    assert result.robustness < 0
+    assert result.simulations_to_falsification <= result.simulations <= 500
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_deterministic_per_seed(bowl_problem, method):
+    system, spec, space = bowl_problem
+    runs = [falsify(system, spec, space, method=method, budget=300, seed=s) for s in (7, 7, 8)]
+    assert runs[0].history == runs[1].history or _same_history(runs[0], runs[1])
+    np.testing.assert_array_equal(runs[0].point, runs[1].point)
+    assert not np.array_equal(runs[0].point, runs[2].point)
+
+
+def _same_history(a, b):
+    return [(r.simulations, r.round_min) for r in a.history] == [
+        (r.simulations, r.round_min) for r in b.history
+    ]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_ask_tell_sequence_is_reproducible(method):
+    def proposals(seed):
+        opt = make_falsifier(method, seed=seed)
+        opt.reset(dim=3)
+        out = []
+        for _ in range(5):
+            pts = opt.ask(opt.batch_size)
+            out.append(pts)
+            opt.tell(pts, (pts**2).sum(axis=1) - 0.01)
+        return np.concatenate(out)
+
+    a, b = proposals(3), proposals(3)
+    np.testing.assert_array_equal(a, b)
+    assert ((a >= 0) & (a <= 1)).all()
+    # a Generator seed is accepted too
+    opt = make_falsifier(method, seed=np.random.default_rng(3))
+    opt.reset(dim=3)
+    assert opt.ask(4).shape == (4, 3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from(METHODS), st.floats(-0.5, 1.5), st.integers(0, 1000))
+def test_falsified_exactly_when_robustness_is_negative(method, level, seed):
+    # G (y >= level) on the bowl: y >= 0 everywhere, so levels <= 0 can never be violated.
+    system = Bowl([0.5, 0.5, 0.5, 0.5])
+    from mtlfalsify.falsify.space import InputSignal, SearchSpace
+
+    space = SearchSpace(
+        {f"x{j}": (0.0, 1.0) for j in range(4)},
+        {"u": InputSignal((0.0, 1.0), 2, "constant")},
+        horizon=1.0,
+        dt=0.5,
+    )
+    spec = AlwaysAbove(level)
+    result = falsify(system, spec, space, method=method, budget=120, seed=seed)
+    assert result.falsified == (result.robustness < 0)
+    if level <= 0:
+        assert not result.falsified
+    # the reported robustness is the spec's value on the reported trace
+    assert spec.robustness(result.trace) == pytest.approx(result.robustness)
+    # and on a fresh simulation of the reported point
+    x0, inputs = space.decode(result.point)
+    assert spec.robustness(system.simulate(x0, inputs, space.times))[0] == pytest.approx(
+        result.robustness
+    )
+
+
+def test_stop_on_falsification_false_spends_the_budget(bowl_problem):
+    system, _, space = bowl_problem
+    easy = AlwaysAbove(0.5)
+    first = falsify(system, easy, space, method="cross-entropy", budget=400, seed=0)
+    full = falsify(
+        system, easy, space, method="cross-entropy", budget=400, seed=0, stop_on_falsification=False
+    )
+    assert first.simulations < 400
+    assert full.simulations == 400
+    assert full.robustness <= first.robustness
+    assert full.simulations_to_falsification == first.simulations_to_falsification
+    assert [r.simulations for r in full.history] == list(range(50, 401, 50))
+    assert all(
+        a.best_robustness >= b.best_robustness
+        for a, b in zip(full.history, full.history[1:], strict=False)
+    )
+
+
+def test_progress_callback_and_timing(bowl_problem):
+    system, spec, space = bowl_problem
+    calls = []
+    result = falsify(
+        system,
+        spec,
+        space,
+        method="uniform",
+        budget=120,
+        seed=0,
+        progress=lambda n, b: calls.append((n, b)),
+    )
+    assert [n for n, _ in calls] == [50, 100, 120]
+    assert calls[-1][1] == result.robustness
+    assert result.wall_time >= result.simulation_time + result.robustness_time
+    assert result.falsifier_time >= 0
+
+
+def test_cross_entropy_concentrates_on_the_elite():
+    opt = CrossEntropy(family="mixed", seed=0)
+    opt.reset(dim=2)
+    for _ in range(15):
+        pts = opt.ask(opt.batch_size)
+        opt.tell(pts, np.abs(pts - [0.9, 0.1]).sum(axis=1))
+    np.testing.assert_allclose(opt.mean, [0.9, 0.1], atol=0.05)
+    assert opt.probabilities[0].argmax() == 22
+    assert opt.probabilities[1].argmax() == 2
+    np.testing.assert_allclose(opt.probabilities.sum(axis=1), 1.0)
+
+
+def test_montecarlo_accepts_downhill_and_adapts():
+    opt = SimulatedAnnealing(chains=5, adapt_every=10, seed=0)
+    opt.reset(dim=2)
+    start = opt.ask(5)
+    opt.tell(start, np.arange(5.0))
+    assert opt._beta > 0
+    moves = opt.ask(5)
+    assert np.linalg.norm(moves - start, axis=1).max() <= 0.5 + 1e-12  # within the step
+    opt.tell(moves, np.full(5, -10.0))  # all downhill: all accepted
+    np.testing.assert_array_equal(opt._x, moves)
+    beta_before = opt._beta
+    for _ in range(2):
+        pts = opt.ask(5)
+        opt.tell(pts, np.full(5, -10.0))  # flat: accept everything -> colder, longer steps
+    assert opt._beta > beta_before
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "message"),
+    [
+        (UniformRandom, {"samples": 0}, "samples"),
+        (SimulatedAnnealing, {"chains": 0}, "chains"),
+        (SimulatedAnnealing, {"target_acceptance": 1.5}, "target_acceptance"),
+        (CrossEntropy, {"family": "beta"}, "unknown family"),
+        (CrossEntropy, {"smoothing": 1.0}, "smoothing"),
+        (CrossEntropy, {"elite_fraction": 0.0}, "elite_fraction"),
+    ],
+)
+def test_bad_parameters_fail_at_reset_not_in_the_constructor(cls, kwargs, message):
+    opt = cls(**kwargs)  # constructors only store parameters
+    with pytest.raises(ConfigError, match=message):
+        opt.reset(dim=2)
+
+
+def test_tell_validates_its_input():
+    opt = UniformRandom()
+    opt.reset(dim=2)
+    with pytest.raises(ConfigError, match="NaN"):
+        opt.tell(np.zeros((2, 2)), [0.0, np.nan])
+    with pytest.raises(ConfigError, match="points"):
+        opt.tell(np.zeros((2, 3)), [0.0, 1.0])
+
+
+def test_registry_names_and_suggestions(monkeypatch):
+    assert registry.available_falsifiers()[:3] == ["cross-entropy", "montecarlo", "uniform"]
+    with pytest.raises(UnknownNameError, match="did you mean 'cross-entropy'"):
+        registry.get_falsifier("cross_entropy")
+    with pytest.raises(ConfigError, match="did you mean 'samples'"):
+        make_falsifier("uniform", {"sample": 3})
+
+
+class PluginFalsifier(UniformRandom):
+    name = "plugin-random"
+
+
+def test_entry_point_plugins_are_loaded_lazily(monkeypatch):
+    class EP:
+        def __init__(self, name, target):
+            self.name, self.value, self._target = name, f"tests:{name}", target
+
+        def load(self):
+            if isinstance(self._target, Exception):
+                raise self._target
+            return self._target
+
+    eps = [EP("plugin-random", PluginFalsifier), EP("broken", ImportError("nope")), EP("bad", int)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    assert "plugin-random" in registry.available_falsifiers()
+    assert registry.get_falsifier("plugin-random") is PluginFalsifier
+    assert isinstance(make_falsifier("plugin-random", seed=1), Falsifier)
+    with pytest.raises(ConfigError, match="failed to load"):
+        registry.get_falsifier("broken")
+    with pytest.raises(ConfigError, match="not a Falsifier"):
+        registry.get_falsifier("bad")
+
+
+def test_falsify_rejects_bad_arguments(bowl_problem):
+    system, spec, space = bowl_problem
+    with pytest.raises(ConfigError, match="budget"):
+        falsify(system, spec, space, budget=0)
+    with pytest.raises(ConfigError, match="instance"):
+        falsify(system, spec, space, method=UniformRandom(), options={"samples": 3})
+    with pytest.raises(UnknownNameError):
+        falsify(system, spec, space, method="annealing")
+
+    class NaNSpec(AlwaysAbove):
+        def robustness(self, trace):
+            return np.full(trace.batch_size, np.nan)
+
+    with pytest.raises(ConfigError, match="NaN"):
+        falsify(system, NaNSpec(0), space, budget=10)
+    with pytest.raises(ConfigError, match="Trace"):
+        falsify(type("S", (), {"simulate": lambda self, *a: {}})(), spec, space, budget=10)
+
+
+def test_instance_method_reuses_and_seed_overrides(bowl_problem):
+    system, spec, space = bowl_problem
+    opt = CrossEntropy(samples=20, seed=123)
+    a = falsify(system, spec, space, method=opt, budget=100, seed=5)
+    b = falsify(
+        system, spec, space, method="cross-entropy", budget=100, seed=5, options={"samples": 20}
+    )
+    np.testing.assert_array_equal(a.point, b.point)
+    assert a.method == "cross-entropy"
+    assert a.options["samples"] == 20
