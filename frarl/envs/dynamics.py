@@ -319,6 +319,18 @@ class CarFollowingBatch:
             self._accel_by_step[length:, idx] = 0.0
         return gap
 
+    def take(self, rows: ArrayLike) -> CarFollowingBatch:
+        """A new batch holding copies of the pairs ``rows`` (state and leader sequences)."""
+        idx = np.asarray(rows, dtype=np.int64).reshape(-1)
+        out = CarFollowingBatch(max(idx.size, 1), self.params)
+        if idx.size == 0:  # keep one inert pair so array shapes stay valid
+            out.t[:] = out.horizon
+            return out
+        for name in ("s_ego", "v_ego", "a_ego", "s_lead", "v_lead", "a_lead", "t", "horizon"):
+            setattr(out, name, getattr(self, name)[idx].copy())
+        out._accel_by_step = self._accel_by_step[:, idx].copy()
+        return out
+
     @property
     def gap(self) -> FloatArray:
         """Bumper-to-bumper distance ``s_lead - s_ego``, metres."""

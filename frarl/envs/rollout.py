@@ -40,6 +40,8 @@ from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
 
 Policy = Callable[[NDArray[np.float32]], object]
+#: Compact the simulator once at most this share of its pairs is still running.
+COMPACT_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -89,10 +91,15 @@ def run_closed_loop(
 ) -> tuple[dict[str, NDArray], dict[str, NDArray] | None]:
     """Step ``sim`` (already reset) under ``policy`` for at most ``n_steps`` steps.
 
+    Pairs whose episode has ended are frozen, and once at most ``COMPACT_SHARE`` of the
+    simulated pairs are still running the simulator is compacted to them, so a batch where
+    most episodes end early stops paying for the finished ones.
+
     Returns:
         ``(stats, signals)``: stats has returns, outcomes, steps, safe_distance_violations,
         collided, reversed (each (B,)); signals maps ``SIGNAL_NAMES`` to (B, n_steps + 1)
-        arrays when ``record`` (frozen after each pair's end), else None.
+        arrays when ``record`` (each pair holding its terminal sample after its end), else
+        None.
     """
     system = check_system(system)
     n = sim.n
@@ -101,54 +108,67 @@ def run_closed_loop(
     steps = np.zeros(n, dtype=np.int64)
     violations = np.zeros(n, dtype=np.int64)
     outcomes = sim.outcome()
-    active = outcomes == Outcome.RUNNING
+    collided, reversed_ = sim.gap <= 0.0, sim.v_ego < 0.0
+    end_step = np.zeros(n, dtype=np.int64)  # sample index of each pair's final state
     out: dict[str, NDArray] | None = None
     if record:
         out = {k: np.empty((n, n_steps + 1)) for k in SIGNAL_NAMES}
-        _write(out, sim, 0)
+        for name, value in sim.signals().items():
+            out[name][:, 0] = value
+    origin = np.flatnonzero(outcomes == Outcome.RUNNING)  # original index of each sim row
+    if origin.size < n:
+        sim = sim.take(origin)
+    running = np.ones(origin.size, dtype=bool)  # which sim rows are still running
     last = 0
     for k in range(n_steps):
-        if not active.any():
+        if not running.any():
             break
         obs = sim.observe()
-        rows = None if active.all() else np.flatnonzero(active)
-        if rows is None:
-            accel = action_to_accel(np.asarray(policy(obs), dtype=np.float64).reshape(n), bounds)
+        if running.all():
+            rows, sel = origin, slice(None)
+            accel = action_to_accel(np.asarray(policy(obs), dtype=np.float64).reshape(-1), bounds)
             code = sim.step(accel)
         else:
-            accel = np.zeros(n)
-            chosen = np.asarray(policy(obs[rows]), dtype=np.float64).reshape(rows.size)
-            accel[rows] = action_to_accel(chosen, bounds)
-            code = sim.step(accel, active)
+            local = np.flatnonzero(running)
+            rows, sel = origin[local], local
+            accel = np.zeros(sim.n)
+            chosen = np.asarray(policy(obs[local]), dtype=np.float64).reshape(local.size)
+            accel[local] = action_to_accel(chosen, bounds)
+            code = sim.step(accel, running)
         failed = (code == Outcome.COLLISION) | (code == Outcome.REVERSE)
         gap, s_safe = sim.gap, sim.s_safe
         reward = step_reward(system, failed, gap, s_safe, sim.v_ego, sim.v_lead)
-        returns += np.where(active, reward, 0.0)
-        steps += active
-        violations += active & (gap < s_safe)
-        ended = active & (code != Outcome.RUNNING)
-        outcomes = np.where(ended, code, outcomes)
-        active &= ~ended
+        returns[rows] += reward[sel]
+        steps[rows] += 1
+        violations[rows] += (gap < s_safe)[sel]
         last = k + 1
         if out is not None:
-            _write(out, sim, last)
-    if out is not None and last < n_steps:  # everyone ended early: hold the final sample
-        for v in out.values():
-            v[:, last + 1 :] = v[:, last : last + 1]
+            for name, value in sim.signals().items():
+                out[name][rows, last] = value[sel]
+        ended = np.flatnonzero(running & (code != Outcome.RUNNING))
+        if ended.size:
+            done = origin[ended]
+            outcomes[done] = code[ended]
+            end_step[done] = last
+            collided[done] = gap[ended] <= 0.0
+            reversed_[done] = sim.v_ego[ended] < 0.0
+            running[ended] = False
+            if running.sum() <= COMPACT_SHARE * sim.n:
+                keep = np.flatnonzero(running)
+                sim, origin, running = sim.take(keep), origin[keep], running[keep]
+    end_step[origin[running]] = last
+    if out is not None:  # hold every pair's terminal sample until the end of the trace
+        hold = np.minimum(np.arange(n_steps + 1)[None, :], end_step[:, None])
+        out = {name: np.take_along_axis(v, hold, axis=1) for name, v in out.items()}
     stats = {
         "returns": returns,
         "outcomes": outcomes.astype(np.int8),
         "steps": steps,
         "safe_distance_violations": violations,
-        "collided": sim.gap <= 0.0,
-        "reversed": sim.v_ego < 0.0,
+        "collided": collided,
+        "reversed": reversed_,
     }
     return stats, out
-
-
-def _write(out: dict[str, NDArray], sim: CarFollowingBatch, k: int) -> None:
-    for name, value in sim.signals().items():
-        out[name][:, k] = value
 
 
 def rollout(

@@ -94,3 +94,22 @@ def test_default_search_space_round_trip():
     tr = ClosedLoopSystem("ba", coast).simulate(x0, inputs, space.times)
     assert tr["gap"].shape == (4, 501)
     assert np.all(np.abs(inputs["a_lead"]) <= 10.0)
+
+
+def test_compaction_changes_nothing(monkeypatch, feedback_policy):
+    import frarl.envs.rollout as rollout_module
+    from frarl.scenarios import random_scenarios
+
+    scen = random_scenarios(60, seed=9, accel_range=(-8.0, 4.0))
+
+    def wild(obs):  # mixes early crashes, reversing and long episodes
+        return np.where(obs[:, :1] > 0.5, 1.0, feedback_policy(obs))
+
+    compacted = rollout("acc", wild, scen, record=True)
+    assert len(set(compacted.steps.tolist())) > 5  # episodes end at many different steps
+    monkeypatch.setattr(rollout_module, "COMPACT_SHARE", 0.0)
+    plain = rollout("acc", wild, scen, record=True)
+    for field in ("returns", "outcomes", "steps", "safe_distance_violations", "collided"):
+        np.testing.assert_array_equal(getattr(compacted, field), getattr(plain, field))
+    for name in plain.trace.names:
+        np.testing.assert_array_equal(compacted.trace[name], plain.trace[name])
