@@ -2,8 +2,10 @@
 
 Exit codes (the ruff/ty convention plus one):
 
-* 0 -- every spec satisfied (``check``), success (``fmt``);
-* 1 -- some spec violated (``check``), the file would change (``fmt --check``);
+* 0 -- every spec satisfied (``check``), success (``fmt``), no counterexample found within
+  the budget (``falsify``);
+* 1 -- some spec violated (``check``), the file would change (``fmt --check``), a
+  counterexample found (``falsify``);
 * 2 -- bad input: a usage error (argparse), a spec or trace error, a bad option -- any
   :class:`~mtlfalsify.errors.MtlError`, printed as one located message on stderr;
 * 3 -- an internal error (a bug): one line on stderr; ``--debug`` prints the traceback.
@@ -20,11 +22,11 @@ import traceback
 from collections.abc import Sequence
 
 from mtlfalsify import __version__
-from mtlfalsify.commands import check, fmt
+from mtlfalsify.commands import check, falsify, fmt
 from mtlfalsify.errors import MtlError, SpecError, TraceError
 
 #: The subcommand modules, in the order ``--help`` lists them.
-SUBCOMMANDS = (check, fmt)
+SUBCOMMANDS = (check, fmt, falsify)
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 #: The shell's conventions for a run stopped by Ctrl-C (128 + SIGINT) and for a closed pipe
@@ -63,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return stop.code if isinstance(stop.code, int) else EXIT_BAD_INPUT
     if not hasattr(args, "func"):
         parser.print_usage(sys.stderr)
-        print("mtlfalsify: error: a command is required (check, fmt, ...)", file=sys.stderr)
+        print("mtlfalsify: error: a command is required (check, fmt, falsify)", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args))

@@ -320,6 +320,10 @@ def test_version_and_help(capsys):
     assert capsys.readouterr().out == f"mtlfalsify {__version__}\n"
     assert main(["check", "--help"]) == 0
     assert "--spec-name NAME" in capsys.readouterr().out
+    assert main(["--help"]) == 0
+    listing = capsys.readouterr().out.split("commands:", 1)[1].splitlines()
+    commands = [line.split()[0] for line in listing if line.startswith("    ")]
+    assert commands == ["check", "fmt", "falsify"]
 
 
 # --------------------------------------------------------------------------- --plot
