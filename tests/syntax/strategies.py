@@ -2,13 +2,14 @@
 
 Resolved formulas have every constant subexpression folded, so an arithmetic node (Neg,
 BinOp, Call) always has a non-constant operand, and negative numbers are Num leaves.
-Sets are drawn first (a name -> region mapping) so every InSet of one example agrees on
-its region, as parse_formula(..., sets=...) requires.
+Every InSet draws its own region and a set name derived from it, so within one formula a
+name never stands for two regions, as parse_formula(..., sets=...) requires.
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 
 from hypothesis import strategies as st
 
@@ -120,57 +121,54 @@ def regions(dim: int) -> st.SearchStrategy[ast.ConvexSet]:
     return st.one_of(boxes(dim), st.builds(ast.HalfSpace, _nonzero(dim), finite), polytopes, balls)
 
 
-set_tables = st.dictionaries(
-    st.sampled_from(SET_NAMES),
-    st.integers(1, 3).flatmap(regions),
-    min_size=0,
-    max_size=2,
+def _named(base: str, region: ast.ConvexSet) -> str:
+    """A set name unique to its region (a checksum of it), so one name never means two."""
+    return f"{base}_{zlib.crc32(repr(region).encode()):08x}"
+
+
+@st.composite
+def memberships(draw: st.DrawFn) -> ast.InSet:
+    """``(e1, ..., ek) in S`` with a random region S of dimension k."""
+    dim = draw(st.integers(1, 3))
+    region = draw(regions(dim))
+    args = draw(st.lists(expressions, min_size=dim, max_size=dim))
+    name = _named(draw(st.sampled_from(SET_NAMES)), region)
+    return ast.InSet(tuple(args), name, region, draw(st.booleans()))
+
+
+def _extend_formulas(children: st.SearchStrategy[ast.Formula]) -> st.SearchStrategy[ast.Formula]:
+    binary = st.sampled_from((ast.And, ast.Or, ast.Implies, ast.Iff))
+    return st.one_of(
+        children.map(ast.Not),
+        st.builds(lambda op, a, b: op(a, b), binary, children, children),
+        st.builds(
+            lambda op, a, i: op(a, i), st.sampled_from(ast.UNARY_TEMPORAL), children, intervals()
+        ),
+        st.builds(
+            lambda op, a, b, i: op(a, b, i),
+            st.sampled_from(ast.BINARY_TEMPORAL),
+            children,
+            children,
+            intervals(),
+        ),
+    )
+
+
+#: Resolved formulas over every node type, sets and intervals included.
+formulas = st.recursive(
+    st.one_of(
+        st.booleans().map(ast.Const),
+        st.builds(ast.Predicate, st.sampled_from(ast.COMPARISONS), expressions, expressions),
+        memberships(),
+    ),
+    _extend_formulas,
+    max_leaves=8,
 )
 
 
-def formulas(sets: dict[str, ast.ConvexSet]) -> st.SearchStrategy[ast.Formula]:
-    """Resolved formulas over every node type; InSet only over the given ``sets``."""
-    leaves = [
-        st.booleans().map(ast.Const),
-        st.builds(ast.Predicate, st.sampled_from(ast.COMPARISONS), expressions, expressions),
-    ]
-    for name, region in sets.items():
-        dim = (
-            len(region.lo)
-            if isinstance(region, ast.Box)
-            else len(region.a)
-            if isinstance(region, ast.HalfSpace)
-            else len(region.A[0])
-            if isinstance(region, ast.Polytope)
-            else len(region.center)
-        )
-        leaves.append(
-            st.builds(
-                lambda args, negated, name=name, region=region: ast.InSet(
-                    tuple(args), name, region, negated
-                ),
-                st.lists(expressions, min_size=dim, max_size=dim),
-                st.booleans(),
-            )
-        )
-
-    def extend(children: st.SearchStrategy[ast.Formula]) -> st.SearchStrategy[ast.Formula]:
-        binary = st.sampled_from((ast.And, ast.Or, ast.Implies, ast.Iff))
-        unary = st.sampled_from(ast.UNARY_TEMPORAL)
-        return st.one_of(
-            children.map(ast.Not),
-            st.builds(lambda op, a, b: op(a, b), binary, children, children),
-            st.builds(lambda op, a, i: op(a, i), unary, children, intervals()),
-            st.builds(
-                lambda op, a, b, i: op(a, b, i),
-                st.sampled_from(ast.BINARY_TEMPORAL),
-                children,
-                children,
-                intervals(),
-            ),
-        )
-
-    return st.recursive(st.one_of(leaves), extend, max_leaves=8)
-
-
-formulas_with_sets = set_tables.flatmap(lambda sets: st.tuples(formulas(sets), st.just(sets)))
+def sets_of(node: ast.Formula | ast.Expr) -> dict[str, ast.ConvexSet]:
+    """The regions a formula's InSet nodes use, by name (for parse_formula(sets=...))."""
+    found = {node.set_name: node.region} if isinstance(node, ast.InSet) else {}
+    for child in ast.children(node):
+        found.update(sets_of(child))
+    return found
