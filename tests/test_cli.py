@@ -213,6 +213,20 @@ def test_bad_spec_is_located_not_a_traceback(tmp_path, trace_csv, capsys):
     assert "Traceback" not in err
 
 
+def test_semantic_spec_error_is_located(tmp_path, trace_csv, capsys):
+    spec = tmp_path / "sem.mtl"
+    spec.write_text("spec s = F[3, 1] (x > 0)\n")
+    assert main(["check", trace_csv, str(spec), "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.splitlines() == [
+        f"{spec}:1:11: error: empty interval [3, 1]: the lower bound exceeds the upper; "
+        "expected [a, b] with a <= b",
+        "    spec s = F[3, 1] (x > 0)",
+        "              ^",
+    ]
+
+
 def test_bad_trace_is_located_not_a_traceback(tmp_path, spec_file, capsys):
     path = tmp_path / "holes.csv"
     path.write_text("time,x,y\n0,1,2\n1,,3\n")
