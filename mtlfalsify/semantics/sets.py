@@ -45,7 +45,7 @@ FloatArray = NDArray[np.float64]
 #: exact projection satisfies ``A x <= b`` up to rounding of a few ulps.
 _FEASIBILITY_RTOL = 1e-9
 #: Rounds of active-set guessing before the remaining points go to face enumeration.
-_ACTIVE_SET_ROUNDS = 8
+_ACTIVE_SET_ROUNDS = 16
 #: Upper bound on temporaries of the batched polytope projection (elements per chunk).
 _CHUNK_ELEMENTS = 1 << 21
 
@@ -211,13 +211,15 @@ def _project_by_active_sets(
 ) -> NDArray[np.bool_]:
     """Project points onto ``{x : N x <= c}`` by guessing active sets and proving optimality.
 
-    For a guess ``S`` (initially the rows ``y`` violates) the candidate is the projection
-    ``p = y - N_S^T lam`` onto ``{N_S x = c_S}`` with ``lam = (N_S N_S^T)^-1 (N_S y - c_S)``.
-    If ``lam >= 0`` and ``N p <= c`` the KKT conditions of ``min ||x - y||^2 s.t. N x <= c``
-    hold, so ``p`` is the unique projection and ``||y - p||`` the exact distance. Otherwise the
-    guess drops the rows with ``lam < 0`` and adds those ``p`` violates, and the points are
-    grouped by guess so each round is vectorised. Writes the distances of the points it
-    settles into ``out`` and returns which points those are.
+    For a guess ``S`` the candidate is the projection ``p = y - N_S^T lam`` onto
+    ``{N_S x = c_S}``, with ``lam = (N_S N_S^T)^-1 (N_S y - c_S)``. If ``lam >= 0`` and
+    ``N p <= c``, the KKT conditions of ``min ||x - y||^2 s.t. N x <= c`` hold, so ``p`` is the
+    unique projection and ``||y - p||`` the exact distance. Otherwise, as in a primal-dual
+    active-set method, the guess gains the row ``p`` violates most and loses the row with the
+    most negative multiplier. The first guess is the row ``y`` violates most. Points are
+    grouped by guess so that each round is vectorised. Writes the distances of the points it
+    settles into ``out`` and returns which points those are; the others (a guess with linearly
+    dependent rows, an empty guess, or no proof within the rounds) are left unsettled.
     """
     m = normals.shape[0]
     settled = np.zeros(y.shape[0], dtype=bool)
@@ -225,32 +227,37 @@ def _project_by_active_sets(
         return settled
     tolerance = _tolerance(offsets, y)
     bits = np.left_shift(np.int64(1), np.arange(m, dtype=np.int64))
-    guess = (y @ normals.T - offsets > tolerance[:, None]) @ bits
+    guess = bits[np.argmax(y @ normals.T - offsets, axis=1)]
     pending = np.arange(y.shape[0])
+    inverses: dict[int, FloatArray | None] = {}  # guess -> (N_S N_S^T)^-1, None if dependent
     for _ in range(_ACTIVE_SET_ROUNDS):
         codes, inverse = np.unique(guess[pending], return_inverse=True)
         order = np.argsort(inverse, kind="stable")
         groups = np.split(pending[order], np.cumsum(np.bincount(inverse))[:-1])
-        for code, members in zip(codes, groups, strict=True):
-            rows = np.flatnonzero(np.int64(code) & bits)
+        for code, members in zip(codes.tolist(), groups, strict=True):
+            rows = np.flatnonzero(code & bits)
             rows_matrix = normals[rows]
-            if rows.size == 0 or np.linalg.matrix_rank(rows_matrix, tol=1e-10) < rows.size:
+            if code not in inverses:
+                independent = np.linalg.matrix_rank(rows_matrix, tol=1e-10) == rows.size
+                inverses[code] = np.linalg.inv(rows_matrix @ rows_matrix.T) if independent else None
+            gram_inverse = inverses[code]
+            if gram_inverse is None:
                 guess[members] = -1  # dependent rows: left to face enumeration
                 continue
             points = y[members]
-            gram = rows_matrix @ rows_matrix.T
-            multipliers = np.linalg.solve(gram, (points @ rows_matrix.T - offsets[rows]).T).T
+            multipliers = (points @ rows_matrix.T - offsets[rows]) @ gram_inverse
             projections = points - multipliers @ rows_matrix
-            violated = projections @ normals.T - offsets > tolerance[members, None]
-            dropped = multipliers < -tolerance[members, None]
-            optimal = ~violated.any(axis=1) & ~dropped.any(axis=1)
+            slack = projections @ normals.T - offsets
+            violated = slack.max(axis=1) > tolerance[members]
+            negative = multipliers.min(axis=1) < -tolerance[members]
+            optimal = ~violated & ~negative
             done = members[optimal]
             out[done] = np.linalg.norm(points[optimal] - projections[optimal], axis=1)
             settled[done] = True
-            next_guess = (violated @ bits) | np.int64(code)
-            next_guess &= ~(dropped.astype(np.int64) @ bits[rows])
-            guess[members] = next_guess
-        pending = pending[~settled[pending] & (guess[pending] >= 0)]
+            added = np.where(violated, bits[np.argmax(slack, axis=1)], 0)
+            removed = np.where(negative, bits[rows[np.argmin(multipliers, axis=1)]], 0)
+            guess[members] = (code | added) & ~removed
+        pending = pending[~settled[pending] & (guess[pending] > 0)]
         if pending.size == 0:
             break
     return settled
