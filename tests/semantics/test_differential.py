@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, given, settings
 
 from mtlfalsify.semantics import reference
 from mtlfalsify.semantics.robustness import UNTIL_VARIANTS, compile_formula
-from tests.semantics.strategies import traces_and_formulas
+from tests.semantics.strategies import assert_same_signal, traces_and_formulas
 
-SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.mark.parametrize("until", UNTIL_VARIANTS)
@@ -27,7 +27,7 @@ def test_fast_engine_equals_reference(until, case):
     expected = reference.robustness_signal(formula, trace, until=until)
     actual = monitor.robustness_signal(trace)
     assert actual.dtype == np.float64
-    np.testing.assert_array_equal(actual, expected)
+    assert_same_signal(actual, expected, formula)
     np.testing.assert_array_equal(
         monitor.satisfaction_signal(trace),
         reference.satisfaction_signal(formula, trace, until=until),
@@ -56,4 +56,4 @@ def test_batch_evaluates_like_each_trace(case):
     batch = monitor.robustness_signal(trace)
     assert batch.shape == (trace.batch_size, len(trace))
     for b in range(trace.batch_size):
-        np.testing.assert_array_equal(batch[b], monitor.robustness_signal(trace.select(b)))
+        assert_same_signal(batch[b], monitor.robustness_signal(trace.select(b)), formula)

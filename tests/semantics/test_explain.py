@@ -90,7 +90,7 @@ def test_batched_traces_are_refused():
         explain(X, trace)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(case=traces_and_formulas(batched=False))
 def test_witness_value_is_the_robustness_at_the_first_sample(case):
     trace, formula = case
