@@ -249,6 +249,23 @@ _OPERATORS = frozenset(
     | {"U", "UNTIL", "S", "SINCE"}
 )
 _DECLARATIONS = frozenset({"CONST", "LET", "SET", "SPEC"})
+#: Characters of textbook notation and the operator that writes them.
+_LOOKALIKES = {
+    "∧": "&",
+    "∨": "|",
+    "¬": "!",
+    "→": "->",
+    "⇒": "->",
+    "↔": "<->",
+    "⇔": "<->",
+    "≤": "<=",
+    "≥": ">=",
+    "□": "G",
+    "◇": "F",
+    "∞": "inf",
+    "−": "-",
+    "·": "*",
+}
 
 
 def _quote_terminal(name: str) -> str:
@@ -332,8 +349,12 @@ def _syntax_error(error: UnexpectedInput, text: str, path: str) -> SpecSyntaxErr
             message = f"unexpected {_describe_token(token)}"
             if token.type == "EQUAL" and "__ANON_4" in acceptable:
                 message += " (compare with '==')"
+            elif token.type == "BANG" and text[token.end_pos : token.end_pos + 1] == "=":
+                message = "'!=' is not an operator (write !(a == b))"
     elif isinstance(error, UnexpectedCharacters):
         message = f"unexpected character {error.char!r}"
+        if error.char in _LOOKALIKES:
+            message += f" (write '{_LOOKALIKES[error.char]}')"
     else:  # pragma: no cover - the LALR parser raises only the two kinds above
         message = "syntax error"
     if line is None or line < 1:

@@ -336,6 +336,22 @@ GOLDEN = [
         "                        ^",
         id="set_scalar_for_vector",
     ),
+    pytest.param(
+        "spec a = x != 0",
+        SpecSyntaxError,
+        "specs/f.mtl:1:12: error: '!=' is not an operator (write !(a == b)); expected an operator, '(' or end of input\n"
+        "    spec a = x != 0\n"
+        "               ^",
+        id="not_equal",
+    ),
+    pytest.param(
+        "spec a = x ≤ 0",
+        SpecSyntaxError,
+        "specs/f.mtl:1:12: error: unexpected character '≤' (write '<=')\n"
+        "    spec a = x ≤ 0\n"
+        "               ^",
+        id="textbook_symbol",
+    ),
 ]
 
 
