@@ -339,7 +339,7 @@ GOLDEN = [
     pytest.param(
         "spec a = x != 0",
         SpecSyntaxError,
-        "specs/f.mtl:1:12: error: '!=' is not an operator (write !(a == b)); expected an operator, '(' or end of input\n"
+        "specs/f.mtl:1:12: error: '!=' is not an operator (write !(a == b)); expected an operator, a declaration (const, let, set or spec), '(' or end of input\n"
         "    spec a = x != 0\n"
         "               ^",
         id="not_equal",
