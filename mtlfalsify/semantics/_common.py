@@ -112,7 +112,7 @@ def check_finite(
     index = np.unravel_index(flat, array.shape)
     sample = int(index[-1])
     trace_no = int(index[0]) if array.ndim == 2 else None
-    where = f"sample {sample} (time {times[sample]!r})"
+    where = f"sample {sample} (time {float(times[sample])!r})"
     if trace_no is not None:
         where += f" of trace {trace_no}"
     raise TraceError(_non_finite_message(expr, float(array[index]), where, expr.span))
