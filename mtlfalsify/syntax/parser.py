@@ -8,10 +8,13 @@ source span of every node; typing and name resolution happen in
 A text that does not parse raises :class:`~mtlfalsify.errors.SpecSyntaxError` located at the
 offending token, with what would have been valid there in words::
 
-    >>> parse_module("spec a = G (x > 0")
-    Traceback (most recent call last):
-    ...
-    mtlfalsify.errors.SpecSyntaxError: <string>:1:18: error: unexpected end of spec; ...
+    >>> try:
+    ...     parse_module("spec a = G (x > 0")
+    ... except SpecSyntaxError as error:
+    ...     print(error)
+    <string>:1:18: error: unexpected end of spec; expected ')' or ','
+        spec a = G (x > 0
+                         ^
 """
 
 from __future__ import annotations
