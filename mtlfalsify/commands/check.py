@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 
 from mtlfalsify.csv_io import read_trace
-from mtlfalsify.errors import ConfigError, SpecError, UnknownNameError
+from mtlfalsify.errors import ConfigError, UnknownNameError
+from mtlfalsify.plot import plot_robustness, save_figure
 from mtlfalsify.report import SpecResult, evaluate, exit_code, to_json, to_text
 from mtlfalsify.spec import UNTIL_VARIANTS, Spec, load_all
 from mtlfalsify.trace import Trace
@@ -84,9 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _selected_specs(path: str, names: list[str] | None, until: str) -> list[Spec]:
-    specs = load_all(path, until=until)
-    if not specs:
-        raise SpecError("the file defines no spec", path=path)
+    specs = load_all(path, until=until)  # a file without any spec is a SpecError
     if names is None:
         return list(specs.values())
     for name in names:
@@ -99,8 +98,6 @@ def _plot(
     specs: list[Spec], results: list[SpecResult], trace: Trace, out: str, *, force: bool
 ) -> None:
     """Draw one figure per spec: ``OUT`` for one spec, ``OUT`` with ``_NAME`` added for several."""
-    from mtlfalsify.plot import plot_robustness, save_figure
-
     target = Path(out)
     for spec, result in zip(specs, results, strict=True):
         path = target if len(specs) == 1 else target.with_stem(f"{target.stem}_{spec.name}")
