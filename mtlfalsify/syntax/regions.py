@@ -9,8 +9,8 @@ defined)::
     polytope(A=[[..], .., [..]], b=[b1, .., bm]) {x : A x <= b},       rows != 0, finite
     ball(center=[c1, ..., ck], radius=r)         {x : |x - c| <= r},   r >= 0, finite
 
-Whether a polytope is non-empty is not checked here (it needs a linear program); the
-signed-distance engine reports an empty one.
+A polytope is checked for emptiness with a feasibility linear program (scipy's HiGHS, whose
+tolerance is about 1e-7), imported only when a file declares a polytope.
 """
 
 from __future__ import annotations
@@ -186,6 +186,12 @@ class RegionBuilder:
             rows.append(row)
         b = self._vector(args["b"], finite=True)
         self._same_length(b, len(rows), args["b"].value, "'b'", "'A' (rows)")
+        if not _feasible(rows, b):
+            raise self.resolver.error(
+                "polytope is empty: no point satisfies A x <= b",
+                decl.kind_span,
+                "inequalities with a common solution",
+            )
         return ast.Polytope(tuple(rows), b)
 
     def _ball(self, args: dict[str, SetArg], decl: SetDecl) -> ast.Ball:
@@ -198,3 +204,12 @@ class RegionBuilder:
                 "radius >= 0",
             )
         return ast.Ball(center, radius)
+
+
+def _feasible(rows: list[tuple[float, ...]], b: tuple[float, ...]) -> bool:
+    """Whether some x satisfies ``A x <= b``: the LP ``min 0 s.t. A x <= b`` is feasible."""
+    from scipy.optimize import linprog  # lazy: only polytopes need it (~0.3 s to import)
+
+    dim = len(rows[0])
+    result = linprog(c=[0.0] * dim, A_ub=rows, b_ub=b, bounds=[(None, None)] * dim, method="highs")
+    return result.status != 2  # 2: infeasible; 0 (solved) and 3 (unbounded) have points

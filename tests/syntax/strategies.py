@@ -104,19 +104,29 @@ def boxes(draw: st.DrawFn, dim: int) -> ast.Box:
     return ast.Box(tuple(lo), tuple(hi))
 
 
-def _nonzero(dim: int) -> st.SearchStrategy[tuple]:
-    return _vector(dim, finite).map(lambda v: v if any(v) else (1.0, *v[1:]))
+def _nonzero(dim: int, elements: st.SearchStrategy[float] = finite) -> st.SearchStrategy[tuple]:
+    return _vector(dim, elements).map(lambda v: v if any(v) else (1.0, *v[1:]))
+
+
+moderate = st.floats(min_value=-1e3, max_value=1e3)
+
+
+@st.composite
+def polytopes_around(draw: st.DrawFn, dim: int, rows: int) -> ast.Polytope:
+    """A non-empty polytope: b = A x0 + slack for a drawn point x0 and slacks >= 0."""
+    matrix = tuple(draw(_nonzero(dim, moderate)) for _ in range(rows))
+    point = draw(_vector(dim, moderate))
+    slack = draw(_vector(rows, st.floats(min_value=0, max_value=1e3)))
+    b = tuple(
+        sum(a * x for a, x in zip(row, point, strict=True)) + s
+        for row, s in zip(matrix, slack, strict=True)
+    )
+    return ast.Polytope(matrix, b)
 
 
 def regions(dim: int) -> st.SearchStrategy[ast.ConvexSet]:
     """Valid regions of one dimension, of all four kinds."""
-    polytopes = st.integers(1, 4).flatmap(
-        lambda rows: st.builds(
-            ast.Polytope,
-            st.lists(_nonzero(dim), min_size=rows, max_size=rows).map(tuple),
-            _vector(rows, finite),
-        )
-    )
+    polytopes = st.integers(1, 4).flatmap(lambda rows: polytopes_around(dim, rows))
     balls = st.builds(ast.Ball, _vector(dim, finite), st.floats(min_value=0, max_value=1e6))
     return st.one_of(boxes(dim), st.builds(ast.HalfSpace, _nonzero(dim), finite), polytopes, balls)
 

@@ -38,6 +38,9 @@ def region(declaration):
             ast.Polytope(((1.0, 0.0), (0.0, 1.0), (-1.0, -1.0)), (1.0, 1.0, 0.0)),
         ),
         ("ball(center=[0, 1, 2], radius=0)", ast.Ball((0.0, 1.0, 2.0), 0.0)),
+        # a single point and an unbounded polytope are not empty
+        ("polytope(A=[[1], [-1]], b=[2, -2])", ast.Polytope(((1.0,), (-1.0,)), (2.0, -2.0))),
+        ("polytope(A=[[1, 1]], b=[0])", ast.Polytope(((1.0, 1.0),), (0.0,))),
         ("ball(center=[2^-1], radius=sqrt(4))", ast.Ball((0.5,), 2.0)),
     ],
 )
@@ -105,6 +108,7 @@ def test_parse_formula_resolves_given_sets():
         ("box(lo=[[0]], hi=[1])", "expected a number, not a vector"),
         ("ball(center=[0], radius=(1 > 0))", "must be a number, not a formula"),
         ("ball(center=[0], radius=1/0)", "divides by zero"),
+        ("polytope(A=[[1, 0], [-1, 0]], b=[0, -1])", "polytope is empty"),
     ],
 )
 def test_bad_sets(declaration, message):
