@@ -7,8 +7,11 @@ import importlib.util
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
-from mtlfalsify import load_all, read_trace
+from mtlfalsify import Trace, load_all, read_trace
 from mtlfalsify.cli import main
 from mtlfalsify.demo import EXPECTED, SUITES, check_examples
 from mtlfalsify.demo import main as demo_main
@@ -82,6 +85,25 @@ def test_fast_engine_agrees_with_the_reference_engine(trace_path):
     for spec in load_all(shipped_spec("frarl/acc.mtl")).values():
         expected = reference.robustness_signal(spec.formula, trace)
         np.testing.assert_array_equal(spec.robustness_signal(trace), expected)
+
+
+@settings(max_examples=25, deadline=None)
+@given(data=st.data(), n=st.integers(1, 60), batch=st.sampled_from([None, 3]))
+def test_fast_engine_agrees_with_reference_on_random_non_uniform_traces(data, n, batch):
+    steps = data.draw(arrays(np.float64, n, elements=st.floats(0.01, 2.0)))
+    times = np.cumsum(steps) - steps[0]
+    shape = (n,) if batch is None else (batch, n)
+    signals = {
+        name: data.draw(arrays(np.float64, shape, elements=st.floats(low, high)))
+        for name, low, high in [("gap", -5, 60), ("v_ego", -2, 35), ("v_lead", 0, 35)]
+    }
+    trace = Trace(times, signals)
+    for spec in load_all(shipped_spec("frarl/acc.mtl")).values():
+        expected = reference.robustness_signal(spec.formula, trace)
+        np.testing.assert_array_equal(spec.robustness_signal(trace), expected)
+        np.testing.assert_array_equal(
+            spec.satisfaction_signal(trace), reference.satisfaction_signal(spec.formula, trace)
+        )
 
 
 def test_demo_prints_every_verdict_and_exits_0(capsys):
