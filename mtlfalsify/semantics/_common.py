@@ -16,7 +16,7 @@ offending sample.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,19 +77,22 @@ def format_expr(expr: ast.Expr) -> str:
     return f"{expr.func}({', '.join(format_expr(a) for a in expr.args)})"
 
 
-def apply_arith(expr: ast.Expr, operands: list[FloatArray | float]) -> FloatArray | float:
+def apply_arith(
+    expr: ast.Expr, operands: list[FloatArray | float], out: FloatArray | None = None
+) -> FloatArray | float:
     """Apply the operation of a non-leaf expression node to its evaluated operands.
 
     ``^`` is ``numpy.power``; ``abs``, ``sqrt``, ``exp``, ``min``, ``max`` are the numpy
-    ufuncs. Floating-point warnings are silenced here because non-finite results are
-    reported by :func:`check_finite` with a located message instead.
+    ufuncs. ``out`` (an operand array nobody else reads) receives the result in place.
+    Floating-point warnings are silenced here because non-finite results are reported by
+    :func:`check_finite` with a located message instead.
     """
     with np.errstate(all="ignore"):
         if isinstance(expr, ast.Neg):
-            return np.negative(operands[0])
+            return np.negative(operands[0], out=out)
         if isinstance(expr, ast.BinOp):
-            return _BINARY[expr.op](operands[0], operands[1])
-        return _CALLS[expr.func](*operands)
+            return _BINARY[expr.op](operands[0], operands[1], out=out)
+        return _CALLS[expr.func](*operands, out=out)
 
 
 def check_finite(
@@ -140,6 +143,7 @@ def evaluate_expr(
     signals: Mapping[str, FloatArray],
     times: FloatArray,
     cache: dict[ast.Expr, FloatArray | float] | None = None,
+    scratch: frozenset[ast.Expr] = frozenset(),
 ) -> FloatArray | float:
     """Evaluate an arithmetic expression elementwise over the samples; all values finite.
 
@@ -147,16 +151,18 @@ def evaluate_expr(
     that could hide a non-finite intermediate (:data:`_MASKING`), so ``exp(-exp(1000))`` is
     reported although it evaluates to 0. On failure the expression is re-evaluated checking
     every node, so the message names the innermost offending sub-expression. ``cache``
-    (keyed by node) lets a caller evaluate shared sub-expressions once.
+    (keyed by node) lets a caller evaluate shared sub-expressions once; the computed values
+    of the nodes in ``scratch`` (read by exactly one parent, see :func:`single_use`) may be
+    overwritten by that parent, which saves allocating a fresh array per operation.
 
     Raises:
         TraceError: At the first non-finite value (see :func:`check_finite`).
     """
-    value = _evaluate(expr, signals, times, cache, check_all=False)
+    value = _evaluate(expr, signals, times, cache, scratch, check_all=False)
     try:
         return check_finite(expr, value, times)
     except TraceError:
-        _evaluate(expr, signals, times, None, check_all=True)  # raises at the innermost culprit
+        _evaluate(expr, signals, times, None, frozenset(), check_all=True)  # innermost culprit
         raise
 
 
@@ -165,6 +171,7 @@ def _evaluate(
     signals: Mapping[str, FloatArray],
     times: FloatArray,
     cache: dict[ast.Expr, FloatArray | float] | None,
+    scratch: frozenset[ast.Expr],
     *,
     check_all: bool,
 ) -> FloatArray | float:
@@ -178,18 +185,61 @@ def _evaluate(
     else:
         children = ast.children(expr)
         operands = [
-            _evaluate(child, signals, times, cache, check_all=check_all) for child in children
+            _evaluate(child, signals, times, cache, scratch, check_all=check_all)
+            for child in children
         ]
         if not check_all and _operation(expr) in _MASKING:
             for child, operand in zip(children, operands, strict=True):
                 if not isinstance(child, (ast.Num, ast.Signal)):
                     check_finite(child, operand, times)
-        value = apply_arith(expr, operands)
+        value = apply_arith(expr, operands, reusable_operand(children, operands, scratch))
         if check_all:
             check_finite(expr, value, times)
     if cache is not None:
         cache[expr] = value
     return value
+
+
+def reusable_operand(
+    children: tuple[ast.Expr, ...],
+    operands: list[FloatArray | float],
+    scratch: frozenset[ast.Expr],
+) -> FloatArray | None:
+    """Return an operand array that may receive its parent's result in place, or None.
+
+    Eligible: computed by an operation (not a signal or a number), read by no one else (in
+    ``scratch``), and already of the result's shape.
+    """
+    shape = np.broadcast_shapes(*(np.shape(v) for v in operands))
+    for child, value in zip(children, operands, strict=True):
+        if (
+            child in scratch
+            and isinstance(child, (ast.Neg, ast.BinOp, ast.Call))
+            and isinstance(value, np.ndarray)
+            and value.shape == shape
+        ):
+            return value
+    return None
+
+
+def single_use(atoms: Iterable[ast.Predicate | ast.InSet]) -> frozenset[ast.Expr]:
+    """Return the expression nodes read by exactly one parent.
+
+    Parents are the distinct ``atoms`` and the distinct expressions below them: each is
+    evaluated once per call (values are cached by node), so it reads each child once.
+    """
+    readers: dict[ast.Expr, int] = {}
+    seen: set[ast.Formula | ast.Expr] = set()
+    pending: list[ast.Formula | ast.Expr] = list(atoms)
+    while pending:
+        node = pending.pop()
+        if node in seen:
+            continue
+        seen.add(node)
+        for child in ast.children(node):
+            readers[child] = readers.get(child, 0) + 1
+            pending.append(child)
+    return frozenset(expr for expr, count in readers.items() if count == 1)
 
 
 def _operation(expr: ast.Expr) -> str:
@@ -202,21 +252,24 @@ def _operation(expr: ast.Expr) -> str:
 
 
 def predicate_robustness(
-    op: str, left: FloatArray | float, right: FloatArray | float
+    op: str, left: FloatArray | float, right: FloatArray | float, out: FloatArray | None = None
 ) -> FloatArray | float:
     """Robustness of ``left op right`` (issue 2, paper eq. (4)).
 
     ``<``/``<=``: ``right - left``; ``>``/``>=``: ``left - right``; ``==``:
-    ``-|left - right|``.
+    ``-|left - right|``. ``out`` (an operand array nobody else reads) receives the result.
     """
     with np.errstate(over="ignore"):
         if op in ("<", "<="):
-            return np.subtract(right, left)
+            return np.subtract(right, left, out=out)
         if op in (">", ">="):
             if isinstance(right, float) and right == 0.0:
                 return left  # x - 0 is x, bit for bit; saves a pass over the trace
-            return np.subtract(left, right)
-        return np.negative(np.abs(np.subtract(left, right)))
+            return np.subtract(left, right, out=out)
+        difference = np.subtract(left, right, out=out)
+        if out is None:
+            return np.negative(np.abs(difference))
+        return np.negative(np.abs(out, out=out), out=out)
 
 
 _COMPARE = {

@@ -50,6 +50,7 @@ class _Context:
     trace: Trace
     truth: bool
     until: str
+    scratch: frozenset[ast.Expr] = frozenset()
     expressions: dict[ast.Expr, FloatArray | float] = field(default_factory=dict)
     windows: dict[tuple[float, float, bool], Windows] = field(default_factory=dict)
     reversed_times: FloatArray | None = None
@@ -70,7 +71,9 @@ class _Context:
         return self.reversed_times
 
     def expr(self, expr: ast.Expr) -> FloatArray | float:
-        return _common.evaluate_expr(expr, self.trace, self.trace.times, self.expressions)
+        return _common.evaluate_expr(
+            expr, self.trace, self.trace.times, self.expressions, self.scratch
+        )
 
 
 Instruction = Callable[[list[Value], _Context], Value]
@@ -93,6 +96,8 @@ class Monitor:
         self._slots: dict[ast.Formula, int] = {}
         self._constants: dict[int, tuple[float, float]] = {}
         self._output = self._compile(formula)
+        atoms = [n for n in self._slots if isinstance(n, (ast.Predicate, ast.InSet))]
+        self._scratch = _common.single_use(atoms)
 
     def __repr__(self) -> str:
         return f"Monitor({self.formula!r}, until={self.until!r})"
@@ -138,7 +143,7 @@ class Monitor:
 
     def _registers(self, trace: Trace, *, truth: bool) -> list[Value]:
         trace.require(self.signals)
-        context = _Context(trace, truth, self.until)
+        context = _Context(trace, truth, self.until, self._scratch)
         registers: list[Value] = []
         for instruction in self._program:
             registers.append(instruction(registers, context))
@@ -248,8 +253,11 @@ def _evaluate_atom(node: ast.Predicate | ast.InSet, ctx: _Context) -> Value:
     """A predicate's robustness (or +-1 truth), from the shared arithmetic of both engines."""
     if isinstance(node, ast.Predicate):
         left, right = ctx.expr(node.left), ctx.expr(node.right)
-        fn = _common.predicate_truth if ctx.truth else _common.predicate_robustness
-        return fn(node.op, left, right)
+        if ctx.truth:
+            return _common.predicate_truth(node.op, left, right)
+        children = (node.left, node.right)
+        out = _common.reusable_operand(children, [left, right], ctx.scratch)
+        return _common.predicate_robustness(node.op, left, right, out)
     coordinates = [ctx.expr(a) for a in node.args]
     shape = np.broadcast_shapes(*(np.shape(c) for c in coordinates), (len(ctx.trace),))
     points = _common.stack_points(coordinates, shape)

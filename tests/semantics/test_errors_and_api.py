@@ -110,3 +110,33 @@ def test_result_is_a_fresh_writable_array():
     out = compile_formula(ast.Predicate(">", X, ast.Num(0.0))).robustness_signal(trace)
     out[0] = math.nan
     np.testing.assert_array_equal(trace["x"], [1.0, 2.0])
+
+
+def test_in_place_arithmetic_never_overwrites_shared_values_or_trace_data():
+    y = ast.Signal("y")
+    double = ast.BinOp("*", X, ast.Num(2.0))  # read by three parents: never overwritten
+    total = ast.BinOp("+", double, y)  # read by two predicates
+    fresh = ast.BinOp("-", ast.BinOp("*", y, y), ast.Num(1.0))  # single use: reused in place
+    formula = ast.And(
+        ast.And(ast.Predicate(">", total, ast.Num(0.0)), ast.Predicate("<", total, fresh)),
+        ast.Always(
+            ast.Or(
+                ast.Predicate(">=", ast.Call("abs", (double,)), ast.Neg(double)),
+                ast.Predicate("==", ast.Call("min", (total, ast.Num(1.0))), y),
+            ),
+            ast.Interval(0.0, 1.0),
+        ),
+    )
+    rng = np.random.default_rng(11)
+    data = {"x": rng.normal(size=(3, 30)), "y": rng.normal(size=(3, 30))}
+    trace = Trace(np.arange(30) * 0.1, data)
+    before = {name: trace[name].copy() for name in trace}
+    monitor = compile_formula(formula)
+    np.testing.assert_array_equal(
+        monitor.robustness_signal(trace), reference.robustness_signal(formula, trace)
+    )
+    np.testing.assert_array_equal(
+        monitor.robustness_signal(trace), reference.robustness_signal(formula, trace)
+    )
+    for name, values in before.items():
+        np.testing.assert_array_equal(trace[name], values)
