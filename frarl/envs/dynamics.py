@@ -244,11 +244,14 @@ class CarFollowingBatch:
         self.horizon = np.full(n, params.max_steps, dtype=np.int64)
         self._accel_by_step = np.zeros((params.max_steps, n))
         self._rows = np.arange(n)
+        # Column of each row in the (possibly shared) storage; the identity unless `take`.
+        self._cols = self._rows
+        self._identity = True
 
     @property
     def lead_accel(self) -> FloatArray:
-        """The leader accelerations as (B, max_steps), a writable view."""
-        return self._accel_by_step.T
+        """The leader accelerations as (B, max_steps): a writable view (a copy after take)."""
+        return self._accel_by_step.T if self._identity else self._accel_by_step[:, self._cols].T
 
     def set_next_lead_accel(self, accel: ArrayLike) -> None:
         """Replace the leader acceleration (B,) that the next :meth:`step` applies.
@@ -259,7 +262,7 @@ class CarFollowingBatch:
         lo, hi = self.params.lead_accel_bounds
         column = np.minimum(self.t, self.params.max_steps - 1)
         value = np.asarray(accel, dtype=np.float64).reshape(self.n)
-        self._accel_by_step[column, self._rows] = np.minimum(np.maximum(value, lo), hi)
+        self._accel_by_step[column, self._cols] = np.minimum(np.maximum(value, lo), hi)
 
     def reset(
         self,
@@ -310,25 +313,31 @@ class CarFollowingBatch:
         self.t[idx] = 0
         self.horizon[idx] = length
         lo, hi = p.lead_accel_bounds
-        clipped = np.minimum(np.maximum(acc[:, :length].T, lo), hi)
-        if rows is None:
-            self._accel_by_step[:length] = clipped
+        if rows is None and self._identity:  # one pass, straight into the storage
+            np.clip(acc[:, :length].T, lo, hi, out=self._accel_by_step[:length])
             self._accel_by_step[length:] = 0.0
         else:
-            self._accel_by_step[:length, idx] = clipped
-            self._accel_by_step[length:, idx] = 0.0
+            cols = self._cols[idx]
+            self._accel_by_step[:length, cols] = np.clip(acc[:, :length].T, lo, hi)
+            self._accel_by_step[length:, cols] = 0.0
         return gap
 
     def take(self, rows: ArrayLike) -> CarFollowingBatch:
-        """A new batch holding copies of the pairs ``rows`` (state and leader sequences)."""
+        """A batch of the pairs ``rows``: copies of their state, sharing the leader sequences.
+
+        Used to compact a rollout to its running pairs without copying (max_steps, B) of
+        accelerations; the leader sequences are shared with this batch, so treat them as
+        read-only in both (``reset`` or ``set_next_lead_accel`` on one changes the other).
+        """
         idx = np.asarray(rows, dtype=np.int64).reshape(-1)
-        out = CarFollowingBatch(max(idx.size, 1), self.params)
-        if idx.size == 0:  # keep one inert pair so array shapes stay valid
-            out.t[:] = out.horizon
-            return out
+        out = CarFollowingBatch.__new__(CarFollowingBatch)
+        out.n, out.params = idx.size, self.params
         for name in ("s_ego", "v_ego", "a_ego", "s_lead", "v_lead", "a_lead", "t", "horizon"):
-            setattr(out, name, getattr(self, name)[idx].copy())
-        out._accel_by_step = self._accel_by_step[:, idx].copy()
+            setattr(out, name, getattr(self, name)[idx])  # fancy indexing copies
+        out._accel_by_step = self._accel_by_step
+        out._rows = np.arange(idx.size)
+        out._cols = self._cols[idx]
+        out._identity = False
         return out
 
     @property
@@ -390,8 +399,10 @@ class CarFollowingBatch:
         first, last = int(self.t.min()), int(self.t.max())
         if first == last:  # synchronous batch (rollouts): one contiguous row
             a_cmd = self._accel_by_step[min(first, p.max_steps - 1)]
+            if not self._identity:
+                a_cmd = a_cmd[self._cols]
         else:
-            a_cmd = self._accel_by_step[np.minimum(self.t, p.max_steps - 1), self._rows]
+            a_cmd = self._accel_by_step[np.minimum(self.t, p.max_steps - 1), self._cols]
         s_ego, v_ego = advance(self.s_ego, self.v_ego, a_ego, p.dt, stop_at_zero=False)
         s_lead, v_lead = advance(self.s_lead, self.v_lead, a_cmd, p.dt, stop_at_zero=True)
         a_lead = (v_lead - self.v_lead) / p.dt

@@ -91,9 +91,9 @@ def run_closed_loop(
 ) -> tuple[dict[str, NDArray], dict[str, NDArray] | None]:
     """Step ``sim`` (already reset) under ``policy`` for at most ``n_steps`` steps.
 
-    Pairs whose episode has ended are frozen, and once at most ``COMPACT_SHARE`` of the
-    simulated pairs are still running the simulator is compacted to them, so a batch where
-    most episodes end early stops paying for the finished ones.
+    Pairs whose episode has ended are frozen; once at most ``COMPACT_SHARE`` of the simulated
+    pairs are still running, the simulator is compacted to them, so a batch where most
+    episodes end early stops paying for the finished ones.
 
     Returns:
         ``(stats, signals)``: stats has returns, outcomes, steps, safe_distance_violations,
@@ -104,71 +104,79 @@ def run_closed_loop(
     system = check_system(system)
     n = sim.n
     bounds = sim.params.ego_accel_bounds
-    returns = np.zeros(n)
-    steps = np.zeros(n, dtype=np.int64)
-    violations = np.zeros(n, dtype=np.int64)
-    outcomes = sim.outcome()
-    collided, reversed_ = sim.gap <= 0.0, sim.v_ego < 0.0
-    end_step = np.zeros(n, dtype=np.int64)  # sample index of each pair's final state
+    # Per-row statistics of the rows currently simulated; written to `stats` at `origin`
+    # (None = the identity) whenever the simulator is compacted, and at the end.
+    local = {
+        "returns": np.zeros(n),
+        "steps": np.zeros(n, dtype=np.int64),
+        "safe_distance_violations": np.zeros(n, dtype=np.int64),
+        "outcomes": sim.outcome(),
+        "collided": sim.gap <= 0.0,
+        "reversed": sim.v_ego < 0.0,
+        "end_step": np.zeros(n, dtype=np.int64),  # sample index of the final state
+    }
+    stats = {k: v.copy() for k, v in local.items()}
+    origin: NDArray[np.int64] | None = None
+    running = local["outcomes"] == Outcome.RUNNING
     out: dict[str, NDArray] | None = None
     if record:
         out = {k: np.empty((n, n_steps + 1)) for k in SIGNAL_NAMES}
         for name, value in sim.signals().items():
             out[name][:, 0] = value
-    origin = np.flatnonzero(outcomes == Outcome.RUNNING)  # original index of each sim row
-    if origin.size < n:
-        sim = sim.take(origin)
-    running = np.ones(origin.size, dtype=bool)  # which sim rows are still running
     last = 0
     for k in range(n_steps):
         if not running.any():
             break
         obs = sim.observe()
         if running.all():
-            rows, sel = origin, slice(None)
             accel = action_to_accel(np.asarray(policy(obs), dtype=np.float64).reshape(-1), bounds)
             code = sim.step(accel)
         else:
-            local = np.flatnonzero(running)
-            rows, sel = origin[local], local
+            rows = np.flatnonzero(running)
             accel = np.zeros(sim.n)
-            chosen = np.asarray(policy(obs[local]), dtype=np.float64).reshape(local.size)
-            accel[local] = action_to_accel(chosen, bounds)
+            chosen = np.asarray(policy(obs[rows]), dtype=np.float64).reshape(rows.size)
+            accel[rows] = action_to_accel(chosen, bounds)
             code = sim.step(accel, running)
         failed = (code == Outcome.COLLISION) | (code == Outcome.REVERSE)
         gap, s_safe = sim.gap, sim.s_safe
         reward = step_reward(system, failed, gap, s_safe, sim.v_ego, sim.v_lead)
-        returns[rows] += reward[sel]
-        steps[rows] += 1
-        violations[rows] += (gap < s_safe)[sel]
+        local["returns"] += np.where(running, reward, 0.0)
+        local["steps"] += running
+        local["safe_distance_violations"] += running & (gap < s_safe)
         last = k + 1
-        if out is not None:
+        if out is not None:  # frozen rows rewrite their held values, which is harmless
+            where = slice(None) if origin is None else origin
             for name, value in sim.signals().items():
-                out[name][rows, last] = value[sel]
-        ended = np.flatnonzero(running & (code != Outcome.RUNNING))
-        if ended.size:
-            done = origin[ended]
-            outcomes[done] = code[ended]
-            end_step[done] = last
-            collided[done] = gap[ended] <= 0.0
-            reversed_[done] = sim.v_ego[ended] < 0.0
-            running[ended] = False
+                out[name][where, last] = value
+        ended = running & (code != Outcome.RUNNING)
+        if ended.any():
+            local["outcomes"] = np.where(ended, code, local["outcomes"])
+            local["end_step"][ended] = last
+            local["collided"] |= ended & (gap <= 0.0)
+            local["reversed"] |= ended & (sim.v_ego < 0.0)
+            running &= ~ended
             if running.sum() <= COMPACT_SHARE * sim.n:
+                _flush(stats, local, origin)
                 keep = np.flatnonzero(running)
-                sim, origin, running = sim.take(keep), origin[keep], running[keep]
-    end_step[origin[running]] = last
+                sim, running = sim.take(keep), running[keep]
+                local = {key: v[keep] for key, v in local.items()}
+                origin = keep if origin is None else origin[keep]
+    local["end_step"][running] = last
+    _flush(stats, local, origin)
+    end_step = stats.pop("end_step")
     if out is not None:  # hold every pair's terminal sample until the end of the trace
         hold = np.minimum(np.arange(n_steps + 1)[None, :], end_step[:, None])
         out = {name: np.take_along_axis(v, hold, axis=1) for name, v in out.items()}
-    stats = {
-        "returns": returns,
-        "outcomes": outcomes.astype(np.int8),
-        "steps": steps,
-        "safe_distance_violations": violations,
-        "collided": collided,
-        "reversed": reversed_,
-    }
+    stats["outcomes"] = stats["outcomes"].astype(np.int8)
     return stats, out
+
+
+def _flush(stats: dict[str, NDArray], local: dict[str, NDArray], origin: NDArray | None) -> None:
+    for key, value in local.items():
+        if origin is None:
+            stats[key][:] = value
+        else:
+            stats[key][origin] = value
 
 
 def rollout(
