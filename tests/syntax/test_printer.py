@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.syntax import ast, parse_formula, parse_specs
 from mtlfalsify.syntax.parser import parse_module
 from mtlfalsify.syntax.printer import format_formula, format_module, format_number, format_specs
@@ -182,3 +183,22 @@ def test_format_specs_rejects_one_name_for_two_regions():
     two = ast.InSet((ast.Signal("x"),), "u", ast.Ball((0.0,), 2.0))
     with pytest.raises(ValueError, match="two different regions"):
         format_specs({"a": one, "b": two})
+
+
+SHIPPED = sorted(SPECS_DIR.glob("**/*.mtl"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_specs_round_trip_through_format_module(path):
+    text = path.read_text()
+    module = parse_module(text, str(path))
+    printed = format_module(module)
+    assert parse_specs(printed, default_name=path.stem) == parse_specs(
+        text, str(path), default_name=path.stem
+    )
+    assert format_module(parse_module(printed)) == printed
+    assert [c.text for c in parse_module(printed).comments] == [c.text for c in module.comments]
+
+
+def test_there_are_shipped_specs():
+    assert len(SHIPPED) >= 2
