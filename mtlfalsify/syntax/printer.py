@@ -204,32 +204,34 @@ def _interval_node(interval: ast.Interval) -> IntervalExpr | None:
     return IntervalExpr(_number_node(interval.lo), _number_node(interval.hi))
 
 
-def to_surface(node: ast.Formula | ast.Expr) -> Node:
+def _surface_of(node: ast.Formula | ast.Expr) -> Node:
     """Convert a resolved AST node to the surface node the parser would build for its text."""
     if isinstance(node, ast.Num):
         return _number_node(node.value)
     if isinstance(node, ast.Signal):
         return Name(_check_name(node.name, "signal name"))
     if isinstance(node, ast.Neg):
-        return Operation("neg", (to_surface(node.operand),))
+        return Operation("neg", (_surface_of(node.operand),))
     if isinstance(node, (ast.BinOp, ast.Predicate)):
-        return Operation(node.op, (to_surface(node.left), to_surface(node.right)))
+        return Operation(node.op, (_surface_of(node.left), _surface_of(node.right)))
     if isinstance(node, ast.Call):
-        return CallExpr(node.func, tuple(to_surface(arg) for arg in node.args))
+        return CallExpr(node.func, tuple(_surface_of(arg) for arg in node.args))
     if isinstance(node, ast.Const):
         return Truth(node.value)
     if isinstance(node, ast.InSet):
-        items = tuple(to_surface(arg) for arg in node.args)
+        items = tuple(_surface_of(arg) for arg in node.args)
         return Membership(items, _check_name(node.set_name, "set name"), node.negated)
     if isinstance(node, ast.Not):
-        return Operation("!", (to_surface(node.child),))
+        return Operation("!", (_surface_of(node.child),))
     if isinstance(node, tuple(_FORMULA_OPS)):
-        return Operation(_FORMULA_OPS[type(node)], (to_surface(node.left), to_surface(node.right)))
+        return Operation(
+            _FORMULA_OPS[type(node)], (_surface_of(node.left), _surface_of(node.right))
+        )
     if isinstance(node, ast.BINARY_TEMPORAL):
-        operands = (to_surface(node.left), to_surface(node.right))
+        operands = (_surface_of(node.left), _surface_of(node.right))
         return Operation(_TEMPORAL_OPS[type(node)], operands, _interval_node(node.interval))
     if isinstance(node, ast.UNARY_TEMPORAL):
-        operand = (to_surface(node.child),)
+        operand = (_surface_of(node.child),)
         return Operation(_TEMPORAL_OPS[type(node)], operand, _interval_node(node.interval))
     raise TypeError(f"not an AST node: {node!r}")
 
@@ -244,7 +246,7 @@ def format_formula(formula: ast.Formula | ast.Expr) -> str:
     Raises:
         ValueError: A name the language cannot write, or a NaN constant.
     """
-    return _text(to_surface(formula))
+    return _text(_surface_of(formula))
 
 
 def _region_text(region: ast.ConvexSet) -> str:
