@@ -16,6 +16,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from frarl.envs.rollout import rollout
 from frarl.evaluation.metrics import EvaluationMetrics, summarize_episodes
@@ -30,11 +33,30 @@ DEFAULT_CHUNK = 2048
 def deterministic_policy(model: Any) -> Any:
     """A PPO agent as a batched deterministic policy ``obs (B, 5) float32 -> actions (B, 1)``.
 
-    Anything without ``predict`` (a plain callable, e.g. a hand-written policy) is returned
-    unchanged.
+    The deterministic action of SB3's Gaussian actor-critic is the mean
+    ``action_net(mlp_extractor.forward_actor(features(obs)))`` clipped to the action box;
+    we compute exactly that under ``torch.no_grad`` without building the distribution object
+    ``predict`` builds (a third of the evaluation time at 28,000 cars). Other models go
+    through ``predict(obs, deterministic=True)``; anything without ``predict`` (a plain
+    callable, e.g. a hand-written policy) is returned unchanged.
     """
     if not hasattr(model, "predict"):
         return model
+    policy = getattr(model, "policy", None)
+    if isinstance(policy, ActorCriticPolicy) and isinstance(
+        policy.action_dist, DiagGaussianDistribution
+    ):
+        low = torch.as_tensor(policy.action_space.low)
+        high = torch.as_tensor(policy.action_space.high)
+
+        def mean_action(obs: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+                features = policy.extract_features(x, policy.pi_features_extractor)
+                mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+                return torch.clamp(mean, low, high).numpy()
+
+        return mean_action
 
     def act(obs: np.ndarray) -> np.ndarray:
         actions, _ = model.predict(obs, deterministic=True)

@@ -11,6 +11,7 @@ the trainer, the adversaries and the evaluation agree on one construction of eac
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -65,10 +66,15 @@ def override_leader_accel(env: VecEnv, accel: np.ndarray) -> None:
 
 
 def spec_for(cfg: TrainConfig) -> Spec:
-    """The falsification spec of a run (``falsification.spec``/``spec_name`` or the default)."""
+    """The falsification spec of a run (``falsification.spec``/``spec_name``, or the shipped one)."""
     f = cfg.falsification
-    path = f.spec or shipped_spec(f"frarl/{cfg.system}.mtl")
-    return load(path, name=f.spec_name)
+    return _load_spec(str(f.spec or shipped_spec(f"frarl/{cfg.system}.mtl")), f.spec_name)
+
+
+@functools.lru_cache(maxsize=16)
+def _load_spec(path: str, name: str) -> Spec:
+    """Parse a spec once per process: every falsification round reuses its compiled monitor."""
+    return load(path, name=name)
 
 
 def search_space(f: FalsificationConfig) -> SearchSpace:

@@ -25,7 +25,10 @@ STEP_KEY = "time/total_timesteps"
 
 
 def truncate_csv(path: Path, step_column: str, last_step: int) -> None:
-    """Keep the header and the rows of ``path`` whose ``step_column`` is <= ``last_step``."""
+    """Keep the header and the complete rows of ``path`` whose ``step_column`` is <= ``last_step``.
+
+    A row cut short by a kill mid-write (wrong column count or an unparsable step) is dropped.
+    """
     if not path.is_file():
         return
     with path.open(newline="", encoding="utf-8") as handle:
@@ -34,9 +37,19 @@ def truncate_csv(path: Path, step_column: str, last_step: int) -> None:
         return
     header, body = rows[0], rows[1:]
     col = header.index(step_column) if step_column in header else None
-    kept = [r for r in body if col is None or (r[col] != "" and float(r[col]) <= last_step)]
+
+    def keep(row: list[str]) -> bool:
+        if len(row) != len(header):
+            return False
+        if col is None:
+            return True
+        try:
+            return float(row[col]) <= last_step
+        except ValueError:
+            return False
+
     buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows([header, *kept])
+    csv.writer(buffer, lineterminator="\n").writerows([header, *filter(keep, body)])
     path.write_text(buffer.getvalue(), encoding="utf-8")
 
 

@@ -129,3 +129,22 @@ def test_evaluate_accepts_an_sb3_model(tmp_path):
     assert m.n_episodes == 2
     # deterministic: the same model gives the same metrics
     assert evaluate(model, scenarios, system="ba") == m
+
+
+def test_fast_deterministic_policy_equals_sb3_predict():
+    from stable_baselines3 import PPO
+
+    from frarl.envs.vec_env import CarFollowingVecEnv
+    from frarl.evaluation import deterministic_policy
+    from frarl.training.config import PPOConfig
+    from frarl.training.ppo import make_ppo
+
+    scenarios = leader_set([0.0, -3.0, 2.0])
+    obs = np.random.default_rng(0).normal(size=(50, 5)).astype(np.float32) * 3
+    for shared in (True, False):
+        cfg = PPOConfig(n_steps=8, batch_size=8, shared_network=shared, log_std_init=-1.0)
+        model = make_ppo(cfg, CarFollowingVecEnv(3, "ba", scenarios, seed=0), seed=1)
+        model.learn(24)  # move the weights off their initial values
+        expected, _ = model.predict(obs, deterministic=True)
+        np.testing.assert_allclose(deterministic_policy(model)(obs), expected, rtol=1e-6, atol=1e-7)
+    assert isinstance(model, PPO)

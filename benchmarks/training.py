@@ -1,0 +1,115 @@
+"""Training throughput: PPO on the native VecEnv vs SB3's default DummyVecEnv pipeline.
+
+Measures environment steps per second of whole PPO iterations (rollout + update) with the
+paper's hyper-parameters (``configs/ba_ppo.yaml``: 16 envs x 128 steps, 4 epochs, minibatch
+128, shared 64x64 tanh network, one torch thread) on BA, for
+
+- ``native``: :class:`frarl.envs.vec_env.CarFollowingVecEnv` (one batched numpy simulator);
+- ``dummy``: SB3's ``make_vec_env("frarl/BA-v0", n_envs=16)`` -- a ``DummyVecEnv`` over 16
+  gymnasium envs with ``Monitor`` wrappers -- the same env, the same PPO settings;
+- ``dummy-1``: SB3's out-of-the-box setup, one env and ``n_steps=2048`` (same rollout size);
+
+the rollout-only rate of each (``collect_rollouts`` without the update), and the wall time of
+one FRARL falsification round (10 counterexamples, cross-entropy, budget 500 per run) against
+an untrained and a briefly trained policy. Prints a table and writes ``benchmarks/results/
+training.json``.
+
+Usage: ``python benchmarks/training.py [--iterations N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import time
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.env_util import make_vec_env
+
+import frarl  # noqa: F401 -- registers frarl/BA-v0
+from frarl.training.config import load_config
+from frarl.training.data import scenario_set
+from frarl.training.envs import make_vec_env as make_native_env
+from frarl.training.falsification import falsify_policy
+from frarl.training.ppo import make_ppo, use_one_torch_thread
+from mtlfalsify.resources import REPOSITORY_ROOT
+
+RESULTS = REPOSITORY_ROOT / "benchmarks" / "results" / "training.json"
+
+
+def steps_per_second(model, iterations: int) -> tuple[float, float]:
+    """(whole-iteration rate, rollout-only rate) in env steps/s, after one warm-up iteration."""
+    rollout = model.n_steps * model.env.num_envs
+    model.learn(rollout, reset_num_timesteps=True)  # warm-up: allocations, first reset
+    tick = time.perf_counter()
+    model.learn(rollout * iterations, reset_num_timesteps=False)
+    whole = rollout * iterations / (time.perf_counter() - tick)
+    callback = CallbackList([])
+    callback.init_callback(model)
+    tick = time.perf_counter()
+    for _ in range(iterations):
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    collect = rollout * iterations / (time.perf_counter() - tick)
+    return whole, collect
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--iterations", type=int, default=5, help="timed PPO iterations")
+    args = parser.parse_args()
+    use_one_torch_thread()
+    cfg = load_config(REPOSITORY_ROOT / "configs" / "ba_ppo.yaml")
+    train = scenario_set(cfg.env, "train")
+    rows = {}
+    native = make_ppo(cfg.ppo, make_native_env(cfg, train, seed=0), seed=0)
+    rows["native (16 envs)"] = steps_per_second(native, args.iterations)
+    dummy_env = make_vec_env(
+        "frarl/BA-v0", n_envs=cfg.env.n_envs, seed=0, env_kwargs={"scenarios": train}
+    )
+    rows["DummyVecEnv (16 envs)"] = steps_per_second(
+        make_ppo(cfg.ppo, dummy_env, seed=0), args.iterations
+    )
+    one_ppo = dataclasses.replace(cfg.ppo, n_steps=cfg.rollout_steps)
+    dummy_1 = make_vec_env("frarl/BA-v0", n_envs=1, seed=0, env_kwargs={"scenarios": train})
+    rows["DummyVecEnv (1 env, n_steps 2048)"] = steps_per_second(
+        make_ppo(one_ppo, dummy_1, seed=0), args.iterations
+    )
+    base = rows["DummyVecEnv (1 env, n_steps 2048)"][0]
+    print("| pipeline | PPO steps/s (rollout + update) | rollout-only steps/s | speed-up |")
+    print("|---|---|---|---|")
+    for name, (whole, collect) in rows.items():
+        print(f"| {name} | {whole:,.0f} | {collect:,.0f} | {whole / base:.1f}x |")
+
+    frarl_cfg = load_config(REPOSITORY_ROOT / "configs" / "ba_frarl.yaml")
+    rounds = {}
+    fresh = make_ppo(frarl_cfg.ppo, make_native_env(frarl_cfg, train, seed=0), seed=0)
+    rounds["untrained policy"] = falsify_policy(fresh, frarl_cfg, n_scenarios=10, seed=0)[1]
+    fresh.learn(40_960)
+    rounds["after 40,960 PPO steps"] = falsify_policy(fresh, frarl_cfg, n_scenarios=10, seed=0)[1]
+    print("\n| FRARL falsification round | runs | simulations | found | verified | wall s |")
+    print("|---|---|---|---|---|---|")
+    for name, c in rounds.items():
+        print(
+            f"| {name} | {c['runs']} | {c['simulations']} | {c['found']} | {c['verified']} | "
+            f"{c['wall_time_s']:.2f} |"
+        )
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(
+        json.dumps(
+            {
+                "machine": f"{platform.machine()} python {platform.python_version()}",
+                "iterations": args.iterations,
+                "ppo_steps_per_s": {k: {"ppo": v[0], "rollout": v[1]} for k, v in rows.items()},
+                "falsification_round": rounds,
+            },
+            indent=2,
+        )
+    )
+    print(f"\nwrote {Path(RESULTS).relative_to(REPOSITORY_ROOT)}")
+
+
+if __name__ == "__main__":
+    main()

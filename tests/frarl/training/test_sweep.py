@@ -1,0 +1,68 @@
+"""Sweeps: the grid, a real two-process local run aggregated over seeds, Ray's clear error."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import pandas as pd
+import pytest
+
+from frarl.sweep import plan_sweep, run_sweep
+from mtlfalsify.errors import ConfigError, MissingDependencyError
+
+
+def test_plan_is_the_grid(tiny, tmp_path):
+    tasks = plan_sweep(tiny("ppo"), tmp_path, seeds=3, methods="ppo,frarl", systems="ba,acc")
+    assert len(tasks) == 2 * 2 * 3
+    labels = {t.label for t in tasks}
+    assert "acc/frarl/seed 2" in labels
+    assert {t.out for t in tasks} == {
+        str(tmp_path / f"{s}_{m}" / f"seed_{k}")
+        for s in ("ba", "acc")
+        for m in ("ppo", "frarl")
+        for k in range(3)
+    }
+    # hyper-parameters are shared by every cell; only method/system/seed change
+    assert {t.config["ppo"]["n_steps"] for t in tasks} == {32}
+    with pytest.raises(ConfigError, match="unknown method 'frarll'; did you mean 'frarl'"):
+        plan_sweep(tiny("ppo"), tmp_path, seeds=1, methods="frarll")
+    with pytest.raises(ConfigError, match="at least one seed"):
+        plan_sweep(tiny("ppo"), tmp_path, seeds=0)
+
+
+def test_local_sweep_trains_in_parallel_and_aggregates(tiny, tmp_path):
+    cfg = tiny("ppo", total_steps=512, evaluation={"every_steps": 256, "n_scenarios": 20})
+    tasks = plan_sweep(cfg, tmp_path / "sweep", seeds=2, methods="ppo", systems="ba")
+    messages = []
+    report = run_sweep(tasks, tmp_path / "sweep", workers=2, report=messages.append)
+    assert sorted(messages) == ["done ba/ppo/seed 0", "done ba/ppo/seed 1"]
+    summary = pd.read_csv(tmp_path / "sweep" / "summary.csv")
+    row = summary[(summary["scenarios"] == "test") & (summary["method"] == "ppo")].iloc[0]
+    assert row["n_seeds"] == 2
+    rates = [
+        pd.read_json(
+            tmp_path / "sweep" / "ba_ppo" / f"seed_{k}" / "evaluation" / "test.json", typ="series"
+        )["collision_rate"]
+        for k in range(2)
+    ]
+    assert row["collision_rate_mean"] == pytest.approx(sum(rates) / 2)
+    assert "Table II" in report.read_text()
+    # a second call skips the finished runs
+    messages.clear()
+    run_sweep(tasks, tmp_path / "sweep", workers=1, report=messages.append)
+    assert len(messages) == 2
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
+def test_ray_backend_without_ray_names_the_extra(tiny, tmp_path):
+    tasks = plan_sweep(tiny("ppo"), tmp_path, seeds=1, methods="ppo", systems="ba")
+    with pytest.raises(MissingDependencyError, match=r"pip install 'mtlfalsify\[ray\]'"):
+        run_sweep(tasks, tmp_path, backend="ray")
+
+
+def test_bad_backend_and_workers(tiny, tmp_path):
+    tasks = plan_sweep(tiny("ppo"), tmp_path, seeds=1, methods="ppo", systems="ba")
+    with pytest.raises(ConfigError, match="unknown backend 'rey'; did you mean 'ray'"):
+        run_sweep(tasks, tmp_path, backend="rey")
+    with pytest.raises(ConfigError, match="--workers must be >= 1"):
+        run_sweep(tasks, tmp_path, workers=0)
