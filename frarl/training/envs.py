@@ -66,7 +66,7 @@ def override_leader_accel(env: VecEnv, accel: np.ndarray) -> None:
 
 
 def spec_for(cfg: TrainConfig) -> Spec:
-    """The falsification spec of a run (``falsification.spec``/``spec_name``, or the shipped one)."""
+    """The falsification spec of a run: ``falsification.spec``/``spec_name``, or the shipped one."""
     f = cfg.falsification
     return _load_spec(str(f.spec or shipped_spec(f"frarl/{cfg.system}.mtl")), f.spec_name)
 
