@@ -23,6 +23,9 @@ from this round's samples *and the previous elite*, so the fitted distribution n
 the best points found so far. On the ARCH-COMP chasing-cars benchmark it is what makes CC4
 falsifiable within budget (measurements in ``docs/falsification.md``).
 
+Defaults differ from S-TaLiRo's in two places, both measured on the chasing-cars benchmark
+(``docs/falsification.md``): smoothing 0.3 instead of 0.5, and elitism on.
+
 The first round is uniform in every family (the piecewise family starts uniform; the Gaussian
 starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
 """
@@ -64,7 +67,7 @@ class CrossEntropy(Falsifier):
         family: str = "mixed",
         samples: int = 50,
         elite_fraction: float = 0.2,
-        smoothing: float = 0.5,
+        smoothing: float = 0.3,
         cells: int = 25,
         mixture_weight: float = 0.5,
         min_std: float = 0.02,

@@ -32,7 +32,7 @@ boundaries overshoots the 10/15 m hysteresis band by ``2 v h``. ``docs/falsifica
 shows that halving ``max_step`` moves the specification robustness very little.
 
 The kernel runs under numba (``numba.njit``) when numba is installed, and as plain Python
-(about 1000 times slower) otherwise.
+(about 100 times slower) otherwise.
 """
 
 from __future__ import annotations

@@ -1,0 +1,197 @@
+"""ARCH-COMP chasing-cars falsification benchmark (instance 2 inputs), in pure Python.
+
+The ARCH-COMP protocol: for every spec (CC1-CC5, CCx) and falsifier, 10 independent runs
+(seeds 0..9) with a budget of 1500 simulations each, stopping at the first falsifying input.
+Reported per row: the falsification rate, the mean and median number of simulations of the
+successful runs (the ARCH convention; a run's count is the position of its first falsifying
+candidate), and the wall time per simulation split into the simulator, the monitor and the
+falsifier's own bookkeeping. Published numbers of other tools are printed alongside.
+
+    .venv/bin/python benchmarks/falsification.py            # the full protocol
+    .venv/bin/python benchmarks/falsification.py --quick    # 3 runs, for development
+    .venv/bin/python benchmarks/falsification.py --steps    # step-halving check of the model
+
+Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mtlfalsify.falsify import falsify
+from mtlfalsify.resources import SPECS_DIR
+from mtlfalsify.spec import load
+from mtlfalsify.systems import ChasingCars
+
+SPECS = ("CC1", "CC2", "CC3", "CC4", "CC5", "CCx")
+METHODS = ("cross-entropy", "montecarlo", "uniform")
+RESULTS = Path(__file__).parent / "results"
+
+# Published results as the tools report them in their own repositories (see issue 4):
+# (falsified runs, runs, mean simulations); None where the source gives no number.
+FALCAUN_ARCH2024 = {
+    "CC1": (10, 10, 396),
+    "CC2": (10, 10, 76),
+    "CC3": (10, 10, 122),
+    "CC4": (4, 10, 1256),
+}
+ZLSCHECK_ARCH2020 = {
+    "CC1": (None, 50, 8.8),
+    "CC2": (None, 50, 4.7),
+    "CC3": (None, 50, 23.4),
+    "CC4": (32, 50, 125),
+    "CC5": (None, 50, 2.0),
+}
+
+
+def run_protocol(specs, methods, runs, budget):
+    system = ChasingCars()
+    space = system.default_search_space(instance=2)
+    rows = []
+    for spec_name in specs:
+        spec = load(SPECS_DIR / "arch" / f"{spec_name}.mtl")
+        for method in methods:
+            results = [
+                falsify(system, spec, space, method=method, budget=budget, seed=seed)
+                for seed in range(runs)
+            ]
+            rows.append(summarise(spec_name, method, results))
+            print_row(rows[-1])
+    return rows
+
+
+def summarise(spec_name, method, results):
+    hits = [r.simulations_to_falsification for r in results if r.falsified]
+    simulations = sum(r.simulations for r in results)
+    return {
+        "spec": spec_name,
+        "method": method,
+        "runs": len(results),
+        "falsified": len(hits),
+        "mean_simulations": statistics.fmean(hits) if hits else None,
+        "median_simulations": statistics.median(hits) if hits else None,
+        "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
+        "min_robustness": min(r.robustness for r in results),
+        "ms_per_simulation": {
+            "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
+            "monitor": 1e3 * sum(r.robustness_time for r in results) / simulations,
+            "falsifier": 1e3 * sum(r.falsifier_time for r in results) / simulations,
+        },
+        "wall_time_s": sum(r.wall_time for r in results),
+    }
+
+
+def _published(table, spec):
+    if spec not in table:
+        return "-"
+    hits, runs, mean = table[spec]
+    rate = f"{hits}/{runs}" if hits is not None else f"?/{runs}"
+    return f"{rate} {mean:g}"
+
+
+HEADER = (
+    f"{'spec':<4} {'method':<13} {'rate':>5} {'mean':>7} {'median':>7} "
+    f"{'sim ms':>7} {'mon ms':>7} {'opt ms':>7}   {'FalCAuN 2024':>13} {'zlscheck 2020':>14}"
+)
+
+
+def print_row(row):
+    def fmt(value):
+        return "-" if value is None else f"{value:.1f}"
+
+    ms = row["ms_per_simulation"]
+    print(
+        f"{row['spec']:<4} {row['method']:<13} {row['falsified']:>2}/{row['runs']:<2} "
+        f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
+        f"{ms['simulator']:>7.2f} {ms['monitor']:>7.2f} {ms['falsifier']:>7.2f}   "
+        f"{_published(FALCAUN_ARCH2024, row['spec']):>13} "
+        f"{_published(ZLSCHECK_ARCH2020, row['spec']):>14}",
+        flush=True,
+    )
+
+
+def step_halving(samples, seed=0):
+    """Robustness of every spec on random instance-2 inputs, max_step 0.005 vs 0.0025."""
+    space = ChasingCars().default_search_space(instance=2)
+    points = np.random.default_rng(seed).random((samples, space.dim))
+    x0, inputs = space.decode(points)
+    coarse = ChasingCars(max_step=0.005).simulate(x0, inputs, space.times)
+    fine = ChasingCars(max_step=0.0025).simulate(x0, inputs, space.times)
+    rows = []
+    print(f"{'spec':<4} {'median |drho|':>14} {'90% |drho|':>11} {'max |drho|':>11} {'flips':>8}")
+    for spec_name in SPECS:
+        spec = load(SPECS_DIR / "arch" / f"{spec_name}.mtl")
+        a, b = spec.robustness(coarse), spec.robustness(fine)
+        diff = np.abs(a - b)
+        row = {
+            "spec": spec_name,
+            "median": float(np.median(diff)),
+            "q90": float(np.quantile(diff, 0.9)),
+            "max": float(diff.max()),
+            "sign_flips": int(np.sum((a < 0) != (b < 0))),
+            "samples": samples,
+        }
+        rows.append(row)
+        print(
+            f"{spec_name:<4} {row['median']:>14.2e} {row['q90']:>11.2e} {row['max']:>11.2e} "
+            f"{row['sign_flips']:>4}/{samples}"
+        )
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="3 runs per row")
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=1500)
+    parser.add_argument("--specs", nargs="+", default=list(SPECS), choices=SPECS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument("--steps", action="store_true", help="only the step-halving check")
+    args = parser.parse_args(argv)
+    RESULTS.mkdir(exist_ok=True)
+    meta = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+    }
+    if args.steps:
+        rows = step_halving(samples=200)
+        path = RESULTS / "chasing_cars_steps.json"
+        path.write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+        print(f"wrote {path}", file=sys.stderr)
+        return 0
+    runs = 3 if args.quick else args.runs
+    print(f"ARCH-COMP chasing cars, instance 2, {runs} runs x budget {args.budget}")
+    print("ms: wall milliseconds per simulation in the simulator, monitor, and falsifier")
+    print(HEADER)
+    start = time.perf_counter()
+    rows = run_protocol(args.specs, args.methods, runs, args.budget)
+    total = time.perf_counter() - start
+    print(f"total wall time {total:.1f} s")
+    path = RESULTS / ("falsification_quick.json" if args.quick else "falsification.json")
+    payload = {
+        **meta,
+        "runs": runs,
+        "budget": args.budget,
+        "wall_time_s": total,
+        "rows": rows,
+        "published": {
+            "FalCAuN ARCH 2024": FALCAUN_ARCH2024,
+            "zlscheck ARCH 2020": ZLSCHECK_ARCH2020,
+        },
+    }
+    path.write_text(json.dumps(payload, indent=2) + "\n")
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
