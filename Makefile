@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: setup
-	$(BIN)/python -m mtlfalsify.demo
+	$(BIN)/python -m frarl.demo
 
 test: setup
 	$(BIN)/python -m pytest -q
