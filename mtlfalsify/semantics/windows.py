@@ -81,7 +81,10 @@ def future_windows(times: FloatArray, c_lo: float, c_hi: float) -> Windows:
     if offsets is not None:
         return Windows(n, offsets)
     index = np.arange(n)
-    lo = np.maximum(np.searchsorted(times, times + c_lo, side="left"), index)
+    if c_lo <= 0.0 and (n < 2 or float(np.diff(times).min()) > -c_lo):
+        lo = index  # a = 0 and no two samples within the tolerance: every window starts at i
+    else:
+        lo = np.maximum(np.searchsorted(times, times + c_lo, side="left"), index)
     if math.isinf(c_hi):
         hi = np.full(n, n - 1)
     else:
@@ -190,14 +193,14 @@ def _range_reduce(
             [_suffix_accumulate(values, op), np.full((*values.shape[:-1], 1), identity)], -1
         )
         return suffix[..., lo]
-    levels = [values]
+    table = np.empty((longest.bit_length(), *values.shape))  # level s: op over 2^s samples
+    table[0] = values
     span = 1
-    while 2 * span <= longest:
-        previous = levels[-1]
-        pad = np.full((*values.shape[:-1], span), identity)
-        levels.append(op(previous, np.concatenate([previous[..., span:], pad], axis=-1)))
+    for level in range(1, table.shape[0]):
+        previous, current = table[level - 1], table[level]
+        op(previous[..., : n - span], previous[..., span:], out=current[..., : n - span])
+        current[..., n - span :] = previous[..., n - span :]  # op with the identity beyond n
         span *= 2
-    table = np.stack(levels)  # (levels, ..., n)
     safe_lengths = np.maximum(lengths, 1)
     level_of = np.floor(np.log2(safe_lengths)).astype(np.intp)
     # floor(log2) computed in floating point can be off by one at exact powers of two
