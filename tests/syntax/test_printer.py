@@ -202,3 +202,16 @@ def test_shipped_specs_round_trip_through_format_module(path):
 
 def test_there_are_shipped_specs():
     assert len(SHIPPED) >= 2
+
+
+def test_modules_compare_by_meaning_not_layout():
+    compact = parse_module("const k=1 spec a=G[0,k]x>0")
+    spaced = parse_module("const k = 1  # one\n\nspec a = G[0, k]\n    (x > 0)\n")
+    assert compact.declarations == spaced.declarations
+    assert parse_module("spec a = x > 1").declarations != compact.declarations
+
+
+def test_windows_line_endings():
+    text = "const k = 1\r\nspec a = G (x > k)  # c\r\n"
+    assert parse_specs(text) == parse_specs(text.replace("\r\n", "\n"))
+    assert format_module(parse_module(text)) == "const k = 1\nspec a = G (x > k)  # c\n"
