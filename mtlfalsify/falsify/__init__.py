@@ -3,7 +3,13 @@
 ``falsify(system, spec, space, method=..., budget=..., seed=...)`` runs one search; the
 falsifiers (``uniform``, ``montecarlo``, ``cross-entropy`` and plugins) share the ask/tell
 protocol of :class:`Falsifier`.
+
+The package itself is callable and forwards to :func:`falsify`, so ``mtlfalsify.falsify(system,
+spec, space)`` works whether ``mtlfalsify.falsify`` names this package or the function.
 """
+
+import sys
+import types
 
 from mtlfalsify.falsify.adapters import CallableSystem
 from mtlfalsify.falsify.base import FalsificationResult, Falsifier, RoundRecord
@@ -31,3 +37,13 @@ __all__ = [
     "get_falsifier",
     "make_falsifier",
 ]
+
+
+class _CallablePackage(types.ModuleType):
+    """This package's module type: calling the package calls :func:`falsify`."""
+
+    def __call__(self, *args, **kwargs):
+        return falsify(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallablePackage

@@ -4,20 +4,12 @@ import numpy as np
 import pytest
 
 from mtlfalsify import cli
-from mtlfalsify.commands import falsify as falsify_command
 from mtlfalsify.falsify import FalsificationResult, falsify
 from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.spec import load
 from mtlfalsify.systems import ChasingCars
 
 ARCH = str(SPECS_DIR / "arch")
-
-
-@pytest.fixture(autouse=True)
-def falsify_registered(monkeypatch):
-    # cli.py registers its subcommands in SUBCOMMANDS; make sure falsify is among them.
-    if falsify_command not in cli.SUBCOMMANDS:
-        monkeypatch.setattr(cli, "SUBCOMMANDS", (*cli.SUBCOMMANDS, falsify_command))
 
 
 def main(*argv):
@@ -167,3 +159,13 @@ def test_cc1_python_api_smoke(method):
     assert result.falsified
     assert result.trace["y5"].shape == (1001,)
     assert np.all(np.diff(np.asarray(result.controls["throttle"]["times"])) >= 5.0)
+
+
+def test_top_level_falsify_is_callable():
+    import mtlfalsify
+
+    system = ChasingCars()
+    spec = load(f"{ARCH}/CC1.mtl")
+    result = mtlfalsify.falsify(system, spec, system.default_search_space(), budget=100)
+    assert result.falsified
+    assert mtlfalsify.falsify.SearchSpace is not None
