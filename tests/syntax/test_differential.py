@@ -30,10 +30,10 @@ def wrap(draw, pairs):
     return ours, python
 
 
-# Python gets float literals, so that 10 ** 10 ** 10 overflows as a float instead of
-# computing a ten-billion-digit integer
+# Python gets Real literals, so that 10 ** 10 ** 10 overflows as a float instead of
+# computing a ten-billion-digit integer, and powers stay real
 numbers = st.sampled_from(["0", "1", "2", "3", "0.5", "2.5", "10", "1e-3", ".25", "4."]).map(
-    lambda text: (text, repr(float(text)))
+    lambda text: (text, f"Real({float(text)!r})")
 )
 
 
@@ -57,8 +57,7 @@ def _extend_arithmetic(children):
         args = [draw(children) for _ in range(ast.FUNCTIONS[func])]
         ours = ", ".join(a for a, _ in args)
         python = ", ".join(p for _, p in args)
-        py_func = {"sqrt": "math.sqrt", "exp": "math.exp"}.get(func, func)
-        return f"{func}({ours})", f"{py_func}({python})"
+        return f"{func}({ours})", f"{func}({python})"
 
     return wrap(st.one_of(binary(), negation(), call()))
 
@@ -66,13 +65,65 @@ def _extend_arithmetic(children):
 arithmetic_texts = st.recursive(numbers, _extend_arithmetic, max_leaves=8)
 
 
+class Real(float):
+    """A float whose power is real or an error (``math.pow``), never a complex number.
+
+    Python's ``(-1.0) ** 0.5`` is complex, and ``abs`` of it real again; the language has
+    only real numbers. Every operator returns ``Real``, so the texts keep Python's own
+    precedence while the arithmetic stays real.
+    """
+
+    def __add__(self, other):
+        return Real(float(self) + other)
+
+    def __radd__(self, other):
+        return Real(other + float(self))
+
+    def __sub__(self, other):
+        return Real(float(self) - other)
+
+    def __rsub__(self, other):
+        return Real(other - float(self))
+
+    def __mul__(self, other):
+        return Real(float(self) * other)
+
+    def __rmul__(self, other):
+        return Real(other * float(self))
+
+    def __truediv__(self, other):
+        return Real(float(self) / other)
+
+    def __rtruediv__(self, other):
+        return Real(other / float(self))
+
+    def __pow__(self, other):
+        return Real(math.pow(self, other))
+
+    def __rpow__(self, other):
+        return Real(math.pow(other, self))
+
+    def __neg__(self):
+        return Real(-float(self))
+
+
+PYTHON_NAMES = {
+    "Real": Real,
+    "abs": lambda v: Real(abs(v)),
+    "min": lambda a, b: Real(min(a, b)),
+    "max": lambda a, b: Real(max(a, b)),
+    "sqrt": lambda v: Real(math.sqrt(v)),
+    "exp": lambda v: Real(math.exp(v)),
+}
+
+
 def _python_value(python_text):
     """Python's value of the text, or None where ours must refuse (no real, finite value)."""
     try:
-        value = eval(python_text, {"math": math})  # the texts come from the strategy above
+        value = eval(python_text, PYTHON_NAMES)  # the texts come from the strategies here
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
-    if isinstance(value, complex) or math.isnan(value) or math.isinf(value):
+    if math.isnan(value) or math.isinf(value):
         return None
     return float(value)
 
