@@ -34,13 +34,23 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
+CPU_SECONDS: dict[int, float] = {}  # id(fn) -> best process CPU time of the last best_of
+
+
 def best_of(repeats: int, fn) -> float:
-    times = []
+    """Best wall time of ``repeats`` runs; the best CPU time goes to ``CPU_SECONDS``.
+
+    On a loaded machine wall time includes waiting for a core; process CPU time does not,
+    so both are reported.
+    """
+    walls, cpus = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        cpu, start = time.process_time(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - cpu)
+    CPU_SECONDS[id(fn)] = min(cpus)
+    return min(walls)
 
 
 def single_env_rate(steps: int, repeats: int, scenarios) -> float:
@@ -110,6 +120,10 @@ def mlp_policy():
     return policy, net
 
 
+def seconds(results: dict[str, float], key: str) -> str:
+    return f"{results[key + '_s']:.2f} s (cpu {results[key + '_cpu_s']:.2f} s)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps, 2,000 scenarios")
@@ -149,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         last["result"] = rollout("ba", policy, test, seed=0)
 
     results["full_evaluation_s"] = best_of(args.repeats, evaluate)
+    results["full_evaluation_cpu_s"] = CPU_SECONDS[id(evaluate)]
     results["mean_episode_steps"] = float(last["result"].steps.mean())
 
     def driver(o: np.ndarray) -> np.ndarray:
@@ -164,9 +179,13 @@ def main(argv: list[str] | None = None) -> int:
         last["result"] = rollout("ba", driving, test, seed=0)
 
     results["full_evaluation_driving_s"] = best_of(args.repeats, evaluate_driving)
-    results["full_evaluation_driver_only_s"] = best_of(
-        args.repeats, lambda: rollout("ba", driver, test, seed=0)
-    )
+    results["full_evaluation_driving_cpu_s"] = CPU_SECONDS[id(evaluate_driving)]
+
+    def evaluate_driver_only() -> None:
+        rollout("ba", driver, test, seed=0)
+
+    results["full_evaluation_driver_only_s"] = best_of(args.repeats, evaluate_driver_only)
+    results["full_evaluation_driver_only_cpu_s"] = CPU_SECONDS[id(evaluate_driver_only)]
     results["driving_mean_episode_steps"] = float(last["result"].steps.mean())
     results["driving_collision_rate"] = last["result"].collision_rate
     results["test_scenarios"] = len(test)
@@ -182,17 +201,17 @@ def main(argv: list[str] | None = None) -> int:
             f"{results['batched_sim_steps_per_s']:,.0f} steps/s",
         ),
         (f"64x64 MLP forward, {len(test):,} obs", f"{results['mlp_forward_ms']:.1f} ms"),
-        (f"full evaluation, {len(test):,} scenarios", f"{results['full_evaluation_s']:.2f} s"),
+        (f"full evaluation, {len(test):,} scenarios", seconds(results, "full_evaluation")),
         ("  (mean episode length)", f"{results['mean_episode_steps']:.0f} steps"),
-        ("  same, MLP + gap-keeping driver", f"{results['full_evaluation_driving_s']:.2f} s"),
+        ("  same, MLP + gap-keeping driver", seconds(results, "full_evaluation_driving")),
         ("  (mean episode length)", f"{results['driving_mean_episode_steps']:.0f} steps"),
-        ("  same, driver only (no MLP)", f"{results['full_evaluation_driver_only_s']:.2f} s"),
+        ("  same, driver only (no MLP)", seconds(results, "full_evaluation_driver_only")),
         ("test split load/generate", f"{results['test_split_load_s']:.2f} s"),
     ]
     width = max(len(r[0]) for r in rows)
     print(f"$ {command}")
     for name, value in rows:
-        print(f"{name:<{width}}  {value:>18}")
+        print(f"{name:<{width}}  {value:>26}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "schema_version": 1,
