@@ -100,9 +100,14 @@ def _blocks(values: FloatArray, length: int, fill: float, total: int) -> FloatAr
     Returns a contiguous ``(length, rows)`` array (offset within a block first), so that a
     scan over the offsets touches contiguous memory at every step.
     """
-    pad = np.full((*values.shape[:-1], total - values.shape[-1]), fill)
-    padded = np.concatenate([values, pad], axis=-1).reshape(-1, total // length, length)
+    padded = _padded(values, fill, total).reshape(-1, total // length, length)
     return np.ascontiguousarray(padded.transpose(2, 0, 1)).reshape(length, -1)
+
+
+def _padded(values: FloatArray, fill: float, total: int) -> FloatArray:
+    """``values`` extended with ``fill`` along the last axis to length ``total``."""
+    pad = np.full((*values.shape[:-1], total - values.shape[-1]), fill)
+    return np.concatenate([values, pad], axis=-1)
 
 
 def _unblock(blocks: FloatArray, shape: tuple[int, ...], total: int) -> FloatArray:
@@ -138,20 +143,41 @@ def _scan_prefix_blocks(p: FloatArray, q: FloatArray) -> FloatArray:
     return big_p
 
 
+#: Longest window (in samples) whose within-block scans loop over the block offsets; longer
+#: windows use accumulates and the blocked scan, so interpreter steps stay O(sqrt(w)).
+_LOOPED_WINDOW = 4096  # measured crossover at n = 10^6
+
+
 def _sliding_until(p: FloatArray, q: FloatArray, length: int) -> FloatArray:
-    """``RU(i, min(i + length - 1, n - 1))`` for every i (van Herk/Gil-Werman)."""
+    """``RU(i, min(i + length - 1, n - 1))`` for every i (van Herk/Gil-Werman).
+
+    Sample i = offset k of block c (blocks of ``length``): its window is the suffix of block
+    c from k composed with the prefix of block c + 1 up to offset k - 1 (k = 0: block c).
+    """
     n = p.shape[-1]
     total = -(-(n + length - 1) // length) * length
-    pb, qb = _blocks(p, length, -INF, total), _blocks(q, length, INF, total)
-    suffix_p, suffix_q = _scan_suffix_blocks(pb, qb)
-    prefix_p = _scan_prefix_blocks(pb, qb)
-    # Sample i = offset k of block c: its window is the suffix from k composed with the
-    # prefix up to offset k - 1 of block c + 1 (k = 0: the whole block c, i.e. the suffix).
-    # Combined in block layout, so only one array is transposed back.
-    tail = suffix_p[1:, :-1]
-    np.minimum(suffix_q[1:, :-1], prefix_p[:-1, 1:], out=prefix_p[:-1, 1:])
-    np.maximum(tail, prefix_p[:-1, 1:], out=tail)
-    return _unblock(suffix_p, p.shape, total)[..., :n]
+    if length <= _LOOPED_WINDOW:
+        # offsets first (contiguous rows of all blocks): one loop step per offset
+        pb, qb = _blocks(p, length, -INF, total), _blocks(q, length, INF, total)
+        suffix_p, suffix_q = _scan_suffix_blocks(pb, qb)
+        prefix_p = _scan_prefix_blocks(pb, qb)
+        tail, later = suffix_p[1:, :-1], prefix_p[:-1, 1:]
+        np.minimum(suffix_q[1:, :-1], later, out=later)
+        np.maximum(tail, later, out=tail)
+        return _unblock(suffix_p, p.shape, total)[..., :n]
+    # blocks as rows: suffix P by the blocked scan, suffix Q and prefix P by accumulates
+    pb = _padded(p, -INF, total).reshape(-1, length)
+    qb = _padded(q, INF, total).reshape(-1, length)
+    suffix_p = _suffix_until(pb, qb)
+    suffix_q = np.minimum.accumulate(qb[:, ::-1], axis=-1)[:, ::-1]
+    before = np.concatenate(  # min of q over the block start .. r - 1
+        [np.full((pb.shape[0], 1), INF), np.minimum.accumulate(qb, axis=-1)[:, :-1]], axis=-1
+    )
+    prefix_p = np.maximum.accumulate(np.minimum(pb, before), axis=-1)
+    tail, later = suffix_p[:-1, 1:], prefix_p[1:, :-1]
+    np.minimum(suffix_q[:-1, 1:], later, out=later)
+    np.maximum(tail, later, out=tail)
+    return suffix_p.reshape(*p.shape[:-1], total)[..., :n]
 
 
 def _suffix_until(p: FloatArray, q: FloatArray) -> FloatArray:

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mtlfalsify.semantics import reference
+from mtlfalsify.semantics import reference, until
 from mtlfalsify.semantics._common import window_constants
 from mtlfalsify.semantics.until import until_signal
 from mtlfalsify.semantics.windows import future_windows, window_reduce
@@ -129,7 +129,9 @@ def test_window_min_max_on_long_traces(kind, n, interval, batched):
 
 @pytest.mark.parametrize(("kind", "n", "interval"), [c for c in CASES if c[1] <= 700])
 @pytest.mark.parametrize("variant", ["strict", "non-strict", "inclusive"])
-def test_until_kernels_on_long_traces(kind, n, interval, variant):
+@pytest.mark.parametrize("looped_window", [until._LOOPED_WINDOW, 0])  # both van Herk layouts
+def test_until_kernels_on_long_traces(kind, n, interval, variant, looped_window, monkeypatch):
+    monkeypatch.setattr(until, "_LOOPED_WINDOW", looped_window)
     rng = np.random.default_rng(n + 1)
     times = TIME_KINDS[kind](n, rng)
     phi = rng.integers(-20, 30, size=(2, n)).astype(float)
