@@ -238,20 +238,20 @@ class _SurfaceBuilder(Transformer_NonRecursive):
 
 # --------------------------------------------------------------------------- syntax errors
 
+# Token classes by how they are written (lark's own names for "<=" etc. are generated).
 #: Tokens that can only start an operand that is a formula.
 _FORMULA_STARTS = frozenset(
-    {"BANG", "NOT", "G", "ALWAYS", "F", "EVENTUALLY", "H", "HISTORICALLY", "O", "ONCE"}
+    {"!", "not", "G", "always", "F", "eventually", "H", "historically", "O", "once"}
 )
 #: Tokens that start any operand (with NUMBER: an arithmetic expression is expected).
-_OPERAND_STARTS = frozenset({"NAME", "NUMBER", "LPAR", "MINUS", "INF", "TRUE", "FALSE"})
+_OPERAND_STARTS = frozenset({"NAME", "NUMBER", "(", "-", "inf", "true", "false"})
 #: Tokens that continue an operand: binary operators (``not`` only as in ``not in``).
 _OPERATORS = frozenset(
-    {"PLUS", "MINUS", "STAR", "SLASH", "CIRCUMFLEX"}
-    | {"LESSTHAN", "__ANON_2", "MORETHAN", "__ANON_3", "__ANON_4", "IN", "NOT"}
-    | {"AMPERSAND", "AND", "VBAR", "OR", "__ANON_0", "IFF", "__ANON_1", "IMPLIES"}
-    | {"U", "UNTIL", "S", "SINCE"}
+    {"+", "-", "*", "/", "^", "<", "<=", ">", ">=", "==", "in", "not"}
+    | {"&", "and", "|", "or", "<->", "iff", "->", "implies", "U", "until", "S", "since"}
 )
-_DECLARATIONS = frozenset({"CONST", "LET", "SET", "SPEC"})
+_DECLARATIONS = frozenset({"const", "let", "set", "spec"})
+_SPECIAL_TERMINALS = frozenset({"NAME", "NUMBER", "$END"})
 #: Characters of textbook notation and the operator that writes them.
 _LOOKALIKES = {
     "∧": "&",
@@ -271,16 +271,17 @@ _LOOKALIKES = {
 }
 
 
-def _quote_terminal(name: str) -> str:
-    """Return how a grammar terminal is written, in words: ``'('``, ``a name``, ..."""
-    if name == "NAME":
-        return "a name"
-    if name == "NUMBER":
-        return "a number"
-    if name == "$END":
-        return "end of input"
-    pattern = _lark().get_terminal(name).pattern
-    return f"'{pattern.value}'"
+def _written(terminal: str) -> str:
+    """How a grammar terminal is written (``"<="``), or its name for NAME, NUMBER, $END."""
+    if terminal in _SPECIAL_TERMINALS:
+        return terminal
+    return str(_lark().get_terminal(terminal).pattern.value)
+
+
+def _quote(written: str) -> str:
+    """A token in words: ``'('``, ``a name``, ``a number``, ``end of input``."""
+    special = {"NAME": "a name", "NUMBER": "a number", "$END": "end of input"}
+    return special.get(written, f"'{written}'")
 
 
 def _join_words(words: list[str]) -> str:
@@ -292,14 +293,14 @@ def describe_expected(expected: set[str]) -> str:
     """Say in words what a set of acceptable lark terminals means, most general first.
 
     Args:
-        expected: Terminal names from ``UnexpectedToken.expected``.
+        expected: Terminal names, as in ``UnexpectedToken.expected``.
 
     Returns:
         For example ``"an operator, ')' or ','"`` or ``"a formula"``.
     """
-    remaining = set(expected)
+    remaining = {_written(terminal) for terminal in expected}
     words: list[str] = []
-    if "BANG" in remaining:
+    if "!" in remaining:
         words.append("a formula")
         remaining -= _FORMULA_STARTS | _OPERAND_STARTS
     elif "NUMBER" in remaining:
@@ -311,7 +312,7 @@ def describe_expected(expected: set[str]) -> str:
     if remaining & _DECLARATIONS:
         words.append("a declaration (const, let, set or spec)")
         remaining -= _DECLARATIONS
-    words += sorted(_quote_terminal(name) for name in remaining if name != "$END")
+    words += sorted(_quote(written) for written in remaining if written != "$END")
     if "$END" in remaining:
         words.append("end of input")
     return _join_words(words)
@@ -350,9 +351,9 @@ def _syntax_error(error: UnexpectedInput, text: str, path: str) -> SpecSyntaxErr
             message = f"'{token}' is a keyword and cannot be used as a name"
         else:
             message = f"unexpected {_describe_token(token)}"
-            if token.type == "EQUAL" and "__ANON_4" in acceptable:
+            if token == "=" and "==" in {_written(terminal) for terminal in acceptable}:
                 message += " (compare with '==')"
-            elif token.type == "BANG" and text[token.end_pos : token.end_pos + 1] == "=":
+            elif token == "!" and text[token.end_pos : token.end_pos + 1] == "=":
                 message = "'!=' is not an operator (write !(a == b))"
     elif isinstance(error, UnexpectedCharacters):
         message = f"unexpected character {error.char!r}"
