@@ -288,3 +288,22 @@ def test_batched_trace_shapes_and_broadcast_signals(rho):
     result = rho(ast.Always(ast.And(X, Y), iv(0, 1)), trace)
     np.testing.assert_array_equal(result, [[1.0, 1.0, 1.0], [-1.0, 0.0, 1.0]])
     np.testing.assert_array_equal(rho(ast.Const(True), trace), np.full((2, 3), INF))
+
+
+# --------------------------------------------------------------------------- set predicates
+
+
+def test_set_predicates_use_the_signed_distance(rho, sat):
+    pytest.importorskip("mtlfalsify.semantics.sets")
+    box = ast.Box(lo=(0.0, 0.0), hi=(4.0, 2.0))
+    inside = ast.InSet((ast.Signal("x"), ast.Signal("y")), "unsafe", box)
+    outside = ast.InSet((ast.Signal("x"), ast.Signal("y")), "unsafe", box, negated=True)
+    # (1, 1): 1 from the faces x = 0, y = 0 and y = 2; (4, 1): on the face x = 4;
+    # (7, 6): outside, nearest point (4, 2) at distance 5
+    trace = Trace([0, 1, 2], {"x": [1.0, 4.0, 7.0], "y": [1.0, 1.0, 6.0]})
+    np.testing.assert_array_equal(rho(inside, trace), [1.0, 0.0, -5.0])
+    np.testing.assert_array_equal(rho(outside, trace), [-1.0, -0.0, 5.0])
+    np.testing.assert_array_equal(sat(inside, trace), [True, True, False])  # closed set
+    np.testing.assert_array_equal(sat(outside, trace), [False, False, True])
+    # a temporal operator over a set predicate: G[0,1]
+    np.testing.assert_array_equal(rho(ast.Always(inside, iv(0, 1)), trace), [0.0, -5.0, -5.0])
