@@ -161,3 +161,25 @@ def test_system_registry():
         load_system("no_such_module_xyz:Thing")
     with pytest.raises(ConfigError, match="no attribute"):
         load_system("mtlfalsify.systems:Nope")
+
+
+def test_plain_python_kernel_matches_the_compiled_one():
+    # Without numba the same kernel runs as plain Python; both must give the same numbers.
+    import types
+
+    from mtlfalsify.systems import chasing_cars
+
+    if not hasattr(chasing_cars._integrate, "py_func"):
+        pytest.skip("numba is not installed: the kernel already is plain Python")
+    namespace = dict(vars(chasing_cars))
+    for name in ("_transition", "_advance", "_car1_step", "_integrate"):
+        namespace[name] = getattr(chasing_cars, name).py_func
+    plain = types.FunctionType(chasing_cars._integrate.py_func.__code__, namespace)
+    times = np.linspace(0.0, 12.0, 121)
+    rng = np.random.default_rng(5)
+    throttle, brake = rng.random((2, 2, times.size))
+    compiled_out = np.empty((10, 2, times.size))
+    plain_out = np.empty_like(compiled_out)
+    chasing_cars._integrate(times, throttle, brake, 0.005, compiled_out)
+    plain(times, throttle, brake, 0.005, plain_out)
+    np.testing.assert_allclose(plain_out, compiled_out, rtol=1e-12, atol=1e-12)
