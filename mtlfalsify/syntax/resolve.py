@@ -59,6 +59,7 @@ _FORMULA_OPS = frozenset(
 )
 #: Python's recursion limit bounds how deeply operators nest (about 300 levels here).
 _TOO_DEEP = "the formula nests operators too deeply (more than a few hundred levels)"
+_OPERATOR_WORDS = ("always", "eventually", "historically", "once", "not")
 _NEEDS_FORMULA_HINT = "a comparison such as 'x > 0', a set membership, true or false"
 
 
@@ -291,8 +292,10 @@ class Resolver:
         arity = ast.FUNCTIONS.get(node.func)
         if arity is None:
             known = sorted(ast.FUNCTIONS)
+            # "alwasy (x > 0)" parses as a call: suggest the operator word as well
+            hint = did_you_mean(node.func, [*known, *_OPERATOR_WORDS])
             raise self.error(
-                f"unknown function '{node.func}'{did_you_mean(node.func, known)}",
+                f"unknown function '{node.func}'{hint}",
                 node.func_span,
                 f"one of {', '.join(known)}",
             )

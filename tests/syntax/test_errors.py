@@ -403,3 +403,8 @@ def test_too_deep_nesting_is_a_located_error_not_a_crash():
     with pytest.raises(SpecSemanticError, match="nests operators too deeply") as caught:
         parse_specs(text)
     assert caught.value.line == 2
+
+
+def test_misspelt_operator_word_is_suggested():
+    with pytest.raises(SpecSemanticError, match="unknown function 'alwasy'; did you mean 'always'"):
+        parse_formula("alwasy (x > 0)")
