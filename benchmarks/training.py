@@ -32,9 +32,11 @@ from stable_baselines3.common.env_util import make_vec_env
 import frarl  # noqa: F401 -- registers frarl/BA-v0
 from frarl.training.config import load_config
 from frarl.training.data import scenario_set
+from frarl.training.envs import closed_loop_system, search_space, spec_for
 from frarl.training.envs import make_vec_env as make_native_env
 from frarl.training.falsification import falsify_policy
 from frarl.training.ppo import make_ppo, use_one_torch_thread
+from mtlfalsify.falsify.run import falsify
 from mtlfalsify.resources import REPOSITORY_ROOT
 
 RESULTS = REPOSITORY_ROOT / "benchmarks" / "results" / "training.json"
@@ -65,19 +67,30 @@ def main() -> None:
     train = scenario_set(cfg.env, "train")
     rows = {}
     native = make_ppo(cfg.ppo, make_native_env(cfg, train, seed=0), seed=0)
-    rows["native (16 envs)"] = steps_per_second(native, args.iterations)
+    rows["native (16 envs x 128 steps)"] = steps_per_second(native, args.iterations)
+    wide = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=64))
+    wide_ppo = dataclasses.replace(cfg.ppo, n_steps=32)
+    rows["native (64 envs x 32 steps)"] = steps_per_second(
+        make_ppo(wide_ppo, make_native_env(wide, train, seed=0), seed=0), args.iterations
+    )
+    # SB3's make_vec_env asks for render_mode="rgb_array", which the env rightly rejects
     dummy_env = make_vec_env(
-        "frarl/BA-v0", n_envs=cfg.env.n_envs, seed=0, env_kwargs={"scenarios": train}
+        "frarl/BA-v0",
+        n_envs=cfg.env.n_envs,
+        seed=0,
+        env_kwargs={"scenarios": train, "render_mode": None},
     )
     rows["DummyVecEnv (16 envs)"] = steps_per_second(
         make_ppo(cfg.ppo, dummy_env, seed=0), args.iterations
     )
     one_ppo = dataclasses.replace(cfg.ppo, n_steps=cfg.rollout_steps)
-    dummy_1 = make_vec_env("frarl/BA-v0", n_envs=1, seed=0, env_kwargs={"scenarios": train})
+    dummy_1 = make_vec_env(
+        "frarl/BA-v0", n_envs=1, seed=0, env_kwargs={"scenarios": train, "render_mode": None}
+    )
     rows["DummyVecEnv (1 env, n_steps 2048)"] = steps_per_second(
         make_ppo(one_ppo, dummy_1, seed=0), args.iterations
     )
-    base = rows["DummyVecEnv (1 env, n_steps 2048)"][0]
+    base = rows["DummyVecEnv (1 env, n_steps 2048)"][0]  # SB3's out-of-the-box pipeline
     print("| pipeline | PPO steps/s (rollout + update) | rollout-only steps/s | speed-up |")
     print("|---|---|---|---|")
     for name, (whole, collect) in rows.items():
@@ -89,6 +102,23 @@ def main() -> None:
     rounds["untrained policy"] = falsify_policy(fresh, frarl_cfg, n_scenarios=10, seed=0)[1]
     fresh.learn(40_960)
     rounds["after 40,960 PPO steps"] = falsify_policy(fresh, frarl_cfg, n_scenarios=10, seed=0)[1]
+    # the cost of a policy the falsifier cannot break quickly: one run spending its budget
+    system = closed_loop_system(fresh, "ba")
+    tick = time.perf_counter()
+    full = falsify(
+        system,
+        spec_for(frarl_cfg),
+        search_space(frarl_cfg.falsification),
+        budget=500,
+        stop_on_falsification=False,
+    )
+    rounds["one full-budget run (no early stop)"] = {
+        "runs": 1,
+        "simulations": full.simulations,
+        "found": "-",
+        "verified": "-",
+        "wall_time_s": time.perf_counter() - tick,
+    }
     print("\n| FRARL falsification round | runs | simulations | found | verified | wall s |")
     print("|---|---|---|---|---|---|")
     for name, c in rounds.items():

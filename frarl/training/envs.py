@@ -53,6 +53,15 @@ def env_generator(env: VecEnv) -> np.random.Generator:
     return base_env(env)._rng  # no public accessor yet; see docs/training.md
 
 
+def keep_generator(env: VecEnv) -> None:
+    """Cancel the reseed SB3 schedules on ``PPO.load`` so a restored Generator state survives.
+
+    ``PPO.load`` calls ``env.seed(seed)``; SB3 VecEnvs apply a pending seed at the next
+    ``reset()``, which would restart the scenario stream of a resumed run from its beginning.
+    """
+    base_env(env)._reset_seeds()
+
+
 def override_leader_accel(env: VecEnv, accel: np.ndarray) -> None:
     """Set the leader acceleration (B,) that the next step applies (RARL's adversary).
 

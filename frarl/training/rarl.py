@@ -29,7 +29,12 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from frarl.envs.dynamics import action_to_accel
 from frarl.scenarios.base import ScenarioSet
 from frarl.training.config import TrainConfig
-from frarl.training.envs import env_generator, make_vec_env, override_leader_accel
+from frarl.training.envs import (
+    env_generator,
+    keep_generator,
+    make_vec_env,
+    override_leader_accel,
+)
 from frarl.training.ppo import load_ppo, make_ppo
 
 if TYPE_CHECKING:
@@ -135,6 +140,7 @@ class RarlAdversary:
         path = folder / "adversary.zip"
         if path.is_file():
             self.model = load_ppo(str(path), self.env, device=self.cfg.ppo.device)
+            keep_generator(self.env)
             if self.protagonist.num_timesteps >= self.cfg.warmup_steps:
                 self.protagonist_env.opponent = self.model
 

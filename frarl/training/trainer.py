@@ -33,7 +33,7 @@ from frarl.evaluation import evaluate
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import TrainConfig, load_config, save_config
 from frarl.training.data import fixed_subset, scenario_set
-from frarl.training.envs import env_generator, make_vec_env
+from frarl.training.envs import env_generator, keep_generator, make_vec_env
 from frarl.training.falsification import FalsificationAdversary
 from frarl.training.logs import append_row, make_logger, truncate_csv
 from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
@@ -122,6 +122,7 @@ class Trainer:
             if self.adversary is not None:
                 self.adversary.load(checkpoint)
             ckpt.restore_rng(ckpt.load_rng(checkpoint), self.generators())
+            keep_generator(self.env)
         self.bar = tqdm(
             total=cfg.total_steps,
             initial=self.state.steps,
@@ -169,7 +170,6 @@ class Trainer:
                 self.state.next_checkpoint_step += self.cfg.checkpoint.every_steps
             if step > 0:
                 self.save_checkpoint()
-        self.model.logger.record("time/total_timesteps", step)
 
     def evaluate_curves(self) -> None:
         """Evaluate the deterministic policy on the fixed subsets; append to curves.csv."""

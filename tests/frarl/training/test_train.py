@@ -133,6 +133,12 @@ def test_resume_restores_policy_optimizer_and_rng(tiny, tmp_path):
 
     assert torch.equal(torch.get_rng_state(), snapshot["torch"])
     assert trainer.env.venv._rng.bit_generator.state == snapshot["generators"]["env"]
+    # the scenario stream continues from the saved state (PPO.load's reseed is cancelled)
+    expected = np.random.default_rng()
+    expected.bit_generator.state = snapshot["generators"]["env"]
+    drawn = trainer.train_set.sample(cfg.env.n_envs, expected)
+    trainer.env.reset()
+    np.testing.assert_allclose(trainer.env.venv._sim.v_lead, drawn.v_lead0)
     trainer.close()
 
 
