@@ -330,6 +330,8 @@ class Resolver:
                     _NEEDS_FORMULA_HINT,
                 )
             raise self._number_used_as_formula(node)
+        if isinstance(node, CallExpr):
+            self._call(node)  # an unknown function ("alwasy (x > 0)") is the better message
         if not isinstance(node, Operation) or node.op not in _FORMULA_OPS:
             raise self._number_used_as_formula(node)
         if node.op in ast.COMPARISONS:
