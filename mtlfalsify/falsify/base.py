@@ -185,7 +185,7 @@ class FalsificationResult:
     def save(self, folder: str | os.PathLike[str], *, force: bool = False) -> Path:
         """Write ``result.json``, the best trace ``trace.csv`` and ``spec.mtl`` into ``folder``.
 
-        ``mtlfalsify check folder/spec.mtl folder/trace.csv`` re-checks the counterexample.
+        ``mtlfalsify check folder/trace.csv folder/spec.mtl`` re-checks the counterexample.
 
         Raises:
             ConfigError: ``folder`` exists and ``force`` is false.
@@ -200,7 +200,8 @@ class FalsificationResult:
         target.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
         try:  # write everything first, so a failure never leaves half a result behind
-            text = json.dumps(self.to_dict(), indent=2, allow_nan=False)
+            # repr() keeps a plugin option that JSON cannot hold readable instead of failing
+            text = json.dumps(self.to_dict(), indent=2, allow_nan=False, default=repr)
             (staging / "result.json").write_text(text + "\n", encoding="utf-8")
             if self.spec_text:
                 spec_line = f"spec {self.spec_name or 'falsified'} = {self.spec_text}\n"
