@@ -403,3 +403,9 @@ def test_signal_named_like_a_spec_stays_a_signal():
     # spec names are not referable; a later spec sees "a" as a signal
     with pytest.raises(SpecSemanticError, match="signal 'a' is a number"):
         parse_specs("spec a = x > 0\nspec b = G a")
+
+
+def test_a_spec_may_share_a_let_name():
+    assert parse_specs("let safe = x > 0\nspec safe = G safe") == {
+        "safe": ast.Always(ast.Predicate(">", x, num(0)))
+    }
