@@ -70,7 +70,11 @@ class SpecError(MtlError, ValueError):
         if self.expected:
             text += f"; expected {self.expected}"
         if self.source_line is not None and self.column is not None:
-            text += f"\n    {self.source_line}\n    {' ' * (self.column - 1)}^"
+            # Expand tabs in both the line and the prefix, so the caret sits under the column
+            # that lark counted (a tab is one column there) whatever the terminal's tab width.
+            shown = self.source_line.expandtabs()
+            pad = len(self.source_line[: self.column - 1].expandtabs())
+            text += f"\n    {shown}\n    {' ' * pad}^"
         return text
 
 
