@@ -95,6 +95,7 @@ class Monitor:
         self._program: list[Instruction] = []
         self._slots: dict[ast.Formula, int] = {}
         self._constants: dict[int, tuple[float, float]] = {}
+        self._fused_negations: dict[ast.Predicate, ast.Not] = {}  # predicate -> its negation
         self._output = self._compile(formula)
         atoms = [n for n in self._slots if isinstance(n, (ast.Predicate, ast.InSet))]
         self._scratch = _common.single_use(atoms)
@@ -123,10 +124,14 @@ class Monitor:
         so a sub-formula written twice has one entry. Arrays are read-only views.
         """
         registers = self._registers(trace, truth=False)
-        return {
+        signals = {
             node: _readonly(self._shaped(registers[slot], trace))
             for node, slot in self._slots.items()
         }
+        for predicate, negation in self._fused_negations.items():
+            # rho(p) = -rho(!p) exactly (IEEE subtraction is antisymmetric)
+            signals.setdefault(predicate, _readonly(np.negative(signals[negation])))
+        return signals
 
     def _run(self, trace: Trace, *, truth: bool) -> FloatArray:
         registers = self._registers(trace, truth=truth)
@@ -177,6 +182,8 @@ class Monitor:
         if isinstance(node, (ast.Predicate, ast.InSet)):
             return self._compile_atom(node)
         if isinstance(node, ast.Not):
+            if isinstance(node.child, ast.Predicate) and node.child.op in _FLIPPED:
+                return self._compile_negated_predicate(node, node.child)
             child = self._compile(node.child)
             if child in self._constants:
                 rob, tru = self._constants[child]
@@ -194,6 +201,18 @@ class Monitor:
         if isinstance(node, ast.BINARY_TEMPORAL):
             return self._compile_until(node)
         raise TypeError(f"not a resolved formula node: {node!r}")
+
+    def _compile_negated_predicate(self, node: ast.Not, child: ast.Predicate) -> int:
+        """Compile ``!(a <= b)`` as ``a > b`` (and so on), saving the negation pass.
+
+        ``-(b - a) == a - b`` bit for bit and the Boolean values are complementary, so the
+        result is unchanged; ``!(gap <= 0)`` becomes ``gap > 0``, i.e. the signal itself.
+        """
+        flipped = ast.Predicate(_FLIPPED[child.op], child.left, child.right, span=child.span)
+        slot = self._compile(flipped)
+        self._slots[node] = slot
+        self._fused_negations[child] = node
+        return slot
 
     def _compile_atom(self, node: ast.Predicate | ast.InSet) -> int:
         if not ast.signals_of(node):  # e.g. `1 < 2`: fold now (errors surface at compile)
@@ -289,6 +308,9 @@ def _implies(left: Value, right: Value) -> Value:
 def _iff(left: Value, right: Value) -> Value:
     return np.minimum(_implies(left, right), _implies(right, left))
 
+
+#: The comparison whose robustness is the negation of the key's: ``!(a < b)`` is ``a >= b``.
+_FLIPPED = {"<": ">=", "<=": ">", ">": "<=", ">=": "<"}
 
 _CONNECTIVES: dict[type, Callable[[Value, Value], Value]] = {
     ast.And: np.minimum,
