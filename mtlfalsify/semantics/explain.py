@@ -218,4 +218,7 @@ def _operator(node: ast.Formula) -> str:
 def _text(node: ast.Formula) -> str:
     from mtlfalsify.syntax.printer import format_formula  # lazy: the printer pulls in lark
 
-    return format_formula(node)
+    try:
+        return format_formula(node)
+    except ValueError:  # a programmatic formula with a name the language cannot write
+        return repr(node)

@@ -107,3 +107,10 @@ def test_witness_value_is_the_robustness_at_the_first_sample(case):
         own = reference.robustness_signal(why.witness.node, trace)[why.witness.index]
         assert own == why.witness.robustness
         assert abs(own) == abs(why.robustness)
+
+
+def test_formulas_the_printer_cannot_write_still_explain():
+    keyword_signal = ast.Predicate(">", ast.Signal("G"), ast.Num(0.0))  # 'G' is a keyword
+    why = explain(keyword_signal, Trace([0.0], {"G": [1.0]}))
+    assert why.witness.node == keyword_signal
+    assert "Signal(name='G')" in why.witness.predicate
