@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -121,8 +122,10 @@ def test_resume_after_a_real_kill(config_file, tmp_path):
     status = run.read_status()
     assert status["state"] == "finished"
     assert status["steps"] == 4096
-    logged = [int(line.split(",")[0]) for line in run.progress_csv.read_text().splitlines()[1:]]
-    assert logged == sorted(set(logged))
+    with run.progress_csv.open(newline="") as handle:
+        logged = [int(row["time/total_timesteps"]) for row in csv.DictReader(handle)]
+    assert logged == sorted(set(logged))  # each step once: the killed tail was dropped
+    assert logged[-1] == 4096
 
 
 def test_truncated_logs_drop_rows_cut_by_a_kill(tmp_path):
