@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from frarl.envs.dynamics import Outcome
 from frarl.evaluation import evaluate, summarize_episodes
@@ -148,3 +150,49 @@ def test_fast_deterministic_policy_equals_sb3_predict():
         expected, _ = model.predict(obs, deterministic=True)
         np.testing.assert_allclose(deterministic_policy(model)(obs), expected, rtol=1e-6, atol=1e-7)
     assert isinstance(model, PPO)
+
+
+def _naive_episode(system, policy, scenario):
+    """One episode in the single gymnasium env, step by step: the definitional reference."""
+    from frarl.envs.car_following import CarFollowingEnv
+
+    env = CarFollowingEnv(system, ScenarioSet.from_scenarios([scenario]))
+    obs, _ = env.reset(seed=0)
+    total, steps, violations = 0.0, 0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs[None, :])[0])
+        total += reward
+        steps += 1
+        violations += bool(info["safe_distance_violation"])
+        if terminated or truncated:
+            return info["outcome"], total, steps, violations
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    system=st.sampled_from(["ba", "acc"]),
+    seed=st.integers(0, 10_000),
+    gain=st.floats(-1.0, 1.0),
+)
+def test_batched_evaluation_matches_single_env_episodes(system, seed, gain):
+    rng = np.random.default_rng(seed)
+    n = 5
+    scenarios = ScenarioSet(
+        np.repeat(rng.uniform(-8, 3, size=(n, 20)), 25, axis=1),  # 1-s holds, 500 steps
+        rng.uniform(5, 35, n),
+        rng.uniform(5, 60, n),
+        rng.uniform(5, 35, n),
+    )
+
+    def policy(obs):  # a state-feedback policy: brake harder the smaller the gap
+        return np.clip(gain + 0.5 * (obs[:, :1] - 0.5) - 0.3 * obs[:, 1:2], -1, 1).astype(
+            np.float32
+        )
+
+    m = evaluate(policy, scenarios, system=system, specs=False)
+    episodes = [_naive_episode(system, policy, scenarios[i]) for i in range(n)]
+    assert m.collision_rate == pytest.approx(np.mean([e[0] == "collision" for e in episodes]))
+    assert m.reverse_rate == pytest.approx(np.mean([e[0] == "reverse" for e in episodes]))
+    assert m.mean_reward == pytest.approx(np.mean([e[1] for e in episodes]), rel=1e-6, abs=1e-9)
+    assert m.mean_length == np.mean([e[2] for e in episodes])
+    assert m.mean_safe_distance_violations == np.mean([e[3] for e in episodes])
