@@ -4,17 +4,21 @@ Measures environment steps per second of whole PPO iterations (rollout + update)
 paper's hyper-parameters (``configs/ba_ppo.yaml``: 16 envs x 128 steps, 4 epochs, minibatch
 128, shared 64x64 tanh network, one torch thread) on BA, for
 
-- ``native``: :class:`frarl.envs.vec_env.CarFollowingVecEnv` (one batched numpy simulator);
+- ``native``: :class:`frarl.envs.vec_env.CarFollowingVecEnv` (one batched numpy simulator),
+  with 16 envs x 128 steps and with 64 envs x 32 steps (the same 2048-step rollout);
 - ``dummy``: SB3's ``make_vec_env("frarl/BA-v0", n_envs=16)`` -- a ``DummyVecEnv`` over 16
   gymnasium envs with ``Monitor`` wrappers -- the same env, the same PPO settings;
 - ``dummy-1``: SB3's out-of-the-box setup, one env and ``n_steps=2048`` (same rollout size);
 
 the rollout-only rate of each (``collect_rollouts`` without the update), and the wall time of
 one FRARL falsification round (10 counterexamples, cross-entropy, budget 500 per run) against
-an untrained and a briefly trained policy. Prints a table and writes ``benchmarks/results/
-training.json``.
+an untrained and a briefly trained policy, and the cost of one full-budget falsifier run.
+With ``--quality-steps N`` it also trains PPO for N steps on the native VecEnv and on the
+16-env DummyVecEnv and prints both learning curves (deterministic reward and safe-distance
+violations on 1,000 test scenarios), to show the faster pipeline learns as well. Prints tables
+and writes ``benchmarks/results/training.json``.
 
-Usage: ``python benchmarks/training.py [--iterations N]``
+Usage: ``python benchmarks/training.py [--iterations N] [--quality-steps N]``
 """
 
 from __future__ import annotations
@@ -26,12 +30,13 @@ import platform
 import time
 from pathlib import Path
 
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
 import frarl  # noqa: F401 -- registers frarl/BA-v0
+from frarl.evaluation import evaluate
 from frarl.training.config import load_config
-from frarl.training.data import scenario_set
+from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import closed_loop_system, search_space, spec_for
 from frarl.training.envs import make_vec_env as make_native_env
 from frarl.training.falsification import falsify_policy
@@ -58,9 +63,57 @@ def steps_per_second(model, iterations: int) -> tuple[float, float]:
     return whole, collect
 
 
+class _Curve(BaseCallback):
+    """Evaluates the deterministic policy on fixed scenarios every ``every`` steps."""
+
+    def __init__(self, scenarios, every: int) -> None:
+        super().__init__()
+        self.scenarios, self.every, self.next, self.points = scenarios, every, 0, []
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps >= self.next:
+            m = evaluate(self.model, self.scenarios, system="ba", specs=False)
+            self.points.append((self.num_timesteps, m.mean_reward, m.mean_safe_distance_violations))
+            self.next += self.every
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def learning_quality(cfg, train, steps: int) -> dict[str, list]:
+    """Same-budget reward/violation curves of PPO on the native VecEnv and on DummyVecEnv."""
+    test = fixed_subset(scenario_set(cfg.env, "test"), 1000, 0)
+    envs = {
+        "native": make_native_env(cfg, train, seed=0),
+        "dummy": make_vec_env(
+            "frarl/BA-v0",
+            n_envs=cfg.env.n_envs,
+            seed=0,
+            env_kwargs={"scenarios": train, "render_mode": None},
+        ),
+    }
+    curves = {}
+    for name, env in envs.items():
+        model = make_ppo(cfg.ppo, env, seed=0)
+        curve = _Curve(test, steps // 5)
+        model.learn(steps, callback=curve)
+        m = evaluate(model, test, system="ba", specs=False)
+        curves[name] = [
+            *curve.points,
+            (model.num_timesteps, m.mean_reward, m.mean_safe_distance_violations),
+        ]
+    return curves
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--iterations", type=int, default=5, help="timed PPO iterations")
+    parser.add_argument(
+        "--quality-steps",
+        type=int,
+        default=0,
+        help="also train N steps on each pipeline and compare learning curves (0: skip)",
+    )
     args = parser.parse_args()
     use_one_torch_thread()
     cfg = load_config(REPOSITORY_ROOT / "configs" / "ba_ppo.yaml")
@@ -126,6 +179,12 @@ def main() -> None:
             f"| {name} | {c['runs']} | {c['simulations']} | {c['found']} | {c['verified']} | "
             f"{c['wall_time_s']:.2f} |"
         )
+    quality = learning_quality(cfg, train, args.quality_steps) if args.quality_steps else {}
+    if quality:
+        print("\n| steps | native reward | native violations | dummy reward | dummy violations |")
+        print("|---|---|---|---|---|")
+        for a, b in zip(quality["native"], quality["dummy"], strict=False):
+            print(f"| {a[0]:,} | {a[1]:.4f} | {a[2]:.2f} | {b[1]:.4f} | {b[2]:.2f} |")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(
         json.dumps(
@@ -134,6 +193,7 @@ def main() -> None:
                 "iterations": args.iterations,
                 "ppo_steps_per_s": {k: {"ppo": v[0], "rollout": v[1]} for k, v in rows.items()},
                 "falsification_round": rounds,
+                "learning_quality": quality,
             },
             indent=2,
         )
