@@ -6,6 +6,8 @@
 0.5
 """
 
+import importlib
+
 from mtlfalsify.csv_io import read_trace, write_trace
 from mtlfalsify.errors import (
     ConfigError,
@@ -22,11 +24,42 @@ from mtlfalsify.trace import Trace
 
 __version__ = "0.1.0"
 
+# Falsification pulls in scipy.interpolate and the system registry; load it on first use so
+# that `import mtlfalsify` and `mtlfalsify check` stay fast (Gymnasium's lazy-loader pattern).
+_LAZY_MEMBERS = {
+    "FalsificationResult": "mtlfalsify.falsify.base",
+    "InputSignal": "mtlfalsify.falsify.space",
+    "SearchSpace": "mtlfalsify.falsify.space",
+    # the falsify package is callable: mtlfalsify.falsify(system, spec, space, ...)
+    "falsify": None,
+}
+
+
+def __getattr__(name: str) -> object:
+    """Import the falsification members on first access."""
+    if name not in _LAZY_MEMBERS:
+        raise AttributeError(f"module 'mtlfalsify' has no attribute '{name}'")
+    module_name = _LAZY_MEMBERS[name]
+    if module_name is None:
+        value: object = importlib.import_module(f"mtlfalsify.{name}")
+    else:
+        value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY_MEMBERS))
+
+
 __all__ = [
     "UNTIL_VARIANTS",
     "ConfigError",
+    "FalsificationResult",
+    "InputSignal",
     "MissingDependencyError",
     "MtlError",
+    "SearchSpace",
     "Spec",
     "SpecError",
     "SpecSemanticError",
@@ -35,6 +68,7 @@ __all__ = [
     "TraceError",
     "UnknownNameError",
     "__version__",
+    "falsify",
     "load",
     "load_all",
     "parse",

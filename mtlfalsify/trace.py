@@ -105,6 +105,10 @@ class Trace(Mapping[str, FloatArray]):
                 path=self.path,
             ) from None
 
+    def __contains__(self, name: object) -> bool:
+        # Mapping's default catches only KeyError; __getitem__ raises TraceError instead.
+        return name in self._signals
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._signals)
 

@@ -20,14 +20,26 @@ def test_all_is_sorted():
 
 
 def test_all_lists_every_public_member_and_nothing_else():
-    public = {
+    eager = {
         name
         for name, value in vars(mtlfalsify).items()
         if (not name.startswith("_") or name == "__version__")
         and not isinstance(value, types.ModuleType)
+        and name not in mtlfalsify._LAZY_MEMBERS
     }
-    assert set(mtlfalsify.__all__) == public
+    assert set(mtlfalsify.__all__) == eager | set(mtlfalsify._LAZY_MEMBERS)
     assert len(set(mtlfalsify.__all__)) == len(mtlfalsify.__all__)
+
+
+def test_lazy_members_resolve_to_the_falsification_api():
+    from mtlfalsify.falsify import FalsificationResult, InputSignal, SearchSpace, run
+
+    assert mtlfalsify.SearchSpace is SearchSpace
+    assert mtlfalsify.InputSignal is InputSignal
+    assert mtlfalsify.FalsificationResult is FalsificationResult
+    assert callable(mtlfalsify.falsify)
+    assert run.falsify.__doc__
+    assert set(mtlfalsify._LAZY_MEMBERS) <= set(dir(mtlfalsify))
 
 
 def test_every_error_class_is_exported():

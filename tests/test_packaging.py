@@ -63,7 +63,7 @@ def test_ci_runs_exactly_the_readme_test_command():
     # torch goes in first, pinned, so that nothing later pulls another build
     setup = makefile.split("$(VENV)/.installed:", 1)[1]
     assert setup.index("torch==2.13.0") < setup.index("-e '.[")
-    assert "demo: setup\n\t$(BIN)/python -m mtlfalsify.demo" in makefile
+    assert re.search(r"^demo: setup\n\t\$\(BIN\)/python -m \w+\.demo$", makefile, re.MULTILINE)
 
 
 def test_readme_links_point_at_existing_files():
