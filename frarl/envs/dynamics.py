@@ -55,7 +55,6 @@ OBSERVATION_FEATURES: tuple[str, ...] = ("gap", "v_ego - v_lead", "v_ego", "a_le
 OBSERVATION_SCALE = np.array([50.0, 10.0, 30.0, 10.0, 10.0], dtype=np.float32)
 #: Scaled observations are clipped to [-OBSERVATION_BOUND, OBSERVATION_BOUND] (finite Box).
 OBSERVATION_BOUND = 50.0
-_INVERSE_SCALE = (1.0 / OBSERVATION_SCALE).astype(np.float32)
 
 
 class Outcome(IntEnum):
@@ -300,8 +299,10 @@ class CarFollowingBatch:
             np.isfinite(v_lead0).all() and np.isfinite(v_ego0).all() and np.isfinite(acc).all()
         ):
             raise ConfigError("initial velocities and leader accelerations must be finite")
-        if (v_lead0 < 0).any():
-            raise ConfigError("initial leader velocities must be >= 0 (the leader never reverses)")
+        if (v_lead0 < 0).any() or (v_ego0 < 0).any():
+            raise ConfigError(
+                "initial velocities must be >= 0 (the episode starts driving forward)"
+            )
         gap = place_leader(np.broadcast_to(gap0, (k,)), v_ego0, v_lead0, p, rng)
         length = min(acc.shape[1], p.max_steps)
         self.s_ego[idx] = p.ego_start
@@ -362,7 +363,7 @@ class CarFollowingBatch:
         features[:, 2] = self.v_ego
         features[:, 3] = self.a_lead
         features[:, 4] = self.a_ego
-        features *= _INVERSE_SCALE
+        features /= OBSERVATION_SCALE
         np.maximum(features, -OBSERVATION_BOUND, out=features)
         return np.minimum(features, OBSERVATION_BOUND, out=features)
 

@@ -110,7 +110,9 @@ def run_closed_loop(
         "returns": np.zeros(n),
         "steps": np.zeros(n, dtype=np.int64),
         "safe_distance_violations": np.zeros(n, dtype=np.int64),
-        "outcomes": sim.outcome(),
+        # Every episode takes at least one step, as in the gymnasium env (a reset state is
+        # never terminal, even a leader placed beyond the lane end).
+        "outcomes": np.zeros(n, dtype=np.int8),
         "collided": sim.gap <= 0.0,
         "reversed": sim.v_ego < 0.0,
         "end_step": np.zeros(n, dtype=np.int64),  # sample index of the final state

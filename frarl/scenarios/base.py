@@ -96,8 +96,8 @@ class ScenarioSet:
         v_ego = np.where(np.isnan(v_ego), v_lead, v_ego)  # NaN ego velocity = the leader's
         if not (np.isfinite(v_lead).all() and np.isfinite(v_ego).all()):
             raise ConfigError(f"{name}: initial velocities must be finite")
-        if (v_lead < 0).any():
-            raise ConfigError(f"{name}: initial leader velocities must be >= 0")
+        if (v_lead < 0).any() or (v_ego < 0).any():
+            raise ConfigError(f"{name}: initial velocities must be >= 0")
         if np.isinf(gap).any():
             raise ConfigError(f"{name}: initial gaps must be finite or NaN (= sample)")
         self.lead_accel = acc

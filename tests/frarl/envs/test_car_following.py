@@ -104,6 +104,20 @@ def test_lane_end_truncates_and_time_limit_comes_from_the_wrapper(constant_scena
     assert not terminated
 
 
+def test_leader_placed_beyond_the_lane_end_still_takes_one_step(constant_scenarios):
+    # a reset state is never terminal: env and batched rollout both take one step
+    scen = constant_scenarios(20.0, 700.0)
+    env = CarFollowingEnv("ba", scen)
+    env.reset(seed=0)
+    *_, terminated, truncated, info = env.step(np.array([0.0], np.float32))
+    assert truncated
+    assert not terminated
+    assert info["outcome"] == "lane_end"
+    result = rollout("ba", lambda o: np.zeros((len(o), 1)), scen)
+    assert result.steps.tolist() == [1]
+    assert result.outcome_names() == ["lane_end"]
+
+
 def test_reset_option_plays_a_given_scenario(small, constant_scenarios):
     env = CarFollowingEnv("acc", small)
     _, info = env.reset(seed=0, options={"scenario": constant_scenarios(20.0, 33.0)[0]})

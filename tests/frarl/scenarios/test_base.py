@@ -37,6 +37,7 @@ def test_defaults_and_indexing():
         ((np.zeros(5), [1.0]), "shape"),
         ((np.zeros((2, 5)), [1.0]), "v_lead0"),
         ((np.zeros((1, 5)), [-1.0]), ">= 0"),
+        ((np.zeros((1, 5)), [1.0], None, [-1.0]), ">= 0"),
         ((np.zeros((1, 5)), [np.inf]), "finite"),
     ],
 )
