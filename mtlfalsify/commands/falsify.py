@@ -14,15 +14,17 @@ import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mtlfalsify.errors import ConfigError, SpecError, UnknownNameError
-from mtlfalsify.falsify.base import FalsificationResult
-from mtlfalsify.falsify.registry import available_falsifiers, get_falsifier
-from mtlfalsify.falsify.run import falsify
-from mtlfalsify.falsify.space import SearchSpace
 from mtlfalsify.spec import Spec, load_all
 from mtlfalsify.systems import SYSTEMS, load_system
+
+# The falsification machinery (scipy.interpolate, the falsifiers) is imported when the command
+# runs, not when the CLI builds its parsers, so `mtlfalsify check` does not pay for it.
+if TYPE_CHECKING:
+    from mtlfalsify.falsify.base import FalsificationResult
+    from mtlfalsify.falsify.space import SearchSpace
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -45,7 +47,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--method",
         default="cross-entropy",
         metavar="NAME",
-        help=f"falsifier (default: cross-entropy; built in: {', '.join(available_falsifiers())})",
+        help="falsifier (default: cross-entropy; built in: uniform, montecarlo, cross-entropy, "
+        "plus plugins of the entry-point group mtlfalsify.falsifiers)",
     )
     parser.add_argument(
         "--option",
@@ -76,6 +79,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the falsification runs; print a summary; return 1 if any run falsified, else 0."""
+    from mtlfalsify.falsify.registry import get_falsifier
+
     if args.budget < 1 or args.runs < 1 or args.workers < 1:
         raise ConfigError("--budget, --runs and --workers must be positive")
     options = _parse_options(args.option)
@@ -135,6 +140,8 @@ def _select_spec(path: str, name: str | None) -> Spec:
 
 
 def _search_space(system: object, reference: str, instance: int | None) -> SearchSpace:
+    from mtlfalsify.falsify.space import SearchSpace
+
     if not hasattr(system, "simulate"):
         raise ConfigError(f"system '{reference}' has no simulate(x0, inputs, times) method")
     make_space = getattr(system, "default_search_space", None)
@@ -165,6 +172,8 @@ def _run_jobs(
     jobs: list[dict[str, Any]], workers: int, *, progress: bool
 ) -> list[FalsificationResult]:
     from tqdm import tqdm
+
+    from mtlfalsify.falsify.run import falsify
 
     if workers == 1:
         results = []

@@ -10,11 +10,21 @@ from __future__ import annotations
 import importlib
 
 from mtlfalsify.errors import ConfigError, UnknownNameError
-from mtlfalsify.systems.chasing_cars import ChasingCars
 
-SYSTEMS: dict[str, type] = {"chasing-cars": ChasingCars}
+#: Built-in systems by name, as ``module:Class`` references: nothing is imported (numba, for
+#: the chasing-cars kernel) until a system is loaded, so the CLI starts fast.
+SYSTEMS: dict[str, str] = {"chasing-cars": "mtlfalsify.systems.chasing_cars:ChasingCars"}
 
 __all__ = ["SYSTEMS", "ChasingCars", "load_system"]
+
+
+def __getattr__(name: str) -> object:
+    """Import :class:`ChasingCars` on first access."""
+    if name == "ChasingCars":
+        from mtlfalsify.systems.chasing_cars import ChasingCars
+
+        return ChasingCars
+    raise AttributeError(f"module 'mtlfalsify.systems' has no attribute '{name}'")
 
 
 def load_system(reference: str) -> object:
@@ -29,7 +39,7 @@ def load_system(reference: str) -> object:
     if ":" not in reference:
         if reference not in SYSTEMS:
             raise UnknownNameError("system", reference, SYSTEMS)
-        return SYSTEMS[reference]()
+        reference = SYSTEMS[reference]
     module_name, _, attribute = reference.partition(":")
     try:
         module = importlib.import_module(module_name)
