@@ -20,6 +20,7 @@ reverse, lane end) every signal holds its terminal value.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +35,9 @@ from frarl.envs.rewards import check_system
 from frarl.envs.rollout import Policy, RolloutResult, run_closed_loop
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
+
+if TYPE_CHECKING:
+    from mtlfalsify.falsify.space import SearchSpace
 
 FloatArray = NDArray[np.float64]
 
@@ -113,7 +117,7 @@ def default_search_space(
     control_points: int = 11,
     v_lead_range: tuple[float, float] = (10.0, 40.0),
     params: CarFollowingParams = DEFAULT_PARAMS,
-):
+) -> SearchSpace:
     """The falsification search space of the paper's setting for ``system``.
 
     x0: ``gap_offset`` in [0, gap_margin] m above the start floor (the paper's

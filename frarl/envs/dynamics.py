@@ -122,7 +122,9 @@ class CarFollowingParams:
 DEFAULT_PARAMS = CarFollowingParams()
 
 
-def safe_distance(v_follow: ArrayLike, v_lead: ArrayLike, a_max: float = 10.0, delta: float = 0.3):
+def safe_distance(
+    v_follow: ArrayLike, v_lead: ArrayLike, a_max: float = 10.0, delta: float = 0.3
+) -> FloatArray:
     """Safe distance of eq. (12): ``(v_f^2 - v_l^2) / (2 a_max) + v_f delta``.
 
     Args:

@@ -30,6 +30,11 @@ def test_registered_envs_pass_both_checkers(env_id, small):
     assert env.unwrapped.system == frarl.ENV_IDS[env_id]
 
 
+def test_module_prefixed_id_imports_frarl_first(small):
+    env = gym.make("frarl:frarl/ACC-v0", scenarios=small)
+    assert env.unwrapped.system == "acc"
+
+
 def test_spaces_are_float32_and_normalised(small):
     env = CarFollowingEnv("ba", small)
     assert env.action_space.dtype == np.float32

@@ -89,3 +89,12 @@ def test_ppo_runs_on_it(tmp_path):
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=64)
     assert model.num_timesteps == 64
+
+
+def test_seed_method_reseeds_the_next_reset():
+    scen = random_scenarios(30, seed=2)
+    venv = CarFollowingVecEnv(8, "acc", scen, seed=123)
+    assert venv.seed(5) == [5 + i for i in range(8)]
+    np.testing.assert_array_equal(venv.reset(), CarFollowingVecEnv(8, "acc", scen, seed=5).reset())
+    assert isinstance(venv.rng, np.random.Generator)
+    assert venv.simulator.n == 8
