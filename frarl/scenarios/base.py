@@ -31,6 +31,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, place_leader
 from mtlfalsify.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -186,6 +187,18 @@ class ScenarioSet:
         train, test = self[np.sort(order[:n_train])], self[np.sort(order[n_train:])]
         train.name, test.name = f"{self.name}/train", f"{self.name}/test"
         return train, test
+
+    def fix_gaps(self, seed: int = 0, params: CarFollowingParams = DEFAULT_PARAMS) -> ScenarioSet:
+        """A copy whose open (NaN) initial gaps are drawn now, by the start rule, from ``seed``.
+
+        Useful before evaluating a set in chunks: each chunk then meets the same gaps as a
+        single whole-set rollout would, instead of every chunk re-drawing from one seed.
+        """
+        rng = np.random.default_rng(seed)
+        gap = place_leader(self.gap0, self.v_ego0, self.v_lead0, params, rng)
+        return ScenarioSet(
+            self.lead_accel, self.v_lead0, gap, self.v_ego0, meta=self.meta, name=self.name
+        )
 
     def sample(self, n: int, rng: np.random.Generator) -> ScenarioSet:
         """Draw ``n`` scenarios uniformly with replacement (the ScenarioSource protocol)."""

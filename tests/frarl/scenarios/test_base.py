@@ -135,3 +135,13 @@ def test_concatenate_needs_equal_lengths():
     assert len(joined) == 5
     with pytest.raises(ConfigError, match="lengths"):
         ScenarioSet.concatenate([tagged(1, 1, length=5), tagged(1, 1, length=6)])
+
+
+def test_fix_gaps_draws_open_gaps_once_by_the_start_rule():
+    s = ScenarioSet(np.zeros((3, 5)), [20.0, 20.0, 20.0], [np.nan, 50.0, np.nan])
+    fixed = s.fix_gaps(seed=1)
+    assert fixed.gap0[1] == 50.0
+    open_rows = fixed.gap0[[0, 2]]
+    assert np.all((open_rows >= 6.0) & (open_rows <= 46.0))  # s_safe(20, 20) = 6
+    np.testing.assert_array_equal(fixed.gap0, s.fix_gaps(seed=1).gap0)
+    assert np.isnan(s.gap0[0])  # the original is unchanged
