@@ -31,9 +31,10 @@ with ``min {} = +inf`` and ``max {} = -inf``. The algorithm adapts Donze, Ferrer
    General windows use binary lifting over power-of-two compositions, O(n log w).
 
 Within-block scans run a Python loop over the L offsets of a block, each step vectorised over
-all blocks (and batch rows), so the cost is O(n) work plus O(L) interpreter steps -- never a
-loop over samples. Since is until on the time-reversed trace (see
-:mod:`mtlfalsify.semantics.windows`).
+all blocks (and batch rows): O(n) work plus O(L) interpreter steps -- never a loop over
+samples. Windows longer than ``_LOOPED_WINDOW`` store blocks as rows instead and use
+accumulates and the blocked scan (O(sqrt L) steps). Since is until on the time-reversed
+trace (see :mod:`mtlfalsify.semantics.windows`).
 """
 
 from __future__ import annotations
