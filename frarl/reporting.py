@@ -249,7 +249,11 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
             values = np.stack([np.interp(steps, c["step"], c[key]) for c in seeds])
             mean = values.mean(axis=0)
             std = values.std(axis=0, ddof=1) if len(seeds) > 1 else np.zeros_like(mean)
-            (line,) = ax.plot(steps, mean, label=f"{method.upper()} ({len(seeds)} seeds)")
+            (line,) = ax.plot(
+                steps,
+                mean,
+                label=f"{method.upper()} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})",
+            )
             ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.25)
             ax.set_xlabel("training steps")
             ax.set_ylabel(label)

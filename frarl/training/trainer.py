@@ -152,7 +152,8 @@ class Trainer:
         """Run the adversary, evaluation and checkpoint hooks due at the current step.
 
         Args:
-            final: The end of training: no adversary round (nothing would train on it).
+            final: The end of training: no adversary round (nothing would train on it), and a
+                learning-curve point even between evaluation steps.
         """
         step = self.model.num_timesteps
         if step == self.state.last_boundary_step:
@@ -160,7 +161,8 @@ class Trainer:
         self.state.steps = step
         if self.adversary is not None and not final:
             self.adversary.on_boundary(self.model, self.state)
-        if self.cfg.evaluation.every_steps and step >= self.state.next_eval_step:
+        due = step >= self.state.next_eval_step or final  # the last point is always drawn
+        if self.cfg.evaluation.every_steps and due:
             self.evaluate_curves()
             while self.state.next_eval_step <= step:
                 self.state.next_eval_step += self.cfg.evaluation.every_steps
