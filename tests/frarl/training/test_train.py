@@ -20,9 +20,11 @@ def rows(path):
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize("method", ["ppo", "rarl", "frarl"])
-def test_method_trains_end_to_end(tiny, tmp_path, method):
-    cfg = tiny(method)
+@pytest.mark.parametrize(
+    ("method", "system"), [("ppo", "ba"), ("rarl", "ba"), ("frarl", "ba"), ("frarl", "acc")]
+)
+def test_method_trains_end_to_end(tiny, tmp_path, method, system):
+    cfg = tiny(method, system=system)
     out = train(cfg, tmp_path / method, progress=False)
     run = RunFolder(out)
     status = run.read_status()
@@ -45,7 +47,7 @@ def test_method_trains_end_to_end(tiny, tmp_path, method):
     ]
     assert {r["scenarios"] for r in curves} == {"test", "random"}
     for r in curves:
-        assert -1.0 <= float(r["mean_reward"]) <= 0.0
+        assert float(r["mean_reward"]) <= 0.0  # every reward term is <= 0 (eqs. 13, 14)
         assert 0.0 <= float(r["collision_rate"]) + float(r["reverse_rate"]) <= 1.0
     progress = rows(run.progress_csv)
     logged = [int(r["time/total_timesteps"]) for r in progress if r["time/total_timesteps"]]
@@ -158,3 +160,13 @@ def test_resolved_config_is_saved(tiny, tmp_path):
 
     assert load_config(RunFolder(out).config) == cfg
     assert json.loads(RunFolder(out).status_file.read_text())["method"] == "ppo"
+
+
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("tensorboard") is not None,
+    reason="tensorboard is installed",
+)
+def test_tensorboard_without_the_package_is_a_clear_error(tiny, tmp_path):
+    cfg = tiny("ppo", tensorboard=True)
+    with pytest.raises(ConfigError, match=r"tensorboard: true needs the 'tensorboard' package"):
+        train(cfg, tmp_path / "run", progress=False)
