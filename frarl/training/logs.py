@@ -84,6 +84,16 @@ class ResumableCSVOutputFormat(CSVOutputFormat):
         self.quotechar = '"'
 
 
+def require_tensorboard() -> None:
+    """Raise a ConfigError unless the optional ``tensorboard`` package is importable."""
+    try:
+        import tensorboard as _  # noqa: F401 -- only checks availability
+    except ImportError:
+        raise ConfigError(
+            "tensorboard: true needs the 'tensorboard' package (pip install tensorboard)"
+        ) from None
+
+
 def make_logger(run: RunFolder, *, resume_step: int | None, tensorboard: bool) -> Logger:
     """The SB3 logger of a run: progress.csv always, TensorBoard files if asked.
 
@@ -92,14 +102,9 @@ def make_logger(run: RunFolder, *, resume_step: int | None, tensorboard: bool) -
         resume_step: The checkpoint step a resumed run continues from, or None for a new run.
         tensorboard: Also write TensorBoard event files under ``run/tensorboard``.
     """
-    csv_format = ResumableCSVOutputFormat(str(run.progress_csv), resume_step or 0)
-    formats: list[KVWriter] = [csv_format]
     if tensorboard:
-        try:
-            import tensorboard as _  # noqa: F401 -- only checks availability
-        except ImportError:
-            raise ConfigError(
-                "tensorboard: true needs the 'tensorboard' package (pip install tensorboard)"
-            ) from None
+        require_tensorboard()
+    formats: list[KVWriter] = [ResumableCSVOutputFormat(str(run.progress_csv), resume_step or 0)]
+    if tensorboard:
         formats.append(make_output_format("tensorboard", str(run.root / "tensorboard")))
     return Logger(folder=str(run.root), output_formats=formats)

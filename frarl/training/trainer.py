@@ -35,7 +35,7 @@ from frarl.training.config import TrainConfig, load_config, save_config
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import env_generator, keep_generator, make_vec_env
 from frarl.training.falsification import FalsificationAdversary
-from frarl.training.logs import append_row, make_logger, truncate_csv
+from frarl.training.logs import append_row, make_logger, require_tensorboard, truncate_csv
 from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
 from frarl.training.rarl import RarlAdversary, make_role_env
 from frarl.training.run_folder import (
@@ -286,6 +286,8 @@ def train(
         if ckpt.list_checkpoints(run):
             return resume(out, progress=progress, stop_at=stop_at)
         force = True  # killed before its first checkpoint: start over
+    if cfg.tensorboard:
+        require_tensorboard()  # before creating the run folder
     run = create_run_folder(out, force=force)
     save_config(cfg, run.config)
     run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=cfg.system)

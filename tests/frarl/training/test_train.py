@@ -170,3 +170,4 @@ def test_tensorboard_without_the_package_is_a_clear_error(tiny, tmp_path):
     cfg = tiny("ppo", tensorboard=True)
     with pytest.raises(ConfigError, match=r"tensorboard: true needs the 'tensorboard' package"):
         train(cfg, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()  # checked before anything is written
