@@ -7,7 +7,7 @@ batched path share one implementation of the physics.
 >>> from frarl.scenarios import ScenarioSet
 >>> env = CarFollowingEnv("acc", ScenarioSet(np.zeros((1, 500)), [30.0], [20.0]))
 >>> obs, info = env.reset(seed=0)
->>> obs.round(3).tolist(), info["gap"]
+>>> [round(float(x), 3) for x in obs], info["gap"]
 ([0.4, 0.0, 1.0, 0.0, 0.0], 20.0)
 """
 
