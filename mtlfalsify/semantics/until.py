@@ -78,17 +78,22 @@ def _until_uniform(
     """The uniform case: ``W_i = [i + k, min(i + m, n - 1)]``."""
     k, m = offsets
     first = max(k, 1) if strict else k
-    out = np.full(phi.shape, -INF)
+    with_psi = strict and k == 0  # the j = i term: psi_i alone
+    out = np.empty(phi.shape)
     if first < n and (m is None or first <= m):
         p, q = psi[..., first:], phi[..., first:]
         ranged = _suffix_until(p, q) if m is None else _sliding_until(p, q, m - first + 1)
         if first > (1 if strict else 0):  # A_i = min phi over [i + s, i + first - 1]
             lead = 1 if strict else 0
             before = window_reduce(phi, Windows(n, (lead, first - 1)), np.minimum)
-            ranged = np.minimum(before[..., : n - first], ranged)
-        out[..., : n - first] = ranged
-    if strict and k == 0:
-        out = np.maximum(out, psi)
+            np.minimum(before[..., : n - first], ranged, out=ranged)
+        if with_psi:
+            np.maximum(ranged, psi[..., : n - first], out=out[..., : n - first])
+        else:
+            out[..., : n - first] = ranged
+        out[..., n - first :] = psi[..., n - first :] if with_psi else -INF
+    else:
+        out[...] = psi if with_psi else -INF
     return out
 
 
@@ -101,8 +106,17 @@ def _blocks(values: FloatArray, length: int, fill: float, total: int) -> FloatAr
     Returns a contiguous ``(length, rows)`` array (offset within a block first), so that a
     scan over the offsets touches contiguous memory at every step.
     """
-    padded = _padded(values, fill, total).reshape(-1, total // length, length)
-    return np.ascontiguousarray(padded.transpose(2, 0, 1)).reshape(length, -1)
+    rows = values.reshape(-1, values.shape[-1])
+    count, n = total // length, values.shape[-1]
+    blocks = np.empty((length, rows.shape[0], count))
+    cube = blocks.transpose(1, 2, 0)  # (rows, block, offset) view: one strided copy, no pad
+    full = n // length
+    cube[:, :full, :] = rows[:, : full * length].reshape(rows.shape[0], full, length)
+    if full < count:
+        cube[:, full, : n - full * length] = rows[:, full * length :]
+        cube[:, full, n - full * length :] = fill
+        cube[:, full + 1 :, :] = fill
+    return blocks.reshape(length, -1)
 
 
 def _padded(values: FloatArray, fill: float, total: int) -> FloatArray:
