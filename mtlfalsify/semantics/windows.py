@@ -109,7 +109,8 @@ def _uniform_offsets(times: FloatArray, c_lo: float, c_hi: float) -> tuple[int, 
     k = min(n, max(0, math.ceil(c_lo / dt)))
     if k >= 1 and not _holds(times, k - 1, c_lo, np.less):
         return None
-    if k < n and not _holds(times, k, c_lo, np.greater_equal):
+    # (k = 0 with c_lo <= 0 needs no check: t_i >= t_i + c_lo always)
+    if k < n and not (k == 0 and c_lo <= 0.0) and not _holds(times, k, c_lo, np.greater_equal):
         return None
     if math.isinf(c_hi):
         return k, None
