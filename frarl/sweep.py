@@ -94,17 +94,21 @@ def run_task(task: SweepTask) -> dict[str, Any]:
 
     Runs in a worker process; imports the training stack lazily so spawning is cheap.
     """
-    from frarl.training.post import evaluate_run
+    from frarl.training.post import evaluate_run, saved_evaluation
     from frarl.training.trainer import train
 
     cfg = config_from_dict(task.config)
     train(cfg, task.out, resume_if_exists=True, progress=False)
+    metrics = {
+        name: saved_evaluation(task.out, name) or evaluate_run(task.out, name)
+        for name in ("test", "random")
+    }
     return {
         "system": cfg.system,
         "method": cfg.method,
         "seed": cfg.seed,
         "out": task.out,
-        **{name: evaluate_run(task.out, name) for name in ("test", "random")},
+        **metrics,
     }
 
 

@@ -12,6 +12,7 @@ and every spec of ``specs/frarl/<system>.mtl`` is monitored; traces are recorded
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -65,8 +66,9 @@ def deterministic_policy(model: Any) -> Any:
     return act
 
 
+@functools.lru_cache(maxsize=4)
 def system_specs(system: str) -> dict[str, Spec]:
-    """Every spec of the shipped ``specs/frarl/<system>.mtl``, by name."""
+    """Every spec of the shipped ``specs/frarl/<system>.mtl``, by name (parsed once)."""
     return load_all(shipped_spec(f"frarl/{system}.mtl"))
 
 

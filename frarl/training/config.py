@@ -230,6 +230,15 @@ class TrainConfig:
         """Environment steps per PPO iteration, ``n_steps * n_envs``."""
         return self.ppo.n_steps * self.env.n_envs
 
+    @property
+    def adversary_start_iteration(self) -> int:
+        """The first PPO iteration boundary with ``t > t_f`` (Algorithm 1's "if t > t_f").
+
+        At the boundary after iteration i, ``t = i * rollout_steps``; the adversary (FRARL's
+        falsifier, RARL's agent) first acts at the smallest i with ``t > warmup_steps``.
+        """
+        return self.warmup_steps // self.rollout_steps + 1
+
 
 def _check_values(cfg: TrainConfig, where: str) -> None:
     """Raise ConfigError for values that type-check but make no sense."""

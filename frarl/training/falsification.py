@@ -133,7 +133,7 @@ class FalsificationAdversary:
     def __init__(self, cfg: TrainConfig, env: Any, train_set: ScenarioSet, run: RunFolder) -> None:
         self.cfg, self.env, self.train_set, self.run = cfg, env, train_set, run
         self.pool = ScenarioPool(cfg.falsification.pool_size)
-        self.warmup_iterations = math.ceil(cfg.warmup_steps / cfg.rollout_steps)
+        self.warmup_iterations = cfg.adversary_start_iteration
 
     def generators(self) -> dict[str, np.random.Generator]:
         """No own random state: falsifier seeds derive from the round number."""

@@ -6,6 +6,7 @@ deterministic actions, as the paper does for evaluation and falsification.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,7 @@ from frarl.training.config import TrainConfig, load_config
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import closed_loop_system, search_space, spec_for
 from frarl.training.ppo import load_ppo
-from frarl.training.run_folder import RunFolder, write_json
+from frarl.training.run_folder import STATUS_FINISHED, RunFolder, write_json
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.run import falsify
 
@@ -47,6 +48,16 @@ def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> di
     if n is None:
         write_json(RunFolder(Path(out)).evaluation(scenarios), metrics)
     return metrics
+
+
+def saved_evaluation(out: str | Path, scenarios: str) -> dict[str, Any] | None:
+    """The saved full-set metrics of a finished run, if they belong to its final policy."""
+    run = RunFolder(Path(out))
+    path = run.evaluation(scenarios)
+    if not path.is_file() or run.read_status().get("state") != STATUS_FINISHED:
+        return None
+    metrics = json.loads(path.read_text(encoding="utf-8"))
+    return metrics if metrics.get("steps") == run.read_status().get("steps") else None
 
 
 def falsify_run(

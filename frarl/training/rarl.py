@@ -17,7 +17,6 @@ scenario's recorded accelerations.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -126,7 +125,7 @@ class RarlAdversary:
         self.env = make_role_env(cfg, train_set, seed=cfg.seed + 1, role="adversary")
         _leader_control(self.env).opponent = protagonist
         self.model = make_ppo(cfg.ppo, self.env, seed=cfg.seed + 1)
-        self.warmup_iterations = math.ceil(cfg.warmup_steps / cfg.rollout_steps)
+        self.warmup_iterations = cfg.adversary_start_iteration
 
     def generators(self) -> dict[str, np.random.Generator]:
         """The adversary env's Generator, if it exposes one."""

@@ -64,7 +64,8 @@ def test_falsified_scenarios_are_what_the_training_env_plays(tiny, tmp_path):
     env = make_vec_env(cfg, train_set, seed=0)
     model = make_ppo(cfg.ppo, env, seed=0)
     adversary = FalsificationAdversary(cfg, env, train_set, create_run_folder(tmp_path / "run"))
-    model.num_timesteps = cfg.warmup_steps  # the first round is due right after the warm-up
+    # the first round is due at the first boundary past the warm-up
+    model.num_timesteps = cfg.adversary_start_iteration * cfg.rollout_steps
     assert adversary.due(model.num_timesteps)
     model.set_logger(
         __import__("stable_baselines3.common.logger", fromlist=["x"]).configure(None, [])
@@ -108,9 +109,11 @@ def test_falsification_rounds_follow_algorithm_one():
     )
     adversary = FalsificationAdversary.__new__(FalsificationAdversary)
     adversary.cfg = cfg
-    adversary.warmup_iterations = -(-200_000 // 2048)
+    adversary.warmup_iterations = cfg.adversary_start_iteration
     due = [step for step in range(0, 400_000, 2048) if adversary.due(step)]
     assert due[0] == 98 * 2048  # first boundary past t_f = 200,000 (98 * 2048 = 200,704)
+    exact = config_from_dict({"method": "frarl", "warmup_steps": 4096, "env": {"n_envs": 16}})
+    assert exact.adversary_start_iteration == 3  # t > t_f: not at t = 4096 = t_f itself
     assert np.all(np.diff(due) == 10 * 2048)  # then every 10 PPO iterations
 
 
@@ -176,13 +179,13 @@ def test_rarl_alternates_n_mu_and_n_nu_iterations(tiny, tmp_path, monkeypatch):
     train(cfg, tmp_path / "run", progress=False)
     rollout_steps = 256
     assert calls == [
-        ("mu", 2 * rollout_steps),  # warm-up: 512 steps without adversary
+        ("mu", 3 * rollout_steps),  # warm-up: until t > t_f = 512, no adversary
         ("nu", 1 * rollout_steps),  # N_nu = 1 adversary iteration, protagonist frozen
         ("mu", 2 * rollout_steps),  # N_mu = 2 protagonist iterations, adversary frozen
         ("nu", rollout_steps),
         ("mu", 2 * rollout_steps),
         ("nu", rollout_steps),
-        ("mu", 2 * rollout_steps),
+        ("mu", 1 * rollout_steps),  # the last round is cut at total_steps = 2048
     ]
 
 

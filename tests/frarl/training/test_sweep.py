@@ -47,10 +47,13 @@ def test_local_sweep_trains_in_parallel_and_aggregates(tiny, tmp_path):
     ]
     assert row["collision_rate_mean"] == pytest.approx(sum(rates) / 2)
     assert "Table II" in report.read_text()
-    # a second call skips the finished runs
+    # a second call skips the finished runs and reuses their saved evaluations
+    saved = tmp_path / "sweep" / "ba_ppo" / "seed_0" / "evaluation" / "test.json"
+    stamp = saved.stat().st_mtime_ns
     messages.clear()
     run_sweep(tasks, tmp_path / "sweep", workers=1, report=messages.append)
     assert len(messages) == 2
+    assert saved.stat().st_mtime_ns == stamp
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")

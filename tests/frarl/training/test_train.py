@@ -59,8 +59,8 @@ def test_method_trains_end_to_end(tiny, tmp_path, method, system):
         assert all((p / "adversary.zip").is_file() for p in ckpt.list_checkpoints(run))
     if method == "frarl":
         log = rows(run.falsification_log)
-        # warm-up ends at iteration 2 (512 steps); rounds every 2 iterations, none at the end
-        assert [int(r["step"]) for r in log] == [512, 1024, 1536]
+        # t > t_f = 512 first at iteration 3; rounds every 2 iterations, none at the end
+        assert [int(r["step"]) for r in log] == [768, 1280, 1792]
         assert all(int(r["simulations"]) > 0 for r in log)
         assert all(float(r["wall_time_s"]) > 0 for r in log)
 
@@ -104,8 +104,8 @@ def test_resume_after_kill_continues_from_the_checkpoint(tiny, tmp_path, method)
     assert test_curve == [0, 512, 1024, 1536, 2048]
     if method == "frarl":
         log = [int(r["step"]) for r in rows(run.falsification_log)]
-        assert log == [512, 1024, 1536]  # the round at 1024 ran once, before the kill
-        assert rounds_before == 2
+        assert log == [768, 1280, 1792]  # the round at 1280, after the kill, is not doubled
+        assert rounds_before == 1
         assert ckpt.load_state(ckpt.latest_checkpoint(run)).falsification_rounds == 3
     with pytest.raises(ConfigError, match="already finished"):
         resume(out, progress=False)
