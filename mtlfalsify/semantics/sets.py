@@ -216,7 +216,8 @@ def _project_by_active_sets(
     ``N p <= c``, the KKT conditions of ``min ||x - y||^2 s.t. N x <= c`` hold, so ``p`` is the
     unique projection and ``||y - p||`` the exact distance. Otherwise, as in a primal-dual
     active-set method, the guess gains the row ``p`` violates most and loses the row with the
-    most negative multiplier. The first guess is the row ``y`` violates most. Points are
+    most negative multiplier. The first guess is the set of rows ``y`` violates (right at once
+    for boxes), or the row it violates most when those are dependent. Points are
     grouped by guess so that each round is vectorised. Writes the distances of the points it
     settles into ``out`` and returns which points those are; the others (a guess with linearly
     dependent rows, an empty guess, or no proof within the rounds) are left unsettled.
@@ -227,10 +228,13 @@ def _project_by_active_sets(
         return settled
     tolerance = _tolerance(offsets, y)
     bits = np.left_shift(np.int64(1), np.arange(m, dtype=np.int64))
-    guess = bits[np.argmax(y @ normals.T - offsets, axis=1)]
+    slack = y @ normals.T - offsets
+    violated = slack > tolerance[:, None]
+    most_violated = bits[np.argmax(slack, axis=1)]
+    guess = np.where(violated.sum(axis=1) <= normals.shape[1], violated @ bits, most_violated)
     pending = np.arange(y.shape[0])
     inverses: dict[int, FloatArray | None] = {}  # guess -> (N_S N_S^T)^-1, None if dependent
-    for _ in range(_ACTIVE_SET_ROUNDS):
+    for round_number in range(_ACTIVE_SET_ROUNDS):
         codes, inverse = np.unique(guess[pending], return_inverse=True)
         order = np.argsort(inverse, kind="stable")
         groups = np.split(pending[order], np.cumsum(np.bincount(inverse))[:-1])
@@ -241,8 +245,8 @@ def _project_by_active_sets(
                 independent = np.linalg.matrix_rank(rows_matrix, tol=1e-10) == rows.size
                 inverses[code] = np.linalg.inv(rows_matrix @ rows_matrix.T) if independent else None
             gram_inverse = inverses[code]
-            if gram_inverse is None:
-                guess[members] = -1  # dependent rows: left to face enumeration
+            if gram_inverse is None:  # restart from one row, or leave to face enumeration
+                guess[members] = most_violated[members] if round_number == 0 else -1
                 continue
             points = y[members]
             multipliers = (points @ rows_matrix.T - offsets[rows]) @ gram_inverse

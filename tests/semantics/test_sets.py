@@ -317,3 +317,13 @@ def test_dimension_mismatch_raises_config_error() -> None:
         signed_distance(TRIANGLE, np.zeros((4, 3)))
     with pytest.raises(ConfigError, match="last axis"):
         signed_distance(UNIT_BOX, 1.0)
+
+
+def test_duplicate_and_redundant_rows_do_not_change_the_distance() -> None:
+    # Row 0 twice (dependent violated rows), and a redundant row that never binds.
+    plain = polytope([[1, 0], [-1, 0], [0, 1], [0, -1]], [1, 1, 1, 1])
+    noisy = polytope([[1, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1]], [1, 1, 1, 1, 1, 5])
+    points = np.random.default_rng(9).normal(size=(300, 2)) * 3
+    np.testing.assert_allclose(
+        signed_distance(noisy, points), signed_distance(plain, points), rtol=0, atol=1e-12
+    )
