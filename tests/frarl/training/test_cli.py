@@ -138,3 +138,27 @@ def test_truncated_logs_drop_rows_cut_by_a_kill(tmp_path):
     path.write_text("a,step,b\n1,0,2\n1,25")
     truncate_csv(path, "step", 512)
     assert path.read_text() == "a,step,b\n1,0,2\n"
+
+
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("ray") is not None, reason="ray is installed"
+)
+def test_sweep_on_ray_without_ray_exits_2_naming_the_extra(config_file, tmp_path, capsys):
+    code = main(
+        [
+            "sweep",
+            str(config_file("ppo")),
+            "--out",
+            str(tmp_path / "s"),
+            "--seeds",
+            "1",
+            "--methods",
+            "ppo",
+            "--systems",
+            "ba",
+            "--backend",
+            "ray",
+        ]
+    )
+    assert code == 2
+    assert "pip install 'mtlfalsify[ray]'" in capsys.readouterr().err

@@ -2,6 +2,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from frarl.training.config import (
     TrainConfig,
@@ -125,3 +127,30 @@ def test_override_replaces_and_revalidates():
     assert cfg.total_steps == TrainConfig().total_steps
     with pytest.raises(ConfigError, match="total_steps must be positive"):
         override(cfg, total_steps=0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    method=st.sampled_from(["ppo", "rarl", "frarl"]),
+    system=st.sampled_from(["ba", "acc"]),
+    lr=st.floats(1e-6, 1e-2),
+    sizes=st.lists(st.integers(1, 256), min_size=1, max_size=3),
+    ratio=st.floats(0.0, 1.0),
+    bounds=st.tuples(st.floats(-10, -0.1), st.floats(0.1, 10)),
+    every=st.integers(0, 10**6),
+)
+def test_any_valid_config_round_trips_through_yaml(
+    tmp_path_factory, method, system, lr, sizes, ratio, bounds, every
+):
+    cfg = config_from_dict(
+        {
+            "method": method,
+            "system": system,
+            "ppo": {"learning_rate": lr, "hidden_sizes": sizes},
+            "falsification": {"mixing_ratio": ratio, "accel_bounds": list(bounds)},
+            "evaluation": {"every_steps": every},
+        }
+    )
+    path = tmp_path_factory.mktemp("cfg") / "config.yaml"
+    save_config(cfg, path)
+    assert load_config(path) == cfg
