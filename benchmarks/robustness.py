@@ -28,6 +28,7 @@ import argparse
 import json
 import os
 import platform
+import shlex
 import statistics
 import subprocess
 import sys
@@ -325,10 +326,12 @@ class Benchmark:
         if first != signal[0]:
             raise AssertionError(f"{formula} w={w} n={n}: the horizon prefix changed rho(0)")
         cells = {"ours": {"status": "ok", "full": full, "t0": t0}}
-        cells["reference"] = self.reference_cell(formula, w, n, trace, signal)
+        if "reference" in peers:
+            cells["reference"] = self.reference_cell(formula, w, n, trace, signal)
         cells["scipy"] = self.floor_cell(formula, w, n, signal)
         for peer in peers:
-            cells[peer] = self.peer_cell(peer, formula, w, n)
+            if peer != "reference":
+                cells[peer] = self.peer_cell(peer, formula, w, n)
         return {"formula": formula, "w": w, "n": n, "cells": cells}
 
     def predicted(self, tool, formula, w, n, quadratic=False, n_power=1):
@@ -638,6 +641,66 @@ def ratios(rows, n):
     return "\n".join(lines)
 
 
+def markdown(payload):
+    """A results file as Markdown tables: full signal, t0, ratios at the largest n, extras."""
+    rows = payload["rows"]
+    tools = [tool for tool in TOOLS if any(tool in row["cells"] for row in rows)]
+    out = []
+    for mode, title in (("full", "Full robustness signal"), ("t0", "Value at t = 0")):
+        out += [f"#### {title} (seconds)", "", "| formula | w | n | " + " | ".join(tools) + " |"]
+        out.append("|---|---:|---:|" + "---:|" * len(tools))
+        for row in rows:
+            cells = [
+                cell_text(row["cells"][tool], mode) if tool in row["cells"] else "-"
+                for tool in tools
+            ]
+            out.append(
+                f"| {row['formula']} | {row['w']} | {row['n']:.0e} | " + " | ".join(cells) + " |"
+            )
+        out.append("")
+    largest = max(row["n"] for row in rows)
+    peers = [tool for tool in tools if tool != "ours"]
+    out += [f"#### ours / peer, full signal, n = {largest:.0e} (< 1: ours is faster)", ""]
+    out.append("| formula | w | ours (s) | " + " | ".join(peers) + " |")
+    out.append("|---|---:|---:|" + "---:|" * len(peers))
+    for row in rows:
+        if row["n"] != largest:
+            continue
+        ours = row["cells"]["ours"]["full"]
+        ratios_text = []
+        for tool in peers:
+            cell = row["cells"].get(tool, {"status": "-"})
+            ok = cell["status"] == "ok"
+            ratios_text.append(
+                f"{ours / cell['full']:.3g}"
+                if ok and "full" in cell
+                else cell_text(cell, "full")
+                if cell["status"] != "-"
+                else "-"
+            )
+        out.append(
+            f"| {row['formula']} | {row['w']} | {ours:.4f} | " + " | ".join(ratios_text) + " |"
+        )
+    if payload.get("batched"):
+        out += ["", "#### Batched (seconds)", ""]
+        out.append("| spec | B x T | ours | numpy floor | rtamt loop (extrapolated) |")
+        out.append("|---|---|---:|---:|---:|")
+        for row in payload["batched"]:
+            rtamt = row["rtamt"]
+            loop = f"{rtamt['extrapolated']:.1f}" if "extrapolated" in rtamt else rtamt["status"]
+            out.append(
+                f"| `{row['text']}` | {row['batch']} x {row['samples']} | {row['ours']:.4f} | "
+                f"{row['numpy_floor']:.4f} | {loop} |"
+            )
+    if payload.get("sets"):
+        out += ["", "#### signed_distance (seconds)", "", "| set | points | outside | seconds |"]
+        out.append("|---|---:|---:|---:|")
+        for row in payload["sets"]:
+            outside = row.get("outside", row.get("outside_fraction", 0.0))
+            out.append(f"| {row['set']} | {row['points']} | {outside:.0%} | {row['seconds']:.4f} |")
+    return "\n".join(out)
+
+
 def machine():
     """What the numbers were measured on."""
     model = "unknown"
@@ -686,7 +749,10 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="n up to 10^5 only")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON results file")
     parser.add_argument("--repeats", type=int, default=5, help="runs per timing (median)")
-    parser.add_argument("--peers", default="rtamt,stlrom,tltk,mtl", help="comma-separated")
+    parser.add_argument(
+        "--peers", default="reference,rtamt,stlrom,tltk,mtl", help="comma-separated, or ''"
+    )
+    parser.add_argument("--report", type=Path, help="print a results file as Markdown; no run")
     parser.add_argument(
         "--sections", default="temporal,batched,sets", help="comma-separated subset to run"
     )
@@ -698,11 +764,14 @@ def main(argv=None):
     if args.worker:
         worker_main(args.worker, args.job)
         return 0
+    if args.report:
+        print(markdown(json.loads(args.report.read_text())))
+        return 0
     largest = args.max_n or (10**5 if args.quick else 10**6)
     sizes = [n for n in (10**3, 10**4, 10**5, 10**6) if n <= largest]
     peers = [peer for peer in args.peers.split(",") if peer]
-    command = "  ".join(
-        ["$", ".venv/bin/python", "benchmarks/robustness.py", *(argv or sys.argv[1:])]
+    command = shlex.join(
+        [".venv/bin/python", "benchmarks/robustness.py", *(sys.argv[1:] if argv is None else argv)]
     )
     info = machine()
     print(f"machine: {info['cpu']}, {info['cores']} cores, load {info['load_average_at_start']}")
@@ -735,16 +804,12 @@ def main(argv=None):
     print(ratios(bench.rows, sizes[-1]))
     for row in bench.rows:
         for tool, cell in row["cells"].items():
-            if cell["status"] in ("wrong", "error", "timeout") or (
-                tool != "reference" and cell["status"] == "skip" and row["n"] == sizes[-1]
-            ):
-                print(
-                    f"  note {tool} {row['formula']} w={row['w']} n={row['n']}: "
-                    f"{cell['status']}: {cell.get('note', '')}"
-                )
+            if cell["status"] in ("wrong", "error", "timeout"):
+                where = f"{tool} {row['formula']} w={row['w']} n={row['n']}"
+                print(f"  {cell['status']}: {where}: {cell.get('note', '')}")
     payload = {
         "schema_version": 1,
-        "command": command.replace("  ", " "),
+        "command": command,
         "machine": info,
         "repeats": args.repeats,
         "seconds_total": elapsed,
@@ -754,7 +819,7 @@ def main(argv=None):
     }
     write_json(args.out, payload)
     print(f"\nwrote {args.out}")
-    print(f"rerun with: {payload['command'].lstrip('$ ')}")
+    print(f"rerun with: {command}")
     return 0
 
 
