@@ -8,7 +8,6 @@
 
 import importlib
 
-from mtlfalsify.csv_io import read_trace, write_trace
 from mtlfalsify.errors import (
     ConfigError,
     MissingDependencyError,
@@ -24,9 +23,11 @@ from mtlfalsify.trace import Trace
 
 __version__ = "0.1.0"
 
-# Falsification pulls in scipy.interpolate and the system registry; load it on first use so
-# that `import mtlfalsify` and `mtlfalsify check` stay fast (Gymnasium's lazy-loader pattern).
+# Falsification pulls in scipy.interpolate, and the CSV reader pandas (about 0.5 s each); load
+# them on first use so that `import mtlfalsify` stays fast (Gymnasium's lazy-loader pattern).
 _LAZY_MEMBERS = {
+    "read_trace": "mtlfalsify.csv_io",
+    "write_trace": "mtlfalsify.csv_io",
     "FalsificationResult": "mtlfalsify.falsify.base",
     "InputSignal": "mtlfalsify.falsify.space",
     "SearchSpace": "mtlfalsify.falsify.space",

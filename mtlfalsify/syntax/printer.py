@@ -88,6 +88,7 @@ def format_number(value: float) -> str:
     Raises:
         ValueError: For NaN, which the language cannot write.
     """
+    value = float(value)  # nodes built in Python may hold ints (Interval(0, 2))
     if math.isnan(value):
         raise ValueError("NaN cannot be written in the spec language")
     if math.isinf(value):

@@ -215,3 +215,8 @@ def test_windows_line_endings():
     text = "const k = 1\r\nspec a = G (x > k)  # c\r\n"
     assert parse_specs(text) == parse_specs(text.replace("\r\n", "\n"))
     assert format_module(parse_module(text)) == "const k = 1\nspec a = G (x > k)  # c\n"
+
+
+def test_nodes_built_in_python_with_int_bounds_print():
+    formula = ast.Always(ast.Predicate(">", ast.Signal("x"), ast.Num(0)), ast.Interval(0, 2))
+    assert format_formula(formula) == "G[0, 2] (x > 0)"
