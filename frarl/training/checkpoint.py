@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from frarl.scenarios.base import ScenarioSet
 from frarl.training.run_folder import RunFolder
 from mtlfalsify.errors import ConfigError
 
@@ -85,7 +86,7 @@ def save_checkpoint(
     *,
     model: Any,
     adversary: Any | None,
-    pool: dict[str, np.ndarray] | None,
+    pool: ScenarioSet | None,
     generators: dict[str, np.random.Generator],
     keep: int,
 ) -> Path:
@@ -96,7 +97,7 @@ def save_checkpoint(
         state: The schedule counters.
         model: The protagonist PPO agent.
         adversary: The RARL adversary PPO agent, or None.
-        pool: The FRARL scenario pool as named arrays, or None.
+        pool: The FRARL scenario pool, or None.
         generators: The trainer's numpy Generators, saved with the global RNG states.
         keep: How many checkpoints to keep.
     """
@@ -108,7 +109,7 @@ def save_checkpoint(
     if adversary is not None:
         adversary.save(tmp / "adversary.zip")
     if pool is not None:
-        np.savez(tmp / "pool.npz", **pool)
+        pool.save(tmp / "pool.npz")
     (tmp / "state.json").write_text(json.dumps(state.__dict__, indent=2), encoding="utf-8")
     with (tmp / "rng.pkl").open("wb") as handle:
         pickle.dump(capture_rng(generators), handle)
@@ -152,10 +153,7 @@ def load_rng(folder: Path) -> dict[str, Any]:
         return pickle.load(handle)
 
 
-def load_pool(folder: Path) -> dict[str, np.ndarray] | None:
+def load_pool(folder: Path) -> ScenarioSet | None:
     """Read the scenario pool of a checkpoint, or None if it has none."""
     path = folder / "pool.npz"
-    if not path.is_file():
-        return None
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    return ScenarioSet.load(path) if path.is_file() else None

@@ -181,36 +181,18 @@ class FalsificationAdversary:
                 self.env, MixtureSource([self.train_set, self.pool], [1.0 - ratio, ratio])
             )
 
-    def pool_arrays(self) -> dict[str, np.ndarray] | None:
-        """The pool as arrays for a checkpoint, or None while empty."""
-        if len(self.pool) == 0:
-            return None
-        s = self.pool.scenarios
-        return {
-            "lead_accel": np.asarray(s.lead_accel),
-            "v_lead0": s.v_lead0,
-            "gap0": s.gap0,
-            "v_ego0": s.v_ego0,
-        }
+    def pool_scenarios(self) -> ScenarioSet | None:
+        """The pooled scenarios (for checkpoints), or None while the pool is empty."""
+        return self.pool.scenarios if len(self.pool) else None
 
     def load(self, folder: Path) -> None:
         """Restore the pool from a checkpoint and re-point the env at it."""
-        arrays = load_pool(folder)
-        if arrays is not None:
-            self.pool.add(
-                ScenarioSet(
-                    arrays["lead_accel"],
-                    arrays["v_lead0"],
-                    arrays["gap0"],
-                    arrays["v_ego0"],
-                    name="pool",
-                )
-            )
+        pooled = load_pool(folder)
+        if pooled is not None:
+            self.pool.add(pooled)
         self._apply_source()
-        self.run.pool.parent.mkdir(parents=True, exist_ok=True)
 
     def save_pool(self) -> None:
         """Write the current pool to ``falsified_pool.npz`` in the run folder."""
-        arrays = self.pool_arrays()
-        if arrays is not None:
-            np.savez(self.run.pool, **arrays)
+        if len(self.pool):
+            self.pool.scenarios.save(self.run.pool)

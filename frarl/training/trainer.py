@@ -200,7 +200,7 @@ class Trainer:
         self.state.steps = self.model.num_timesteps
         adversary_model = getattr(self.adversary, "model", None)
         pool = (
-            self.adversary.pool_arrays()
+            self.adversary.pool_scenarios()
             if isinstance(self.adversary, FalsificationAdversary)
             else None
         )

@@ -171,3 +171,26 @@ def test_tensorboard_without_the_package_is_a_clear_error(tiny, tmp_path):
     with pytest.raises(ConfigError, match=r"tensorboard: true needs the 'tensorboard' package"):
         train(cfg, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()  # checked before anything is written
+
+
+def test_resume_restores_the_falsified_pool_into_the_env(tiny, tmp_path):
+    from frarl.training.config import load_config
+    from frarl.training.envs import base_env
+    from frarl.training.trainer import Trainer
+
+    cfg = tiny("frarl")
+    out = tmp_path / "run"
+    train(cfg, out, progress=False, stop_at=1100)  # round at 768, checkpoint at 1024
+    folder = ckpt.latest_checkpoint(RunFolder(out))
+    saved = ckpt.load_pool(folder)
+    assert saved is not None
+    assert len(saved) > 0
+    trainer = Trainer(
+        load_config(RunFolder(out).config), RunFolder(out), checkpoint=folder, progress=False
+    )
+    try:
+        assert base_env(trainer.env).scenarios is trainer.adversary.pool
+        np.testing.assert_array_equal(trainer.adversary.pool.scenarios.gap0, saved.gap0)
+        np.testing.assert_array_equal(trainer.adversary.pool.scenarios.lead_accel, saved.lead_accel)
+    finally:
+        trainer.close()
