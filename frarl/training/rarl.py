@@ -140,7 +140,8 @@ class RarlAdversary:
         if path.is_file():
             self.model = load_ppo(str(path), self.env, device=self.cfg.ppo.device)
             keep_generator(self.env)
-            if self.protagonist.num_timesteps >= self.cfg.warmup_steps:
+            iteration = self.protagonist.num_timesteps // self.cfg.rollout_steps
+            if iteration >= self.warmup_iterations:  # resumed inside a round: nu drives again
                 self.protagonist_env.opponent = self.model
 
     def fit(self, trainer: Trainer, callback: BaseCallback) -> None:
@@ -166,6 +167,9 @@ class RarlAdversary:
                     )
                     trainer.state.extra["adversary_round"] = iteration
                     mu.logger.record("rarl/adversary_steps", trainer.state.adversary_steps)
+                    episodes = [e["r"] for e in self.model.ep_info_buffer or []]
+                    if episodes:  # the adversary's return, -r of the protagonist's
+                        mu.logger.record("rarl/adversary_ep_rew_mean", float(np.mean(episodes)))
                 chunk = n_mu - position
             steps = min(chunk * rollout, cfg.total_steps - mu.num_timesteps)
             mu.learn(steps, callback=callback, reset_num_timesteps=False)
