@@ -44,6 +44,7 @@ class RunSummary:
         metrics: Final evaluation metrics per scenario set (``evaluation/<set>.json``).
         curves: The learning curves (``curves.csv``), possibly empty.
         falsification: ``falsification/summary.json`` of ``frarl falsify``, or None.
+        warmup_steps: t_f of the run (marked on the curves of adversarial methods).
     """
 
     root: Path
@@ -53,6 +54,7 @@ class RunSummary:
     metrics: dict[str, dict[str, Any]]
     curves: pd.DataFrame
     falsification: dict[str, Any] | None
+    warmup_steps: int = 0
 
 
 def load_run(root: str | Path) -> RunSummary:
@@ -74,7 +76,14 @@ def load_run(root: str | Path) -> RunSummary:
     summary = run.falsification_dir / "summary.json"
     falsification = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
     return RunSummary(
-        run.root, cfg["method"], cfg["system"], int(cfg["seed"]), metrics, curves, falsification
+        run.root,
+        cfg["method"],
+        cfg["system"],
+        int(cfg["seed"]),
+        metrics,
+        curves,
+        falsification,
+        int(cfg.get("warmup_steps", 0)),
     )
 
 
@@ -221,6 +230,8 @@ def falsification_table(runs: Sequence[RunSummary]) -> str:
 def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str) -> Any:
     """Figure like the paper's Figs. 4/5: reward and violations vs steps, mean ± std over seeds.
 
+    A dotted vertical line marks the warm-up t_f after which RARL's and FRARL's adversaries act.
+
     Seeds are aligned on the evaluation steps they share (linear interpolation onto the first
     seed's steps inside the common range), so runs of different length still average.
 
@@ -257,7 +268,10 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
             ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.25)
             ax.set_xlabel("training steps")
             ax.set_ylabel(label)
+    warmups = {r.warmup_steps for r in runs if r.system == system and r.method != "ppo"}
     for ax in axes:
+        for t_f in sorted(warmups):  # where the adversaries start (Algorithm 1's t_f)
+            ax.axvline(t_f, color="grey", linestyle=":", linewidth=1)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend()
