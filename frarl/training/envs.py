@@ -50,7 +50,7 @@ def set_scenario_source(env: VecEnv, source: ScenarioSource) -> None:
 
 def env_generator(env: VecEnv) -> np.random.Generator:
     """The Generator the env draws scenarios and initial gaps from (saved in checkpoints)."""
-    return base_env(env)._rng  # no public accessor yet; see docs/training.md
+    return base_env(env)._rng  # CarFollowingVecEnv has no public accessor for it yet
 
 
 def keep_generator(env: VecEnv) -> None:
@@ -68,7 +68,7 @@ def override_leader_accel(env: VecEnv, accel: np.ndarray) -> None:
     The batched simulator applies ``lead_accel[row, t]`` at step t, so writing that column
     just before the step hands the leader's control to the caller for this step only.
     """
-    sim = base_env(env)._sim  # no public accessor yet; see docs/training.md
+    sim = base_env(env)._sim  # CarFollowingVecEnv has no public accessor for it yet
     lo, hi = sim.params.lead_accel_bounds
     column = np.minimum(sim.t, sim.params.max_steps - 1)
     sim.lead_accel[np.arange(sim.n), column] = np.clip(accel, lo, hi)
