@@ -7,8 +7,8 @@ its monitor once, on first use, and answers the questions users ask of a trace:
   eq. (4)); a float, or shape ``(B,)`` for a batched trace;
 * :meth:`Spec.satisfied` -- the Boolean verdict at the first sample (Boolean semantics, so
   ``x >= 0`` holds at ``x = 0`` although its robustness is 0);
-* :meth:`Spec.first_violation_time` -- the first sample time at which the top-level formula
-  is false;
+* :meth:`Spec.first_violation_time` -- when a violated spec fails: for ``G[a,b] psi`` the
+  first sample in the window where psi is false, else the first sample;
 * the whole signals (:meth:`Spec.robustness_signal`, :meth:`Spec.satisfaction_signal`) and
   :meth:`Spec.explain` (the critical witness of a verdict).
 
@@ -16,7 +16,9 @@ its monitor once, on first use, and answers the questions users ask of a trace:
 >>> spec = parse("G[0, 1] (x > 0)")
 >>> trace = Trace([0.0, 0.5, 1.0, 1.5], {"x": [3.0, 2.0, 1.0, -1.0]})
 >>> spec.robustness(trace), spec.satisfied(trace), spec.first_violation_time(trace)
-(1.0, True, 0.5)
+(1.0, True, None)
+>>> parse("G (x > 0)").first_violation_time(trace)
+1.5
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from mtlfalsify.errors import SpecError, TraceError, UnknownNameError, did_you_m
 from mtlfalsify.semantics._common import check_until_variant
 from mtlfalsify.semantics.explain import Explanation, explain
 from mtlfalsify.semantics.robustness import UNTIL_VARIANTS, Monitor, compile_formula
+from mtlfalsify.semantics.violation import first_violation_time
 from mtlfalsify.syntax.ast import Formula, signals_of
 from mtlfalsify.syntax.module import ConstDecl, LetDecl
 from mtlfalsify.syntax.parser import parse_module
@@ -135,18 +138,15 @@ class Spec:
         return bool(verdicts) if verdicts.ndim == 0 else verdicts
 
     def first_violation_time(self, trace: Trace) -> float | NDArray[np.float64] | None:
-        """The time of the first sample at which phi is false.
+        """When the spec, checked at the first sample, is first violated.
 
-        Returns:
-            ``min {t_i : phi false at i}`` as a float, or None if phi holds at every sample;
-            for a batched trace an array ``(B,)`` with NaN where phi always holds.
+        For ``G[a,b] psi`` the first sample in the window where psi is false; for any other
+        top-level operator the first sample if the spec is violated there
+        (:func:`mtlfalsify.semantics.violation.first_violation_time`). None if satisfied; for a
+        batched trace an array ``(B,)`` with NaN where satisfied.
         """
-        violated = ~self.satisfaction_signal(trace)
-        first = np.argmax(violated, axis=-1)  # index of the first True (0 when there is none)
-        ever = violated.any(axis=-1)
-        if violated.ndim == 1:
-            return float(trace.times[first]) if ever else None
-        return np.where(ever, trace.times[first], np.nan)
+        self.check_signals(trace)
+        return first_violation_time(self.formula, trace, until=self.until)
 
     def explain(self, trace: Trace) -> Explanation:
         """Why phi has its robustness at the first sample: the critical witness and its chain.

@@ -60,7 +60,8 @@ def test_satisfied_trace_exits_0_with_a_table(capsys):
 def test_violated_trace_exits_1(capsys):
     assert main(["check", COLLISION, BA]) == 1
     out, _ = capsys.readouterr()
-    assert out.splitlines()[3].split() == ["safety", "-0.32", "VIOLATED", "t", "=", "0"]
+    # the collision: gap <= 0 first at t = 4.24 (the body of G fails there)
+    assert out.splitlines()[3].split() == ["safety", "-0.32", "VIOLATED", "t", "=", "4.24"]
 
 
 def test_spec_name_selects_in_the_order_given(trace_csv, spec_file, capsys):
@@ -109,13 +110,13 @@ def test_json_schema_and_infinities(trace_csv, spec_file, capsys):
             "satisfied",
             "first_violation_time",
         ]
-    # G (x > 0) on x = 1, 2, -3: min = -3; violated at every sample from t = 0
+    # G (x > 0) on x = 1, 2, -3: min = -3; the body first fails at t = 2
     assert results["positive"] == {
         "name": "positive",
         "formula": "G (x > 0)",
         "robustness": -3.0,
         "satisfied": False,
-        "first_violation_time": 0.0,
+        "first_violation_time": 2.0,
     }
     # F[0,2] (y > 0): max(-1, -1, 4) = 4 at t = 0; at t = 1 also 4; at t = 2 also 4
     assert results["reaches"]["robustness"] == 4.0

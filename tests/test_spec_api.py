@@ -33,7 +33,8 @@ def test_bounded_always_value_verdict_and_first_violation():
     assert spec.robustness(RAMP) == 1.0
     assert isinstance(spec.robustness(RAMP), float)
     assert spec.satisfied(RAMP) is True
-    assert spec.first_violation_time(RAMP) == 0.5
+    assert spec.first_violation_time(RAMP) is None  # x = -1 at t = 1.5 lies outside [0, 1]
+    assert parse("G (x > 0)").first_violation_time(RAMP) == 1.5
 
 
 def test_never_violated_gives_none_and_truncated_eventually():
@@ -73,8 +74,9 @@ def test_batched_shapes_and_values():
     assert verdicts.dtype == np.bool_
     np.testing.assert_array_equal(verdicts, [True, True, False])
     first = spec.first_violation_time(trace)
-    # trace 0 violates G[0,1] from t = 0.5; trace 1 never; trace 2 at t = 0 only
-    np.testing.assert_array_equal(first, [0.5, np.nan, 0.0])
+    # traces 0 and 1 satisfy G[0,1]; trace 2 fails it at t = 0 (x = -2)
+    np.testing.assert_array_equal(first, [np.nan, np.nan, 0.0])
+    np.testing.assert_array_equal(parse("G (x > 0)").first_violation_time(trace), [1.5, np.nan, 0])
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,7 @@ Ties go to the left operand and the earliest sample. The chain stops early at ``
 >>> gap_pos = ast.Predicate(">", ast.Signal("gap"), ast.Num(0.0))
 >>> why = explain(ast.Always(gap_pos), Trace([0.0, 0.5, 1.0], {"gap": [3.0, -1.0, 2.0]}))
 >>> why.robustness, why.first_violation_time, why.witness.time
-(-1.0, 0.0, 0.5)
+(-1.0, 0.5, 0.5)
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from mtlfalsify.errors import ConfigError
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics.reference import between_samples
 from mtlfalsify.semantics.robustness import compile_formula
+from mtlfalsify.semantics.violation import first_violation_time
 from mtlfalsify.syntax import ast
 from mtlfalsify.trace import Trace
 
@@ -78,7 +79,9 @@ class Explanation:
         formula: The formula's canonical text.
         robustness: Robustness at the first sample.
         satisfied: The Boolean verdict at the first sample.
-        first_violation_time: Time of the first sample where the formula is false, or None.
+        first_violation_time: When the violated formula fails (for ``G[a,b] psi`` the first
+            window sample where psi is false), or None if it holds
+            (:func:`mtlfalsify.semantics.violation.first_violation_time`).
         witness: The critical predicate and sample, or None when no predicate decides the
             value (a constant, or an empty window).
         chain: The arg-min/arg-max path from the root to the witness.
@@ -121,13 +124,12 @@ def explain(formula: ast.Formula, trace: Trace, *, until: str = "strict") -> Exp
     monitor = compile_formula(formula, until=until)
     signals = monitor.subformula_signals(trace)
     holds = monitor.satisfaction_signal(trace)
-    violated = np.flatnonzero(~holds)
     chain, witness = _Follower(trace, signals, until).follow(formula)
     return Explanation(
         formula=_text(formula),
         robustness=float(signals[formula][0]),
         satisfied=bool(holds[0]),
-        first_violation_time=float(trace.times[violated[0]]) if violated.size else None,
+        first_violation_time=first_violation_time(formula, trace, until=until),
         witness=witness,
         chain=tuple(chain),
     )

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 from hypothesis import given, settings
 
@@ -28,7 +27,7 @@ def test_violated_always_and_points_at_the_worst_predicate_sample():
     # min over samples 0..3 of min(gap, v) = min(1, 1, -1, -4) = -4 at sample 3, from v
     assert why.robustness == -4.0
     assert why.satisfied is False
-    assert why.first_violation_time == 0.0
+    assert why.first_violation_time == 1.0  # the first window sample where the body fails
     assert why.witness.node == SPEED
     assert why.witness.node.span == ast.Span(3, 21)
     assert (why.witness.line, why.witness.column) == (3, 21)
@@ -48,7 +47,10 @@ def test_first_violation_time_is_where_the_boolean_semantics_fails():
     assert (why.witness.index, why.robustness) == (0, 1.0)
     why_not = explain(GAP, trace)
     assert why_not.satisfied is True
-    assert why_not.first_violation_time == 2.0  # the predicate alone fails at t = 2
+    assert why_not.first_violation_time is None  # holds at t = 0, though it fails at t = 2
+    always = explain(ast.Always(GAP, ast.Interval(0.0, 1.0)), trace)
+    assert always.first_violation_time is None  # t = 2 lies outside the window [0, 1]
+    assert explain(ast.Always(GAP), trace).first_violation_time == 2.0
 
 
 def test_until_witness_follows_psi_or_the_limiting_phi():
@@ -90,6 +92,16 @@ def test_batched_traces_are_refused():
         explain(X, trace)
 
 
+def first_violation_by_definition(formula, trace):
+    """G[a,b] psi: the first window sample where psi is false; else t_0 if violated there."""
+    if isinstance(formula, ast.Always):
+        body = reference.satisfaction_signal(formula.child, trace)
+        window = reference.future_window(list(trace.times), 0, formula.interval)
+        failing = [j for j in window if not body[j]]
+        return float(trace.times[failing[0]]) if failing else None
+    return None if reference.satisfaction_signal(formula, trace)[0] else float(trace.times[0])
+
+
 @settings(max_examples=120, deadline=None)
 @given(case=traces_and_formulas(batched=False))
 def test_witness_value_is_the_robustness_at_the_first_sample(case):
@@ -98,8 +110,7 @@ def test_witness_value_is_the_robustness_at_the_first_sample(case):
     rho = reference.robustness_signal(formula, trace)
     assert why.robustness == rho[0]
     assert why.satisfied == bool(reference.satisfaction_signal(formula, trace)[0])
-    violated = np.flatnonzero(~reference.satisfaction_signal(formula, trace))
-    assert why.first_violation_time == (trace.times[violated[0]] if violated.size else None)
+    assert why.first_violation_time == first_violation_by_definition(formula, trace)
     assert all(step.robustness in (rho[0], -rho[0]) for step in why.chain)
     if why.witness is None:
         assert math.isinf(why.robustness)
