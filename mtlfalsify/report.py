@@ -38,7 +38,7 @@ class SpecResult:
         formula: The spec's formula in canonical text.
         robustness: rho(phi, 0), the robustness at the first sample (may be +-inf).
         satisfied: The Boolean verdict at the first sample.
-        first_violation_time: The first sample time at which phi is false, or None.
+        first_violation_time: When the violated spec fails (Spec.first_violation_time), or None.
         explanation: The :class:`~mtlfalsify.semantics.explain.Explanation` of the verdict
             (``Spec.explain``: first violation, critical witness, chain) when asked for and
             violated, else None.
