@@ -1,9 +1,9 @@
 # The main job's FRARL run (python -m frarl.demo): BA, a short run with a small warm-up.
 # Same hyper-parameters as ba_frarl.yaml; warm-up 40,000 steps instead of the paper's 200,000,
-# then a falsification round every 10 PPO iterations (20,480 steps): 3 rounds in this run.
+# then a falsification round every 10 PPO iterations (20,480 steps): 8 rounds in this run.
 method: frarl
 system: ba
-total_steps: 100000
+total_steps: 200000
 warmup_steps: 40000
 seed: 0
 evaluation:

@@ -2,7 +2,7 @@
 # Same hyper-parameters as ba_ppo.yaml; only the length and the evaluation cadence are smaller.
 method: ppo
 system: ba
-total_steps: 100000
+total_steps: 200000
 warmup_steps: 40000
 seed: 0
 evaluation:

@@ -3,7 +3,7 @@
 On the built-in synthetic naturalistic data (generated and cached on first use), it
 
 1. trains a short PPO run and a short FRARL run on BA (``configs/demo_ba_ppo.yaml`` and
-   ``configs/demo_ba_frarl.yaml``: 100,000 steps each, FRARL with a 40,000-step warm-up and a
+   ``configs/demo_ba_frarl.yaml``: 200,000 steps each, FRARL with a 40,000-step warm-up and a
    cross-entropy falsification round every 10 PPO iterations);
 2. falsifies both final policies (5 cross-entropy runs of at most 500 simulations each,
    against ``G(!collision & !reverse)``);
@@ -43,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m frarl.demo", description=__doc__.split("\n")[0]
     )
     parser.add_argument("--out", default="runs/demo", help="demo folder (default runs/demo)")
-    parser.add_argument("--steps", type=int, help="training steps of each run (default 100000)")
+    parser.add_argument("--steps", type=int, help="training steps of each run (default: the configs, 200000)")
     parser.add_argument("--falsify-runs", type=int, default=5)
     parser.add_argument("--falsify-budget", type=int, default=500)
     args = parser.parse_args(argv)
