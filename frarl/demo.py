@@ -43,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m frarl.demo", description=__doc__.split("\n")[0]
     )
     parser.add_argument("--out", default="runs/demo", help="demo folder (default runs/demo)")
-    parser.add_argument("--steps", type=int, help="training steps of each run (default: the configs, 200000)")
+    parser.add_argument("--steps", type=int, help="training steps per run (default 200000)")
     parser.add_argument("--falsify-runs", type=int, default=5)
     parser.add_argument("--falsify-budget", type=int, default=500)
     args = parser.parse_args(argv)
