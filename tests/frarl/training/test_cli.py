@@ -162,3 +162,28 @@ def test_sweep_on_ray_without_ray_exits_2_naming_the_extra(config_file, tmp_path
     )
     assert code == 2
     assert "pip install 'mtlfalsify[ray]'" in capsys.readouterr().err
+
+
+def test_demo_runs_end_to_end_on_tiny_configs(config_file, tmp_path, monkeypatch, capsys):
+    import frarl.demo
+
+    monkeypatch.setattr(
+        frarl.demo,
+        "CONFIGS",
+        {
+            "ppo": str(config_file("ppo", total_steps=512)),
+            "frarl": str(config_file("frarl", total_steps=1024)),
+        },
+    )
+    out = tmp_path / "demo"
+    assert (
+        frarl.demo.main(["--out", str(out), "--falsify-runs", "1", "--falsify-budget", "50"]) == 0
+    )
+    text = capsys.readouterr().out
+    assert "| PPO |" in text
+    assert "| FRARL |" in text
+    assert "Table II shape" in text
+    assert (out / "report" / "report.md").is_file()
+    for method in ("ppo", "frarl"):
+        assert (out / f"ba_{method}" / "falsification" / "summary.json").is_file()
+        assert (out / f"ba_{method}" / "evaluation" / "random.json").is_file()
