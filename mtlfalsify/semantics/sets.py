@@ -122,7 +122,7 @@ class _PreparedBox:
         above_lo = y - self.lo
         below_hi = self.hi - y
         excess = np.maximum(np.maximum(-above_lo, -below_hi), 0.0)
-        outside = np.sqrt(np.einsum("nk,nk->n", excess, excess))
+        outside = np.sqrt((excess * excess).sum(axis=1))
         margin = np.minimum(above_lo, below_hi).min(axis=1)
         return np.where(outside > 0.0, -outside, margin)
 
@@ -141,7 +141,7 @@ class _PreparedHalfSpace:
     def distance(self, y: FloatArray) -> FloatArray:
         # With ||n|| = 1, c - n . y is the signed distance to the boundary hyperplane, which is
         # both the distance to the complement (inside) and minus the distance to the set.
-        return self.offset - y @ self.normal
+        return self.offset - _dot_rows(y, self.normal[None, :])[:, 0]
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ class _PreparedPolytope:
         return self.normals.shape[1]
 
     def distance(self, y: FloatArray) -> FloatArray:
-        margins = (self.offsets - y @ self.normals.T).min(axis=1)
+        margins = (self.offsets - _dot_rows(y, self.normals)).min(axis=1)
         out = margins.copy()
         outside = np.flatnonzero(margins < 0.0)
         if outside.size:
@@ -199,6 +199,19 @@ class _PreparedPolytope:
             rest = np.flatnonzero(~settled)
             out[rest] = _project_by_faces(self.normals, self.offsets, *self.faces, y[rest])
         return out
+
+
+def _dot_rows(points: FloatArray, matrix: FloatArray) -> FloatArray:
+    """``points @ matrix.T`` summed in a fixed order per entry, without BLAS.
+
+    BLAS picks kernels by array size, so ``y @ a`` for one point can differ in the last ulp
+    from the same point's row in a larger batch; here each entry depends only on its own row,
+    so batched and unbatched traces give identical robustness.
+    """
+    out = points[:, :1] * matrix[:, 0]
+    for j in range(1, points.shape[1]):  # k is the set's dimension: a handful of passes
+        out += points[:, j : j + 1] * matrix[:, j]
+    return out
 
 
 def _tolerance(offsets: FloatArray, y: FloatArray) -> FloatArray:
@@ -228,7 +241,7 @@ def _project_by_active_sets(
         return settled
     tolerance = _tolerance(offsets, y)
     bits = np.left_shift(np.int64(1), np.arange(m, dtype=np.int64))
-    slack = y @ normals.T - offsets
+    slack = _dot_rows(y, normals) - offsets
     violated = slack > tolerance[:, None]
     most_violated = bits[np.argmax(slack, axis=1)]
     guess = np.where(violated.sum(axis=1) <= normals.shape[1], violated @ bits, most_violated)
@@ -249,9 +262,10 @@ def _project_by_active_sets(
                 guess[members] = most_violated[members] if round_number == 0 else -1
                 continue
             points = y[members]
-            multipliers = (points @ rows_matrix.T - offsets[rows]) @ gram_inverse
-            projections = points - multipliers @ rows_matrix
-            slack = projections @ normals.T - offsets
+            residuals = _dot_rows(points, rows_matrix) - offsets[rows]
+            multipliers = _dot_rows(residuals, gram_inverse.T)
+            projections = points - _dot_rows(multipliers, rows_matrix.T)
+            slack = _dot_rows(projections, normals) - offsets
             violated = slack.max(axis=1) > tolerance[members]
             negative = multipliers.min(axis=1) < -tolerance[members]
             optimal = ~violated & ~negative
@@ -287,14 +301,15 @@ def _project_by_faces(
     flat_maps = face_maps.reshape(n_faces * k, k)
     tolerance = _tolerance(offsets, y)
     out = np.empty(y.shape[0])
-    chunk = max(1, _CHUNK_ELEMENTS // (n_faces * max(k, offsets.size)))
+    chunk = max(1, _CHUNK_ELEMENTS // (n_faces * k * max(k, offsets.size)))
     for start in range(0, y.shape[0], chunk):
         block = y[start : start + chunk]
-        candidates = (block @ flat_maps.T).reshape(-1, n_faces, k) + face_shifts
-        slack = candidates @ normals.T - offsets  # (n, F, m), <= 0 inside
+        candidates = _dot_rows(block, flat_maps).reshape(-1, n_faces, k) + face_shifts
+        slack = _dot_rows(candidates.reshape(-1, k), normals).reshape(-1, n_faces, offsets.size)
+        slack -= offsets  # <= 0 inside
         feasible = slack.max(axis=2) <= tolerance[start : start + chunk, None]
         gaps = candidates - block[:, None, :]
-        squared = np.where(feasible, np.einsum("nfk,nfk->nf", gaps, gaps), np.inf)
+        squared = np.where(feasible, (gaps * gaps).sum(axis=2), np.inf)
         out[start : start + chunk] = np.sqrt(squared.min(axis=1))
     return out
 

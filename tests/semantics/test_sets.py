@@ -327,3 +327,24 @@ def test_duplicate_and_redundant_rows_do_not_change_the_distance() -> None:
     np.testing.assert_allclose(
         signed_distance(noisy, points), signed_distance(plain, points), rtol=0, atol=1e-12
     )
+
+
+@pytest.mark.parametrize(
+    "region",
+    [
+        UNIT_BOX,
+        HalfSpace(a=(0.3, -1.7), b=0.2),
+        Ball(center=(0.1, 0.2), radius=1.3),
+        TRIANGLE,
+        polytope(np.random.default_rng(4).normal(size=(7, 2)), np.full(7, 0.5)),
+    ],
+)
+def test_a_point_gets_the_same_bits_alone_and_in_a_batch(
+    region: Box | HalfSpace | Ball | Polytope,
+) -> None:
+    # Batched traces must give exactly the robustness of their rows (no BLAS-size rounding).
+    points = np.random.default_rng(8).normal(size=(257, 2)) * 3
+    batch = signed_distance(region, points)
+    alone = np.array([signed_distance(region, point) for point in points])
+    np.testing.assert_array_equal(batch, alone)
+    np.testing.assert_array_equal(signed_distance(region, points.reshape(1, 257, 2))[0], batch)
