@@ -7,9 +7,15 @@ aliases of the same environments)::
     frarl/ACC-v0   frarl/AdaptiveCruiseControl-v0     adaptive cruise control, reward eq. (14)
 
 ``gymnasium.make("frarl:frarl/ACC-v0")`` imports this package first.
+
+The library API: ``frarl.train(config, out)`` (PPO, RARL or FRARL, resumable) and
+``frarl.evaluate(policy, scenarios)`` (the paper's metrics in one batched rollout); both load
+torch and stable-baselines3 on first use, so importing frarl for its scenarios stays light.
 """
 
 from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
@@ -42,4 +48,16 @@ def _register_envs() -> None:
 
 _register_envs()
 
-__all__ = ["ENV_IDS", "__version__"]
+_LAZY_MEMBERS = {"evaluate": "frarl.evaluation", "train": "frarl.training"}
+
+
+def __getattr__(name: str) -> object:
+    """Import :func:`train` / :func:`evaluate` on first access."""
+    if name not in _LAZY_MEMBERS:
+        raise AttributeError(f"module 'frarl' has no attribute '{name}'")
+    value = getattr(importlib.import_module(_LAZY_MEMBERS[name]), name)
+    globals()[name] = value
+    return value
+
+
+__all__ = ["ENV_IDS", "__version__", "evaluate", "train"]
