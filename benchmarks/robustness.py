@@ -536,7 +536,11 @@ def run_batched(repeats, batch, samples, subset):
 
 
 def rtamt_loop(text, signals, subset, expected, repeats):
-    """Rtamt evaluated trace by trace on ``subset`` traces, extrapolated to the whole batch."""
+    """Rtamt evaluated trace by trace on ``subset`` traces, extrapolated to the whole batch.
+
+    The spec is parsed once (untimed) and reused: its offline ``evaluate`` starts afresh on
+    each dataset (checked: the values equal ours).
+    """
     try:
         import rtamt
     except ImportError:
@@ -546,22 +550,19 @@ def rtamt_loop(text, signals, subset, expected, repeats):
         {"time": list(range(samples)), **{k: v[i].tolist() for k, v in signals.items()}}
         for i in range(subset)
     ]
+    spec = rtamt.StlDiscreteTimeOfflineSpecification()
+    for name in signals:
+        spec.declare_var(name, "float")
+    spec.spec = text
+    spec.parse()
 
     def loop(_):
-        firsts = []
-        for dataset in datasets:
-            spec = rtamt.StlDiscreteTimeOfflineSpecification()
-            for name in signals:
-                spec.declare_var(name, "float")
-            spec.spec = text
-            spec.parse()
-            firsts.append(spec.evaluate(dataset)[0][1])
-        return np.array(firsts)
+        return np.array([spec.evaluate(dataset)[0][1] for dataset in datasets])
 
-    seconds, firsts = median_time(loop, max(1, repeats // 2))
+    seconds, firsts = median_time(loop, repeats)
     problem = compare(firsts, expected[:subset])
     cell = {"subset": subset, "subset_seconds": seconds, "extrapolated": seconds * batch / subset}
-    cell["status"] = "wrong" if problem else "ok (extrapolated, includes parsing per trace)"
+    cell["status"] = "wrong" if problem else "ok (Python loop over traces, extrapolated)"
     if problem:
         cell["note"] = problem
     return cell
@@ -789,7 +790,7 @@ def main(argv=None):
         if "temporal" in sections:
             bench.run(peers, [name for name in args.formulas.split(",") if name])
     batched = (
-        run_batched(args.repeats, batch=10_000, samples=500, subset=20)
+        run_batched(args.repeats, batch=10_000, samples=500, subset=50)
         if "batched" in sections
         else []
     )
