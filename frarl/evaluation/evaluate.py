@@ -99,6 +99,8 @@ def evaluate(
     """
     act = deterministic_policy(policy)
     label = name or scenarios.name
+    # Draw open gaps once for the whole set: chunked rollouts would each re-draw from seed 0.
+    scenarios = scenarios.fix_gaps(0)
     if specs is False:
         res = rollout(system, act, scenarios)
         return summarize_episodes(

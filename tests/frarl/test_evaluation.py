@@ -196,3 +196,17 @@ def test_batched_evaluation_matches_single_env_episodes(system, seed, gain):
     assert m.mean_reward == pytest.approx(np.mean([e[1] for e in episodes]), rel=1e-6, abs=1e-9)
     assert m.mean_length == np.mean([e[2] for e in episodes])
     assert m.mean_safe_distance_violations == np.mean([e[3] for e in episodes])
+
+
+def test_open_gaps_are_drawn_once_for_the_whole_set_whatever_the_chunk():
+    # NaN gaps are sampled by the start rule; chunked monitoring must meet the same gaps as a
+    # whole-set rollout, not re-draw the first chunk's gaps in every chunk
+    rng = np.random.default_rng(3)
+    scenarios = ScenarioSet(
+        rng.uniform(-3.0, 1.0, size=(12, 500)), rng.uniform(15.0, 30.0, 12), [np.nan] * 12
+    )
+    whole = evaluate(constant(0.1), scenarios, system="acc", chunk=100)
+    chunked = evaluate(constant(0.1), scenarios, system="acc", chunk=5)
+    assert chunked == whole
+    unmonitored = evaluate(constant(0.1), scenarios, system="acc", specs=False)
+    assert unmonitored.mean_reward == whole.mean_reward
