@@ -1,10 +1,10 @@
 # Study base config (issue 7): the paper's protocol ("Baseline Model" section) shared by every
 # cell of the grid; `scripts/study.py` replaces system, method and seed per cell. Every key
 # not written here keeps the default of frarl.training.config (each run writes all of them).
-# total_steps is shortened from the paper's protocol to fit the compute (see docs/results.md).
+# total_steps: 1,000,000 as configs/{ba,acc}_*.yaml (the paper gives no T; see docs/results.md).
 method: frarl
 system: ba
-total_steps: 500000
+total_steps: 1000000
 warmup_steps: 200000   # t_f: no adversary before this step (paper: 200,000)
 seed: 0
 ppo:

@@ -37,6 +37,12 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "study.yaml"
 SWEEP = ROOT / "runs" / "study"
 RESULTS = ROOT / "results" / "study"
+PAGE = ROOT / "docs" / "results.md"
+#: The generated block of the page: ``collect`` rewrites what lies between these lines.
+PAGE_MARKERS = (
+    "<!-- study tables: begin (scripts/study.py collect) -->",
+    "<!-- study tables: end -->",
+)
 #: Files of a run folder that the committed copy keeps (small; enough to evaluate and report).
 KEPT_FILES = (
     "config.yaml",
@@ -394,6 +400,24 @@ def markdown_tables(per_seed: pd.DataFrame, significance: pd.DataFrame, check: d
     return "\n".join(parts) + "\n"
 
 
+def update_page(page: Path, tables: str) -> bool:
+    """Replace the generated block of ``page`` (between :data:`PAGE_MARKERS`) with ``tables``.
+
+    Returns:
+        False (and leaves the page alone) if the page or its markers are missing.
+    """
+    if not page.is_file():
+        return False
+    text = page.read_text(encoding="utf-8")
+    begin, end = PAGE_MARKERS
+    if begin not in text or end not in text:
+        return False
+    head, rest = text.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    page.write_text(f"{head}{begin}\n{tables}{end}{tail}", encoding="utf-8")
+    return True
+
+
 def collect(sweep: Path, results: Path) -> None:
     """Copy the final policies of ``sweep`` and write every results file into ``results``."""
     import matplotlib.pyplot as plt
@@ -428,6 +452,8 @@ def collect(sweep: Path, results: Path) -> None:
         "subset_check": check,
     }
     (results / "summary.json").write_text(json.dumps(page, indent=2) + "\n", encoding="utf-8")
+    if results.resolve() == RESULTS and update_page(PAGE, tables):
+        print(f"updated the tables of {PAGE.relative_to(ROOT)}")
     print(f"{len(runs)} runs collected into {results}")
 
 
