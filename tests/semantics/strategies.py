@@ -172,23 +172,8 @@ def traces_and_formulas(
     return trace, scaled(draw(FORMULAS), sampling_unit(trace))
 
 
-def _uses_matmul_sets(formula: ast.Formula) -> bool:
-    if isinstance(formula, ast.InSet):
-        return isinstance(formula.region, (ast.HalfSpace, ast.Polytope))
-    return any(
-        _uses_matmul_sets(child)
-        for child in ast.children(formula)
-        if isinstance(child, ast.FORMULA_TYPES)
-    )
-
-
 def assert_same_signal(actual: np.ndarray, expected: np.ndarray, formula: ast.Formula) -> None:
-    """Exact equality, except for half-space/polytope set predicates on differently shaped
-    batches: ``sets.signed_distance`` computes ``y @ a`` with BLAS, whose rounding depends on
-    the number of points (a batch and its rows differ in the last ulp). There, and only
-    there, a relative tolerance of 1e-12 is allowed (the temporal layer adds no error: it
-    only selects among these floats)."""
-    if _uses_matmul_sets(formula):
-        np.testing.assert_allclose(actual, expected, rtol=1e-12, atol=0.0)
-    else:
-        np.testing.assert_array_equal(actual, expected)
+    """Exact equality: both engines select among the same floats (set distances included,
+    whose dot products are summed in a fixed order, so a batch and its rows agree bitwise).
+    ``formula`` names the failing case in the assertion message."""
+    np.testing.assert_array_equal(actual, expected, err_msg=f"formula: {formula}")
