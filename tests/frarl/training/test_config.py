@@ -38,8 +38,13 @@ def test_defaults_are_the_papers_hyper_parameters():
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.name)
 def test_every_shipped_config_loads(path):
     cfg = load_config(path)
-    assert cfg.method in path.name
-    assert cfg.system in path.name
+    # a config named after a grid cell (ba_frarl.yaml) holds that cell; base configs of
+    # sweeps (study.yaml), whose method and system the sweep sets, may hold any
+    words = set(path.stem.split("_"))
+    if words & {"ppo", "rarl", "frarl"}:
+        assert cfg.method in words
+    if words & {"ba", "acc"}:
+        assert cfg.system in words
 
 
 def test_shipped_grid_is_complete():
