@@ -1,0 +1,266 @@
+"""The study's tables and statistics: per-seed rows, aggregates, tests, Markdown.
+
+Pure functions of the committed run folders (``results/study/runs/``), used by
+:mod:`studies.study` (``collect``) and by ``tests/test_results_page.py``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+SETS = ("test", "random")
+#: Paper's Tables II (HighD) and III (random): (reverse, collision) in percent.
+PAPER = {
+    "test": {
+        ("ba", "ppo"): (0.34, 4.59),
+        ("ba", "rarl"): (0.009, 2.70),
+        ("ba", "frarl"): (0.0, 0.015),
+        ("acc", "ppo"): (0.005, 0.24),
+        ("acc", "rarl"): (0.0, 0.17),
+        ("acc", "frarl"): (0.0, 0.0),
+    },
+    "random": {
+        ("ba", "ppo"): (0.40, 6.05),
+        ("ba", "rarl"): (0.026, 3.59),
+        ("ba", "frarl"): (0.0018, 0.025),
+        ("acc", "ppo"): (0.028, 0.33),
+        ("acc", "rarl"): (0.013, 0.26),
+        ("acc", "frarl"): (0.0, 0.0),
+    },
+}
+METHODS = ("ppo", "rarl", "frarl")
+SYSTEMS = ("ba", "acc")
+#: Per-seed quantities tested for the ordering (lower is better for all of them).
+TESTED = ("failure_rate", "collision_rate", "reverse_rate", "mean_safe_distance_violations")
+
+
+def per_seed_table(runs: list[Path]) -> pd.DataFrame:
+    """One row per run and scenario set: the final metrics and the falsification outcome.
+
+    ``failure_rate`` = collision_rate + reverse_rate (disjoint: an episode ends at its first
+    failure), i.e. the rate of scenarios that violate the safety spec's failure cases.
+    """
+    import yaml
+
+    rows = []
+    for run in runs:
+        cfg = yaml.safe_load((run / "config.yaml").read_text(encoding="utf-8"))
+        fals_file = run / "falsification" / "summary.json"
+        fals = json.loads(fals_file.read_text(encoding="utf-8")) if fals_file.is_file() else {}
+        for name in SETS:
+            m = json.loads((run / "evaluation" / f"{name}.json").read_text(encoding="utf-8"))
+            rows.append(
+                {
+                    "system": cfg["system"],
+                    "method": cfg["method"],
+                    "seed": int(cfg["seed"]),
+                    "scenarios": name,
+                    "steps": m["steps"],
+                    "n_episodes": m["n_episodes"],
+                    "collision_rate": m["collision_rate"],
+                    "reverse_rate": m["reverse_rate"],
+                    "failure_rate": m["collision_rate"] + m["reverse_rate"],
+                    "mean_reward": m["mean_reward"],
+                    "mean_safe_distance_violations": m["mean_safe_distance_violations"],
+                    "safety_min_robustness": m["robustness"]["safety"]["min"],
+                    "falsifier_runs": fals.get("n_runs"),
+                    "falsified_runs": fals.get("n_falsified"),
+                    "falsifier_min_robustness": fals.get("min_robustness"),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def summary_table(per_seed: pd.DataFrame) -> pd.DataFrame:
+    """Mean and sample std (ddof=1) over seeds per system, method and scenario set."""
+    value_columns = per_seed.columns.difference(["system", "method", "seed", "scenarios"])
+    grouped = per_seed.groupby(["system", "method", "scenarios"], sort=False)[list(value_columns)]
+    out = grouped.agg(["mean", "std"])
+    out.columns = [f"{col}_{stat}" for col, stat in out.columns]
+    out.insert(0, "n_seeds", grouped.size())
+    return out.reset_index()
+
+
+def exact_mwu_p(x: np.ndarray, y: np.ndarray) -> float:
+    """Exact one-sided p-value of the Mann-Whitney U test for "x tends to be below y".
+
+    U = sum over pairs of [x_i < y_j] + 0.5 [x_i == y_j] (ties count half); the p-value is the
+    fraction of the C(n+m, n) relabellings of the pooled sample whose U is >= the observed one
+    (exact under H0: exchangeable labels; valid with ties, unlike the normal approximation).
+    """
+    pooled = np.concatenate([x, y])
+
+    def u_stat(a: np.ndarray, b: np.ndarray) -> float:
+        diff = a[:, None] - b[None, :]
+        return float((diff < 0).sum() + 0.5 * (diff == 0).sum())
+
+    observed = u_stat(x, y)
+    splits = list(itertools.combinations(range(len(pooled)), len(x)))
+    hits = 0
+    for idx in splits:
+        mask = np.zeros(len(pooled), dtype=bool)
+        mask[list(idx)] = True
+        hits += u_stat(pooled[mask], pooled[~mask]) >= observed - 1e-12
+    return hits / len(splits)
+
+
+def significance_table(per_seed: pd.DataFrame) -> pd.DataFrame:
+    """One-sided tests over seeds that FRARL (and RARL) are below the others, per quantity.
+
+    For each system, scenario set, quantity of :data:`TESTED` and pair (better, worse) in
+    (FRARL, PPO), (FRARL, RARL), (RARL, PPO): the exact Mann-Whitney U p-value
+    (:func:`exact_mwu_p`) and Welch's t-test p-value (``alternative='less'``; NaN when both
+    samples are constant).
+    """
+    from scipy import stats
+
+    rows = []
+    for (system, name), group in per_seed.groupby(["system", "scenarios"], sort=False):
+        for quantity in TESTED:
+            for better, worse in (("frarl", "ppo"), ("frarl", "rarl"), ("rarl", "ppo")):
+                x = group.loc[group["method"] == better, quantity].to_numpy(float)
+                y = group.loc[group["method"] == worse, quantity].to_numpy(float)
+                if len(x) == 0 or len(y) == 0:
+                    continue
+                constant = np.ptp(np.concatenate([x, y])) == 0 or (np.ptp(x) + np.ptp(y)) == 0
+                welch = (
+                    float("nan")
+                    if constant
+                    else stats.ttest_ind(x, y, equal_var=False, alternative="less").pvalue
+                )
+                rows.append(
+                    {
+                        "system": system,
+                        "scenarios": name,
+                        "quantity": quantity,
+                        "hypothesis": f"{better} < {worse}",
+                        "n_better": len(x),
+                        "n_worse": len(y),
+                        "mean_better": x.mean(),
+                        "mean_worse": y.mean(),
+                        "mwu_exact_p": exact_mwu_p(x, y),
+                        "welch_p": float(welch),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def _cell(values: pd.Series, scale: float = 100.0, unit: str = "%") -> str:
+    """``mean ± std`` over seeds (std with ddof=1), scaled (percent by default)."""
+    mean, std = scale * values.mean(), scale * values.std(ddof=1)
+    return f"{mean:.3g}{unit} ± {std:.2g}{unit}" if len(values) > 1 else f"{mean:.3g}{unit}"
+
+
+def markdown_tables(per_seed: pd.DataFrame, significance: pd.DataFrame, check: dict | None) -> str:
+    """The page's tables: rates beside the paper's, other metrics, falsification, tests.
+
+    ``check`` (from :func:`studies.study.subset_check`) adds the subset table that the page
+    test repeats.
+    """
+    parts = []
+    for name, title in (("test", "Table II (HighD test)"), ("random", "Table III (random)")):
+        parts.append(f"### Unsafe behaviour on the {name} scenarios (paper: {title})\n")
+        parts.append(
+            "| System | Method | seeds | reverse (ours) | reverse (paper) "
+            "| collision (ours) | collision (paper) |\n|---|---|---|---|---|---|---|"
+        )
+        for system, method in itertools.product(SYSTEMS, METHODS):
+            g = per_seed[
+                (per_seed.system == system)
+                & (per_seed.method == method)
+                & (per_seed.scenarios == name)
+            ]
+            if g.empty:
+                continue
+            rev, col = PAPER[name][(system, method)]
+            parts.append(
+                f"| {system.upper()} | {method.upper()} | {len(g)} | {_cell(g.reverse_rate)} | "
+                f"{rev:g}% | {_cell(g.collision_rate)} | {col:g}% |"
+            )
+        parts.append("")
+    parts.append("### Reward, safe-distance violations, falsification (mean ± std over seeds)\n")
+    parts.append(
+        "| System | Method | test reward | test violations/episode | random reward "
+        "| random violations/episode | falsified runs | falsifier min robustness |\n"
+        "|---|---|---|---|---|---|---|---|"
+    )
+    for system, method in itertools.product(SYSTEMS, METHODS):
+        g = per_seed[(per_seed.system == system) & (per_seed.method == method)]
+        if g.empty:
+            continue
+        t, r = g[g.scenarios == "test"], g[g.scenarios == "random"]
+        falsified = t.falsified_runs.sum()
+        attempted = t.falsifier_runs.sum()
+        parts.append(
+            f"| {system.upper()} | {method.upper()} | {_cell(t.mean_reward, 1, '')} | "
+            f"{_cell(t.mean_safe_distance_violations, 1, '')} | {_cell(r.mean_reward, 1, '')} | "
+            f"{_cell(r.mean_safe_distance_violations, 1, '')} | "
+            f"{falsified:g}/{attempted:g} | {t.falsifier_min_robustness.min():.3g} |"
+        )
+    parts.append("\n### Per seed\n")
+    parts.append(
+        "| run | set | collisions | reverse | mean reward | violations/episode | falsified |\n"
+        "|---|---|---|---|---|---|---|"
+    )
+    for row in per_seed.itertuples():
+        parts.append(
+            f"| {row.system}_{row.method}/seed_{row.seed} | {row.scenarios} | "
+            f"{100 * row.collision_rate:.4f}% | {100 * row.reverse_rate:.4f}% | "
+            f"{row.mean_reward:.6f} | {row.mean_safe_distance_violations:.4f} | "
+            f"{row.falsified_runs:g}/{row.falsifier_runs:g} |"
+        )
+    parts.append("\n### One-sided tests over seeds (exact Mann-Whitney U; Welch's t)\n")
+    parts.append(
+        "| System | set | quantity | hypothesis | means | MWU p | Welch p |\n"
+        "|---|---|---|---|---|---|---|"
+    )
+    shown = significance[significance.quantity != "collision_rate"] if len(significance) else []
+    for row in getattr(shown, "itertuples", list)():
+        parts.append(
+            f"| {row.system.upper()} | {row.scenarios} | {row.quantity} | {row.hypothesis} | "
+            f"{row.mean_better:.4g} vs {row.mean_worse:.4g} | {row.mwu_exact_p:.3f} | "
+            f"{row.welch_p:.3g} |"
+        )
+    if check is not None:
+        parts.append("\n### Subset re-evaluation (repeated by tests/test_results_page.py)\n")
+        parts.append(
+            "| run | scenarios | collisions | reverse | mean reward | violations/episode |\n"
+            "|---|---|---|---|---|---|"
+        )
+        for name in SETS:
+            c = check[name]
+            parts.append(
+                f"| {check['run']} | first {check['n']} {name} | {c['collisions']} | "
+                f"{c['reverses']} | {c['mean_reward']:.6f} | "
+                f"{c['mean_safe_distance_violations']:.4f} |"
+            )
+    return "\n".join(parts) + "\n"
+
+
+def ablation_table(per_seed: pd.DataFrame, ablation: pd.DataFrame) -> str:
+    """FRARL on ACC, mixing ratio 1.0 (the study) vs 0.5 (the ablation), on the same seeds."""
+    seeds = sorted(set(ablation.seed))
+    base = per_seed[
+        (per_seed.system == "acc") & (per_seed.method == "frarl") & per_seed.seed.isin(seeds)
+    ]
+    lines = [
+        "| mixing ratio | seeds | set | collision | reverse | mean reward | violations/episode "
+        "| falsified runs |\n|---|---|---|---|---|---|---|---|",
+    ]
+    for ratio, frame in (("1.0 (study)", base), ("0.5 (ablation)", ablation)):
+        for name in SETS:
+            g = frame[frame.scenarios == name]
+            if g.empty:
+                continue
+            lines.append(
+                f"| {ratio} | {', '.join(map(str, sorted(g.seed)))} | {name} | "
+                f"{_cell(g.collision_rate)} | {_cell(g.reverse_rate)} | "
+                f"{_cell(g.mean_reward, 1, '')} | {_cell(g.mean_safe_distance_violations, 1, '')} "
+                f"| {g.falsified_runs.sum():g}/{g.falsifier_runs.sum():g} |"
+            )
+    return "\n".join(lines) + "\n"
