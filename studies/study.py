@@ -70,7 +70,10 @@ KEPT_FILES = (
     "evaluation/test.json",
     "evaluation/random.json",
     "falsification/summary.json",
+    "falsification/depth.json",
 )
+#: The full-budget falsification result of a run (:func:`deepest_violation`).
+DEPTH_FILE = "falsification/depth.json"
 #: The run and subset size whose re-evaluation tests/test_results_page.py repeats.
 CHECK_RUN = "ba_frarl/seed_0"
 CHECK_N = 2000
@@ -107,21 +110,57 @@ def falsify(sweep: Path, runs: int, budget: int) -> None:
 
     Each falsifier run (seed 0..runs-1, the same for every policy) stops at its first
     counterexample of the ``safety`` spec, eq. (9); a robust policy survives all of them.
+    Then :func:`deepest_violation` spends the same budget per seed without stopping, into
+    ``falsification/depth.json``.
     """
     from frarl.training.post import falsify_run
 
     for run in finished_runs(sweep):
         summary_file = run / "falsification" / "summary.json"
-        if summary_file.is_file():
+        if summary_file.is_file() and (run / DEPTH_FILE).is_file():
             done = json.loads(summary_file.read_text(encoding="utf-8"))
             if done["n_runs"] == runs and done["budget"] == budget:
                 continue
         s = falsify_run(run, runs=runs, budget=budget, method="cross-entropy", force=True)
+        deep = deepest_violation(run, budget, runs)
+        (run / DEPTH_FILE).write_text(json.dumps(deep, indent=2) + "\n", encoding="utf-8")
         print(
-            f"{run.relative_to(sweep)}: falsified {s['n_falsified']}/{s['n_runs']}, "
-            f"min robustness {s['min_robustness']:.4g}, {s['simulations']} simulations",
+            f"{run.relative_to(sweep)}: falsified {s['n_falsified']}/{s['n_runs']} "
+            f"({s['simulations']} simulations to the first counterexamples), full-budget "
+            f"min robustness {deep['min_robustness']:.4g}",
             flush=True,
         )
+
+
+def deepest_violation(run: Path, budget: int, seeds: int) -> dict:
+    """Minimise the safety robustness of ``run``'s policy over the whole budget, ``seeds`` times.
+
+    Unlike :func:`frarl.training.post.falsify_run`, which stops at the first counterexample
+    (so its robustness is that of the first one found), each cross-entropy run here spends all
+    ``budget`` simulations on min_{x0, u} rho(phi, y(x0, u), 0), eq. (7): how far below zero
+    the policy can be pushed, comparable across policies.
+    """
+    from frarl.training.envs import closed_loop_system, search_space, spec_for
+    from frarl.training.post import load_run_policy
+    from mtlfalsify.falsify.run import falsify as search
+
+    cfg, model = load_run_policy(run)
+    system = closed_loop_system(model, cfg.system)
+    space, spec = search_space(cfg.falsification), spec_for(cfg)
+    found = [
+        search(system, spec, space, budget=budget, seed=s, stop_on_falsification=False)
+        for s in range(seeds)
+    ]
+    return {
+        "schema_version": 1,
+        "method": "cross-entropy",
+        "budget": budget,
+        "stop_on_falsification": False,
+        "robustness": [r.robustness for r in found],
+        "min_robustness": min(r.robustness for r in found),
+        "n_falsified": sum(r.falsified for r in found),
+        "n_runs": seeds,
+    }
 
 
 def copy_policies(source: Path, target: Path) -> list[Path]:

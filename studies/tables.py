@@ -35,8 +35,16 @@ PAPER = {
 }
 METHODS = ("ppo", "rarl", "frarl")
 SYSTEMS = ("ba", "acc")
-#: Per-seed quantities tested for the ordering (lower is better for all of them).
-TESTED = ("failure_rate", "collision_rate", "reverse_rate", "mean_safe_distance_violations")
+#: Per-seed quantities tested for the ordering (lower is better for all of them);
+#: violation_depth = -(full-budget min robustness) is a property of the policy alone, so it
+#: is tested once, with the test-set rows.
+TESTED = (
+    "failure_rate",
+    "collision_rate",
+    "reverse_rate",
+    "mean_safe_distance_violations",
+    "violation_depth",
+)
 
 
 def per_seed_table(runs: list[Path]) -> pd.DataFrame:
@@ -52,6 +60,8 @@ def per_seed_table(runs: list[Path]) -> pd.DataFrame:
         cfg = yaml.safe_load((run / "config.yaml").read_text(encoding="utf-8"))
         fals_file = run / "falsification" / "summary.json"
         fals = json.loads(fals_file.read_text(encoding="utf-8")) if fals_file.is_file() else {}
+        depth_file = run / "falsification" / "depth.json"
+        depth = json.loads(depth_file.read_text(encoding="utf-8")) if depth_file.is_file() else {}
         for name in SETS:
             m = json.loads((run / "evaluation" / f"{name}.json").read_text(encoding="utf-8"))
             rows.append(
@@ -70,7 +80,10 @@ def per_seed_table(runs: list[Path]) -> pd.DataFrame:
                     "safety_min_robustness": m["robustness"]["safety"]["min"],
                     "falsifier_runs": fals.get("n_runs"),
                     "falsified_runs": fals.get("n_falsified"),
-                    "falsifier_min_robustness": fals.get("min_robustness"),
+                    "falsifier_first_robustness": fals.get("min_robustness"),
+                    "falsifier_simulations": fals.get("simulations"),
+                    "deepest_robustness": depth.get("min_robustness"),
+                    "violation_depth": -depth["min_robustness"] if depth else None,
                 }
             )
     return pd.DataFrame(rows)
@@ -122,9 +135,11 @@ def significance_table(per_seed: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (system, name), group in per_seed.groupby(["system", "scenarios"], sort=False):
         for quantity in TESTED:
+            if quantity == "violation_depth" and name != "test":
+                continue
             for better, worse in (("frarl", "ppo"), ("frarl", "rarl"), ("rarl", "ppo")):
-                x = group.loc[group["method"] == better, quantity].to_numpy(float)
-                y = group.loc[group["method"] == worse, quantity].to_numpy(float)
+                x = group.loc[group["method"] == better, quantity].dropna().to_numpy(float)
+                y = group.loc[group["method"] == worse, quantity].dropna().to_numpy(float)
                 if len(x) == 0 or len(y) == 0:
                     continue
                 constant = np.ptp(np.concatenate([x, y])) == 0 or (np.ptp(x) + np.ptp(y)) == 0
@@ -156,6 +171,35 @@ def _cell(values: pd.Series, scale: float = 100.0, unit: str = "%") -> str:
     return f"{mean:.3g}{unit} ± {std:.2g}{unit}" if len(values) > 1 else f"{mean:.3g}{unit}"
 
 
+def falsification_table(rows: pd.DataFrame) -> str:
+    """Falsification of the final policies per system and method (one row per run in ``rows``).
+
+    Columns: falsifier runs (stopping at the first counterexample) that broke the policy, the
+    mean simulations they needed per policy, and the full-budget minimum robustness of the
+    safety spec (mean ± std over seeds, and the worst seed).
+    """
+    lines = [
+        "\n### Falsification of the final policies (cross-entropy, safety spec eq. (9))\n",
+        "| System | Method | policies broken | falsifier runs that found a violation "
+        "| simulations to the first violations (per policy) | full-budget min robustness "
+        "| worst |\n|---|---|---|---|---|---|---|",
+    ]
+    for system, method in itertools.product(SYSTEMS, METHODS):
+        g = rows[(rows.system == system) & (rows.method == method)].dropna(
+            subset=["falsified_runs", "deepest_robustness"]
+        )
+        if g.empty:
+            continue
+        broken = int((g.deepest_robustness < 0).sum())
+        lines.append(
+            f"| {system.upper()} | {method.upper()} | {broken}/{len(g)} | "
+            f"{g.falsified_runs.sum():g}/{g.falsifier_runs.sum():g} | "
+            f"{g.falsifier_simulations.mean():.0f} | {_cell(g.deepest_robustness, 1, '')} | "
+            f"{g.deepest_robustness.min():.3g} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def markdown_tables(per_seed: pd.DataFrame, significance: pd.DataFrame, check: dict | None) -> str:
     """The page's tables: rates beside the paper's, other metrics, falsification, tests.
 
@@ -183,25 +227,22 @@ def markdown_tables(per_seed: pd.DataFrame, significance: pd.DataFrame, check: d
                 f"{rev:g}% | {_cell(g.collision_rate)} | {col:g}% |"
             )
         parts.append("")
-    parts.append("### Reward, safe-distance violations, falsification (mean ± std over seeds)\n")
+    parts.append("### Reward and safe-distance violations (mean ± std over seeds)\n")
     parts.append(
         "| System | Method | test reward | test violations/episode | random reward "
-        "| random violations/episode | falsified runs | falsifier min robustness |\n"
-        "|---|---|---|---|---|---|---|---|"
+        "| random violations/episode |\n|---|---|---|---|---|---|"
     )
     for system, method in itertools.product(SYSTEMS, METHODS):
         g = per_seed[(per_seed.system == system) & (per_seed.method == method)]
         if g.empty:
             continue
         t, r = g[g.scenarios == "test"], g[g.scenarios == "random"]
-        falsified = t.falsified_runs.sum()
-        attempted = t.falsifier_runs.sum()
         parts.append(
             f"| {system.upper()} | {method.upper()} | {_cell(t.mean_reward, 1, '')} | "
             f"{_cell(t.mean_safe_distance_violations, 1, '')} | {_cell(r.mean_reward, 1, '')} | "
-            f"{_cell(r.mean_safe_distance_violations, 1, '')} | "
-            f"{falsified:g}/{attempted:g} | {t.falsifier_min_robustness.min():.3g} |"
+            f"{_cell(r.mean_safe_distance_violations, 1, '')} |"
         )
+    parts.append(falsification_table(per_seed[per_seed.scenarios == "test"]))
     parts.append("\n### Per seed\n")
     parts.append(
         "| run | set | collisions | reverse | mean reward | violations/episode | falsified |\n"
