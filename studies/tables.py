@@ -35,11 +35,14 @@ PAPER = {
 }
 METHODS = ("ppo", "rarl", "frarl")
 SYSTEMS = ("ba", "acc")
+#: The tested quantities the page shows (all of TESTED go to significance.csv).
+PAGE_TESTS = ("failure_rate", "reward_loss", "mean_safe_distance_violations", "violation_depth")
 #: Per-seed quantities tested for the ordering (lower is better for all of them);
 #: violation_depth = -(full-budget min robustness) is a property of the policy alone, so it
-#: is tested once, with the test-set rows.
+#: is tested once, with the test-set rows; reward_loss = -mean_reward.
 TESTED = (
     "failure_rate",
+    "reward_loss",
     "collision_rate",
     "reverse_rate",
     "mean_safe_distance_violations",
@@ -76,6 +79,7 @@ def per_seed_table(runs: list[Path]) -> pd.DataFrame:
                     "reverse_rate": m["reverse_rate"],
                     "failure_rate": m["collision_rate"] + m["reverse_rate"],
                     "mean_reward": m["mean_reward"],
+                    "reward_loss": -m["mean_reward"],
                     "mean_safe_distance_violations": m["mean_safe_distance_violations"],
                     "safety_min_robustness": m["robustness"]["safety"]["min"],
                     "falsifier_runs": fals.get("n_runs"),
@@ -86,7 +90,15 @@ def per_seed_table(runs: list[Path]) -> pd.DataFrame:
                     "violation_depth": -depth["min_robustness"] if depth else None,
                 }
             )
-    return pd.DataFrame(rows)
+    frame = pd.DataFrame(rows)
+    order = (  # the paper's order: BA before ACC, PPO, RARL, FRARL, then seeds, test first
+        frame.system.map(SYSTEMS.index),
+        frame.method.map(METHODS.index),
+        frame.seed,
+        frame.scenarios.map(SETS.index),
+    )
+    keys = pd.DataFrame(dict(enumerate(order)))
+    return frame.loc[keys.sort_values(list(keys.columns)).index].reset_index(drop=True)
 
 
 def summary_table(per_seed: pd.DataFrame) -> pd.DataFrame:
@@ -169,6 +181,36 @@ def _cell(values: pd.Series, scale: float = 100.0, unit: str = "%") -> str:
     """``mean ± std`` over seeds (std with ddof=1), scaled (percent by default)."""
     mean, std = scale * values.mean(), scale * values.std(ddof=1)
     return f"{mean:.3g}{unit} ± {std:.2g}{unit}" if len(values) > 1 else f"{mean:.3g}{unit}"
+
+
+def significance_markdown(significance: pd.DataFrame) -> str:
+    """The page's view of :func:`significance_table`: FRARL against PPO and RARL.
+
+    One row per system, scenario set and quantity (collision and reverse rates are tested in
+    ``significance.csv``; the page shows their sum, the failure rate).
+    """
+    lines = [
+        "\n### One-sided tests over seeds: is FRARL lower? (exact Mann-Whitney U; Welch's t)\n",
+        "| System | set | quantity (lower is better) | FRARL | PPO | RARL "
+        "| p MWU vs PPO | p MWU vs RARL | p Welch vs PPO | p Welch vs RARL |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    if significance.empty:
+        return "\n".join(lines) + "\n"
+    shown = significance[significance.quantity.isin(PAGE_TESTS)]
+    for (system, name, quantity), g in shown.groupby(
+        ["system", "scenarios", "quantity"], sort=False
+    ):
+        by = {row.hypothesis: row for row in g.itertuples()}
+        vs_ppo, vs_rarl = by.get("frarl < ppo"), by.get("frarl < rarl")
+        if vs_ppo is None or vs_rarl is None:
+            continue
+        lines.append(
+            f"| {system.upper()} | {name} | {quantity} | {vs_ppo.mean_better:.4g} | "
+            f"{vs_ppo.mean_worse:.4g} | {vs_rarl.mean_worse:.4g} | {vs_ppo.mwu_exact_p:.3f} | "
+            f"{vs_rarl.mwu_exact_p:.3f} | {vs_ppo.welch_p:.2g} | {vs_rarl.welch_p:.2g} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def falsification_table(rows: pd.DataFrame) -> str:
@@ -255,18 +297,7 @@ def markdown_tables(per_seed: pd.DataFrame, significance: pd.DataFrame, check: d
             f"{row.mean_reward:.6f} | {row.mean_safe_distance_violations:.4f} | "
             f"{row.falsified_runs:g}/{row.falsifier_runs:g} |"
         )
-    parts.append("\n### One-sided tests over seeds (exact Mann-Whitney U; Welch's t)\n")
-    parts.append(
-        "| System | set | quantity | hypothesis | means | MWU p | Welch p |\n"
-        "|---|---|---|---|---|---|---|"
-    )
-    shown = significance[significance.quantity != "collision_rate"] if len(significance) else []
-    for row in getattr(shown, "itertuples", list)():
-        parts.append(
-            f"| {row.system.upper()} | {row.scenarios} | {row.quantity} | {row.hypothesis} | "
-            f"{row.mean_better:.4g} vs {row.mean_worse:.4g} | {row.mwu_exact_p:.3f} | "
-            f"{row.welch_p:.3g} |"
-        )
+    parts.append(significance_markdown(significance))
     if check is not None:
         parts.append("\n### Subset re-evaluation (repeated by tests/test_results_page.py)\n")
         parts.append(
