@@ -163,10 +163,25 @@ def deepest_violation(run: Path, budget: int, seeds: int) -> dict:
     }
 
 
+def complete_seeds(runs: list[Path]) -> list[Path]:
+    """The runs of seeds whose whole grid (every system/method cell present) finished.
+
+    A sweep stopped by the clock leaves its last seed partial; dropping it keeps every cell of
+    the tables on the same seeds, so the tests over seeds compare like with like.
+    """
+    cells = {run.parent.name for run in runs}
+    by_seed: dict[str, set[str]] = {}
+    for run in runs:
+        by_seed.setdefault(run.name, set()).add(run.parent.name)
+    return [run for run in runs if by_seed[run.name] == cells]
+
+
 def copy_policies(source: Path, target: Path) -> list[Path]:
-    """Copy :data:`KEPT_FILES` of every finished run under ``source``; return the copies."""
+    """Copy :data:`KEPT_FILES` of the finished complete-seed runs; return the copies."""
     copies = []
-    for run in finished_runs(source):
+    if target.is_dir():  # a regenerated copy holds exactly the current runs
+        shutil.rmtree(target)
+    for run in complete_seeds(finished_runs(source)):
         dest = target / run.relative_to(source)
         for name in KEPT_FILES:
             if (run / name).is_file():
