@@ -322,7 +322,7 @@ def ablation_table(per_seed: pd.DataFrame, ablation: pd.DataFrame) -> str:
     ]
     lines = [
         "| mixing ratio | seeds | set | collision | reverse | mean reward | violations/episode "
-        "| falsified runs |\n|---|---|---|---|---|---|---|---|",
+        "| falsified runs | full-budget min robustness |\n|---|---|---|---|---|---|---|---|---|",
     ]
     for ratio, frame in (("1.0 (study)", base), ("0.5 (ablation)", ablation)):
         for name in SETS:
@@ -333,6 +333,7 @@ def ablation_table(per_seed: pd.DataFrame, ablation: pd.DataFrame) -> str:
                 f"| {ratio} | {', '.join(map(str, sorted(g.seed)))} | {name} | "
                 f"{_cell(g.collision_rate)} | {_cell(g.reverse_rate)} | "
                 f"{_cell(g.mean_reward, 1, '')} | {_cell(g.mean_safe_distance_violations, 1, '')} "
-                f"| {g.falsified_runs.sum():g}/{g.falsifier_runs.sum():g} |"
+                f"| {g.falsified_runs.sum():g}/{g.falsifier_runs.sum():g} | "
+                f"{', '.join(f'{v:.3g}' for v in g.deepest_robustness)} |"
             )
     return "\n".join(lines) + "\n"
