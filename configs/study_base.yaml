@@ -1,5 +1,5 @@
 # Study base config (issue 7): the paper's protocol ("Baseline Model" section) shared by every
-# cell of the grid; `scripts/study.py` replaces system, method and seed per cell. Every key
+# cell of the grid; `python -m studies.study` replaces system, method and seed per cell. Every key
 # not written here keeps the default of frarl.training.config (each run writes all of them).
 # total_steps: 1,000,000 as configs/{ba,acc}_*.yaml (the paper gives no T; see docs/results.md).
 method: frarl
