@@ -30,6 +30,8 @@ from mtlfalsify.errors import ConfigError, MtlError
 #: ``frarl falsify --space`` names: frarl.training.config.SEARCH_SPACES (a test checks they
 #: agree; the training package is not imported just to build the parser).
 SPACES = ("train", "rich")
+#: ``--standstill`` names: frarl.envs.dynamics.STANDSTILL_MODES (checked by the same test).
+STANDSTILL_MODES = ("reverse", "hold")
 
 
 def _at_least(lo: int) -> Callable[[str], int]:
@@ -109,6 +111,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", choices=("test", "random"), default="test")
     p.add_argument("--n", type=POSITIVE, help="evaluate on a fixed subset of N scenarios")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument(
+        "--standstill",
+        choices=STANDSTILL_MODES,
+        help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
+    )
 
     p = command("falsify", help="falsify a run's deterministic policy", parents=[common, parallel])
     p.add_argument("run", help="run folder")
@@ -122,6 +129,11 @@ def _build_parser() -> argparse.ArgumentParser:
         choices=SPACES,
         default="train",
         help="search space: the config's (train) or issue 12's richer one (rich)",
+    )
+    p.add_argument(
+        "--standstill",
+        choices=STANDSTILL_MODES,
+        help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
     )
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", help="output folder (default RUN/falsification)")
@@ -196,7 +208,7 @@ def _metrics_line(scenarios: str, m: dict) -> str:
 def _evaluate(args: argparse.Namespace) -> int:
     from frarl.training.post import evaluate_run
 
-    metrics = evaluate_run(args.run, args.scenarios, n=args.n)
+    metrics = evaluate_run(args.run, args.scenarios, n=args.n, standstill=args.standstill)
     print(
         json.dumps(metrics, indent=2, allow_nan=False)
         if args.json
@@ -221,6 +233,7 @@ def _falsify(args: argparse.Namespace) -> int:
         address=args.address,
         connect_timeout=args.connect_timeout,
         space=args.space,
+        standstill=args.standstill,
     )
     if args.json:
         print(json.dumps(summary, indent=2, allow_nan=False))

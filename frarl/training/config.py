@@ -33,6 +33,7 @@ from typing import Any
 
 import yaml
 
+from frarl.envs.dynamics import STANDSTILL_MODES
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError, did_you_mean
 
@@ -106,6 +107,10 @@ class EnvConfig:
         kwargs: Keyword arguments of ``gymnasium.make(id, ...)``.
         safe_distance_weight: w of the dense safe-distance reward term
             ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.envs.monitoring` (0: off, the paper).
+        standstill: What braking at v_ego = 0 does (:attr:`frarl.envs.dynamics.
+            CarFollowingParams.standstill`): ``reverse`` (the paper's point mass drives
+            backwards) or ``hold`` (the brakes hold the ego at 0), in training, evaluation
+            and falsification alike.
     """
 
     n_envs: int = 16
@@ -116,6 +121,7 @@ class EnvConfig:
     id: str | None = None
     kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     safe_distance_weight: float = 0.0
+    standstill: str = "reverse"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -384,6 +390,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "method": METHODS,
     "system": SYSTEMS,
     "env.scenarios": ("synthetic", "highd"),
+    "env.standstill": STANDSTILL_MODES,
     "ppo.activation": ("tanh", "relu"),
     "falsification.interpolation": ("constant", "linear", "pchip"),
 }

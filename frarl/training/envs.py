@@ -18,16 +18,23 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from frarl.envs.closed_loop import ClosedLoopSystem
-from frarl.envs.dynamics import DEFAULT_PARAMS
+from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
 from frarl.envs.vec_env import CarFollowingVecEnv
 from frarl.evaluation.evaluate import deterministic_policy
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import ScenarioSet, ScenarioSource
-from frarl.training.config import SEARCH_SPACES, FalsificationConfig, TrainConfig
+from frarl.training.config import SEARCH_SPACES, EnvConfig, FalsificationConfig, TrainConfig
 from mtlfalsify.errors import ConfigError, did_you_mean
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
 from mtlfalsify.resources import shipped_spec
 from mtlfalsify.spec import Spec, load
+
+
+def world_params(env: EnvConfig) -> CarFollowingParams:
+    """The car-following world of a run: the paper's constants with the config's standstill."""
+    if env.standstill == DEFAULT_PARAMS.standstill:
+        return DEFAULT_PARAMS
+    return CarFollowingParams(standstill=env.standstill)
 
 
 def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> VecEnv:
@@ -37,6 +44,7 @@ def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> V
         cfg.system,
         scenarios,
         seed=seed,
+        params=world_params(cfg.env),
         safe_distance_weight=cfg.env.safe_distance_weight,
     )
     return VecMonitor(env)
@@ -118,19 +126,22 @@ def search_space(f: FalsificationConfig, name: str = "train") -> SearchSpace:
     return SearchSpace(initial=initial, inputs={"a_lead": signal}, horizon=horizon, dt=params.dt)
 
 
-def closed_loop_system(model: Any, system: str) -> ClosedLoopSystem:
+def closed_loop_system(
+    model: Any, system: str, params: CarFollowingParams = DEFAULT_PARAMS
+) -> ClosedLoopSystem:
     """The black box Sigma of the paper: the deterministic policy in the car-following loop.
 
     For an SB3 actor-critic the system is also differentiable (``simulate_torch``, see
     :mod:`frarl.envs.differentiable`), so ``falsification.method: gradient`` can attack it;
-    its numpy ``simulate`` is the same either way.
+    its numpy ``simulate`` is the same either way. ``params``: the world (e.g. the run's
+    :func:`world_params`).
     """
     policy = deterministic_policy(model)
     if hasattr(getattr(model, "policy", None), "action_net"):
         from frarl.envs.differentiable import DifferentiableClosedLoop, sb3_actor
 
-        return DifferentiableClosedLoop(system, sb3_actor(model), policy=policy)
-    return ClosedLoopSystem(system, policy)
+        return DifferentiableClosedLoop(system, sb3_actor(model), params, policy=policy)
+    return ClosedLoopSystem(system, policy, params)
 
 
 def candidates_to_scenarios(

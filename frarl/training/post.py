@@ -18,6 +18,7 @@ from frarl.output_folder import staged_folder
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import TrainConfig, config_to_dict, load_config
 from frarl.training.data import fixed_subset, scenario_set
+from frarl.training.envs import world_params
 from frarl.training.falsify_jobs import FalsifyJob, run_jobs
 from frarl.training.run_folder import STATUS_FINISHED, RunFolder, write_json
 from frarl.training.run_policy import (
@@ -30,16 +31,39 @@ from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
 
 
-def load_run_policy(out: str | Path) -> tuple[TrainConfig, Any]:
+def load_run_policy(out: str | Path, standstill: str | None = None) -> tuple[TrainConfig, Any]:
     """The config and final PPO agent of a run (latest checkpoint if it has no final model).
 
+    ``standstill`` (``reverse`` or ``hold``) replaces the run's ``env.standstill`` in the
+    returned config: the same policy tested in the other world (issue 12).
+
     Raises:
-        ConfigError: If ``out`` is not a run folder or has neither model nor checkpoint.
+        ConfigError: If ``out`` is not a run folder, has neither model nor checkpoint, or
+            ``standstill`` is given for a user-env run or is not a standstill model.
     """
     run = RunFolder(Path(out))
     run.read_status()
     cfg = load_config(run.config)
+    if standstill is not None:
+        cfg = with_standstill(cfg, standstill)
     return cfg, load_policy(policy_file(run), cfg)
+
+
+def with_standstill(cfg: TrainConfig, standstill: str) -> TrainConfig:
+    """``cfg`` with ``env.standstill`` replaced (car-following runs only).
+
+    Raises:
+        ConfigError: On a user-env run or an unknown standstill model.
+    """
+    from frarl.envs.dynamics import STANDSTILL_MODES
+
+    if is_user_env(cfg):
+        raise ConfigError(f"--standstill: a run on env.id {cfg.env.id} has no standstill model")
+    if standstill not in STANDSTILL_MODES:
+        raise ConfigError(
+            f"--standstill must be one of {', '.join(STANDSTILL_MODES)}, got {standstill!r}"
+        )
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, standstill=standstill))
 
 
 def policy_file(run: RunFolder) -> Path:
@@ -47,12 +71,16 @@ def policy_file(run: RunFolder) -> Path:
     return run.model if run.model.is_file() else ckpt.latest_checkpoint(run) / "model.zip"
 
 
-def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> dict[str, Any]:
+def evaluate_run(
+    out: str | Path, scenarios: str, *, n: int | None = None, standstill: str | None = None
+) -> dict[str, Any]:
     """Evaluate a run's policy on ``test`` or ``random`` scenarios; return the metrics dict.
 
     With the full set (``n`` None) the metrics are also written to
     ``evaluation/<scenarios>.json``, so reports only ever show full-set numbers; ``n`` draws a
-    fixed subset (``evaluation.seed``).
+    fixed subset (``evaluation.seed``). ``standstill`` evaluates a car-following policy in the
+    other standstill world (:func:`with_standstill`); unless it is the run's own, the full-set
+    metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead.
 
     A user-env run has one set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded
     draws from its search space (:func:`frarl.training.run_policy.evaluate_user_policy`),
@@ -61,7 +89,7 @@ def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> di
     Raises:
         ConfigError: On a bad run folder, or ``random`` or no search space on a user-env run.
     """
-    cfg, model = load_run_policy(out)
+    cfg, model = load_run_policy(out, standstill)
     if is_user_env(cfg):
         if scenarios != "test":
             raise ConfigError(
@@ -70,10 +98,14 @@ def evaluate_run(out: str | Path, scenarios: str, *, n: int | None = None) -> di
             )
         return {**evaluate_user_policy(cfg, model, n), "steps": int(model.num_timesteps)}
     data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
-    metrics = evaluate(model, data, system=cfg.system, name=scenarios).to_dict()
+    params = world_params(cfg.env)
+    metrics = evaluate(model, data, system=cfg.system, name=scenarios, params=params).to_dict()
     metrics["steps"] = int(model.num_timesteps)
+    metrics["standstill"] = params.standstill
     if n is None:
-        write_json(RunFolder(Path(out)).evaluation(scenarios), metrics)
+        run = RunFolder(Path(out))
+        own = standstill in (None, load_config(run.config).env.standstill)
+        write_json(run.evaluation(scenarios if own else f"{scenarios}_{standstill}"), metrics)
     return metrics
 
 
@@ -101,6 +133,7 @@ def falsify_run(
     address: str | None = None,
     connect_timeout: float = 10.0,
     space: str = "train",
+    standstill: str | None = None,
 ) -> dict[str, Any]:
     """Falsify a run's deterministic policy ``runs`` times; save every result and a summary.
 
@@ -113,6 +146,8 @@ def falsify_run(
     (``result.json``, ``trace.csv``,
     ``spec.mtl``: ``mtlfalsify check trace.csv spec.mtl`` confirms a counterexample) and
     ``<folder>/summary.json``; ``folder`` defaults to the run's ``falsification/``.
+    ``standstill`` falsifies a car-following policy in the other standstill world
+    (:func:`with_standstill`; the summary records the one used).
 
     Returns:
         The summary: n_runs, n_falsified, min_robustness, simulations (total), wall time.
@@ -130,7 +165,7 @@ def falsify_run(
     """
     if runs < 1:
         raise ConfigError(f"runs must be >= 1, got {runs}")
-    cfg, model = load_run_policy(out)
+    cfg, model = load_run_policy(out, standstill)
     f = cfg.falsification
     budget = f.budget if budget is None else budget
     method = method or f.method
@@ -154,6 +189,7 @@ def falsify_run(
             "budget": budget,
             "spec": spec.name,
             "space": space,
+            **({} if is_user_env(cfg) else {"standstill": cfg.env.standstill}),
             "n_runs": runs,
             "n_falsified": sum(r.falsified for r in results),
             "min_robustness": min(r.robustness for r in results),

@@ -89,10 +89,10 @@ def falsification_problem(cfg: Any, model: Any, space: str = "train") -> tuple[A
         ConfigError: On an unknown space name, or a user-env run without spec or space.
     """
     if not is_user_env(cfg):
-        from frarl.training.envs import closed_loop_system, search_space, spec_for
+        from frarl.training.envs import closed_loop_system, search_space, spec_for, world_params
 
         return (
-            closed_loop_system(model, cfg.system),
+            closed_loop_system(model, cfg.system, world_params(cfg.env)),
             spec_for(cfg),
             search_space(cfg.falsification, space),
         )

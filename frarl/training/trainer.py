@@ -38,7 +38,7 @@ from frarl.training import checkpoint as ckpt
 from frarl.training import episode_state
 from frarl.training.config import TrainConfig, load_config, save_config
 from frarl.training.data import fixed_subset, scenario_set
-from frarl.training.envs import env_generator, keep_generator, make_vec_env
+from frarl.training.envs import env_generator, keep_generator, make_vec_env, world_params
 from frarl.training.falsification import frarl_callback, load_checkpoint_pool, pool_scenarios
 from frarl.training.init_model import load_initial_weights
 from frarl.training.logs import append_row, make_logger, require_tensorboard, truncate_csv
@@ -224,7 +224,14 @@ class Trainer:
         """Evaluate the deterministic policy on the fixed subsets; append to curves.csv."""
         step = self.model.num_timesteps
         for name, scenarios in self.curve_sets.items():
-            m = evaluate(self.model, scenarios, system=self.cfg.system, name=name, specs=False)
+            m = evaluate(
+                self.model,
+                scenarios,
+                system=self.cfg.system,
+                name=name,
+                specs=False,
+                params=world_params(self.cfg.env),
+            )
             append_row(
                 self.run.curves_csv,
                 {

@@ -46,9 +46,11 @@ def test_unknown_space_is_a_located_config_error(tmp_path):
 
 
 def test_cli_space_names_are_the_configs():
-    from frarl.cli import SPACES
+    from frarl.cli import SPACES, STANDSTILL_MODES
+    from frarl.envs.dynamics import STANDSTILL_MODES as MODES
 
     assert SPACES == SEARCH_SPACES
+    assert STANDSTILL_MODES == MODES
 
 
 def test_shipped_frarl_plus_configs_load():
