@@ -8,9 +8,12 @@ maximises ``-r``. Each role trains on its own VecEnv, wrapped in
 :class:`InputControlledVecEnv`; the frozen opponent is queried once per batched step. The env
 takes the next step's inputs through ``set_next_input({name: float})`` (a gymnasium scenario
 env) or ``set_next_inputs({name: (n_envs,)})`` (a batched VecEnv such as the car-following
-one). :func:`learn` runs the schedule: ``warmup_steps`` of protagonist-only training, then
-rounds of ``adversary_iterations`` adversary iterations (protagonist frozen) followed by
-``protagonist_iterations`` protagonist iterations (adversary frozen).
+one). :func:`learn` runs the schedule: protagonist-only training to the first iteration
+boundary past ``warmup_steps``, then rounds of ``adversary_iterations`` adversary iterations
+(protagonist frozen) followed by ``protagonist_iterations`` protagonist iterations (adversary
+frozen). It is the one RARL schedule: ``frarl train``'s car-following RARL (the adversary's
+input is the leader's acceleration ``a_lead``) and a user env's run from a config both call it,
+and a run continued from its saved models resumes inside its round (:func:`learn`).
 
     pro = PPO("MlpPolicy", InputControlledVecEnv(make_vec_env(env_id, 4), space, "protagonist"))
     adv = PPO("MlpPolicy", InputControlledVecEnv(make_vec_env(env_id, 4), space, "adversary"))
@@ -23,7 +26,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from frarl.envs.dynamics import action_to_accel
@@ -131,6 +134,45 @@ def controlled(env: VecEnv) -> InputControlledVecEnv:
     return env
 
 
+def alternation(iteration: int, start: int, protagonist_iterations: int) -> tuple[int, int]:
+    """Where protagonist iteration ``iteration`` stands in RARL's schedule.
+
+    Iterations ``0 .. start - 1`` are the warm-up; from ``start`` on, every round is the
+    adversary's N_nu iterations followed by N_mu = ``protagonist_iterations`` of the
+    protagonist's.
+
+    >>> [alternation(i, 3, 2) for i in (0, 2, 3, 4, 5)]
+    [(0, 3), (0, 1), (1, 2), (1, 1), (2, 2)]
+
+    Args:
+        iteration: Protagonist PPO iterations done.
+        start: The first iteration of the first round (:func:`learn`).
+        protagonist_iterations: N_mu.
+
+    Returns:
+        The number of adversary rounds that have begun by this iteration, and the protagonist
+        iterations left until the next one begins (until the end of the warm-up before it).
+    """
+    if iteration < start:
+        return 0, start - iteration
+    since = iteration - start
+    return (
+        since // protagonist_iterations + 1,
+        protagonist_iterations - since % protagonist_iterations,
+    )
+
+
+class _StopAware(CallbackList):
+    """The protagonist's callbacks, remembering whether one of them stopped training."""
+
+    stopped = False
+
+    def _on_step(self) -> bool:
+        go = super()._on_step()
+        self.stopped = self.stopped or not go
+        return go
+
+
 def learn(
     protagonist: Any,
     adversary: Any,
@@ -139,37 +181,72 @@ def learn(
     warmup_steps: int = 0,
     protagonist_iterations: int = 10,
     adversary_iterations: int = 1,
-    callback: BaseCallback | None = None,
+    callback: BaseCallback | list[BaseCallback] | None = None,
 ) -> Any:
     """Train ``protagonist`` against ``adversary`` with RARL's alternation (module docstring).
+
+    The warm-up ends at the first PPO iteration boundary with ``t > warmup_steps`` (Algorithm
+    1's test, the same as :class:`frarl.FrarlCallback`'s), so the first round starts after
+    iteration ``warmup_steps // (n_steps * n_envs) + 1`` of the protagonist. Until then the
+    protagonist's env plays its own inputs; afterwards the frozen adversary sets them.
+
+    The schedule's state is the two models' ``num_timesteps``: the adversary has trained
+    ``rounds * adversary_iterations`` iterations once ``rounds`` rounds have begun. So a run
+    continued from saved models (``PPO.load`` of both, then ``learn`` with the same
+    arguments) resumes inside the round it stopped in, without training the adversary twice;
+    pass an adversary that has trained only in this schedule.
 
     Args:
         protagonist: An SB3 on-policy model on a ``role="protagonist"`` env.
         adversary: An SB3 on-policy model on a ``role="adversary"`` env.
-        total_timesteps: Protagonist environment steps.
+        total_timesteps: Protagonist environment steps, counted from 0 (not from the
+            protagonist's current ``num_timesteps``).
         warmup_steps: Protagonist-only steps first (the inputs follow the env's scenarios).
         protagonist_iterations: N_mu per round (paper: 10).
         adversary_iterations: N_nu per round (paper: 1).
-        callback: The protagonist's callback.
+        callback: The protagonist's callback(s). Training stops early, as in SB3, once one
+            returns False from ``on_step``.
 
     Returns:
         The protagonist.
+
+    Raises:
+        ConfigError: If an iteration count is below 1, ``warmup_steps`` is negative, or a
+            model's env is not an :class:`InputControlledVecEnv` of the right role.
     """
+    if protagonist_iterations < 1 or adversary_iterations < 1 or warmup_steps < 0:
+        raise ConfigError(
+            "protagonist_iterations and adversary_iterations must be >= 1, warmup_steps >= 0"
+        )
     pro_env, adv_env = controlled(protagonist.get_env()), controlled(adversary.get_env())
+    if (pro_env.role, adv_env.role) != ROLES:
+        raise ConfigError("learn(protagonist, adversary): their envs have the roles swapped")
     adv_env.opponent = protagonist
     rollout = protagonist.n_steps * protagonist.get_env().num_envs
-    start = warmup_steps // rollout + 1 if warmup_steps else 0
+    per_round = adversary_iterations * adversary.n_steps * adversary.get_env().num_envs
+    start = warmup_steps // rollout + 1
+    watch = _StopAware(
+        callback if isinstance(callback, list) else [] if callback is None else [callback]
+    )
     while protagonist.num_timesteps < total_timesteps:
-        iteration = protagonist.num_timesteps // rollout
-        if iteration < start:
-            chunk = start - iteration
-        else:
+        rounds, chunk = alternation(
+            protagonist.num_timesteps // rollout, start, protagonist_iterations
+        )
+        if adversary.num_timesteps < rounds * per_round:  # the adversary's turn (mu frozen)
             pro_env.opponent = adversary
-            adversary.learn(
-                adversary_iterations * adversary.n_steps * adversary.get_env().num_envs,
-                reset_num_timesteps=False,
-            )
-            chunk = protagonist_iterations
+            adversary.learn(per_round, reset_num_timesteps=False)
+            _log_adversary(protagonist, adversary)
+        pro_env.opponent = adversary if rounds else None
         steps = min(chunk * rollout, total_timesteps - protagonist.num_timesteps)
-        protagonist.learn(steps, callback=callback, reset_num_timesteps=False)
+        protagonist.learn(steps, callback=watch, reset_num_timesteps=False)
+        if watch.stopped:
+            break
     return protagonist
+
+
+def _log_adversary(protagonist: Any, adversary: Any) -> None:
+    """Record the adversary's steps and mean episode return (``-r``) in the protagonist's log."""
+    protagonist.logger.record("rarl/adversary_steps", adversary.num_timesteps)
+    episodes = [e["r"] for e in adversary.ep_info_buffer or []]
+    if episodes:
+        protagonist.logger.record("rarl/adversary_ep_rew_mean", float(np.mean(episodes)))

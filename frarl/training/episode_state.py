@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
+from frarl.rarl import InputControlledVecEnv
 from frarl.training.envs import base_env
-from frarl.training.rarl import LeaderControlledVecEnv
 
 
 def _monitor(env: VecEnv) -> VecMonitor | None:
@@ -86,8 +86,8 @@ def restore(model: Any, env: VecEnv, role: str, saved: dict[str, np.ndarray]) ->
 
 
 def _rearm_wrappers(env: VecEnv, last_obs: np.ndarray) -> None:
-    """Give wrappers that remember the last observation (RARL's leader control) the saved one."""
+    """Give wrappers that remember the last observation (RARL's input control) the saved one."""
     while isinstance(env, VecEnvWrapper):
-        if isinstance(env, LeaderControlledVecEnv):
+        if isinstance(env, InputControlledVecEnv):
             env.remember_observation(last_obs)
         env = env.venv

@@ -11,9 +11,10 @@ in a fixed order:
 2. the learning-curve evaluation, every ``evaluation.every_steps`` steps;
 3. the checkpoint, every ``checkpoint.every_steps`` steps.
 
-``ppo`` and ``frarl`` are one ``model.learn`` call. ``rarl`` alternates ``learn`` calls of the
-protagonist (N_mu iterations) and of the adversary (N_nu iterations) after the warm-up, each on
-its own VecEnv so SB3's ``_last_obs`` of one model is never made stale by the other.
+``ppo`` and ``frarl`` are one ``model.learn`` call. ``rarl`` is the public
+:func:`frarl.rarl.learn`, which alternates ``learn`` calls of the protagonist (N_mu iterations)
+and of the adversary (N_nu iterations) after the warm-up, each on its own VecEnv so SB3's
+``_last_obs`` of one model is never made stale by the other.
 
 A checkpoint taken at step n records that the hooks of step n already ran; a resumed run loads
 it, truncates the logs to step n and continues with ``learn(..., reset_num_timesteps=False)``.
@@ -131,7 +132,7 @@ class Trainer:
         if cfg.method == "frarl":
             self.frarl = frarl_callback(cfg, run)
         elif cfg.method == "rarl":
-            self.adversary = RarlAdversary(cfg, self.model, self.env, self.train_set)
+            self.adversary = RarlAdversary(cfg, self.model, self.train_set)
         if checkpoint is not None:
             if self.adversary is not None:
                 self.adversary.load(checkpoint)
@@ -253,6 +254,8 @@ class Trainer:
         """Write a checkpoint at the current step."""
         self.state.steps = self.model.num_timesteps
         adversary_model = getattr(self.adversary, "model", None)
+        if adversary_model is not None:
+            self.state.adversary_steps = adversary_model.num_timesteps
         pool = None
         if self.frarl is not None:
             self.state.falsification_rounds = self.frarl.rounds
@@ -286,7 +289,7 @@ class Trainer:
             if self.cfg.ppo.log_std_final is not None:  # issue 12's log-std schedule
                 callback = CallbackList([LogStdSchedule(self.cfg), callback])
             if isinstance(self.adversary, RarlAdversary):
-                self.adversary.fit(self, boundary)
+                self.adversary.fit(callback)  # frarl.rarl.learn: the one RARL schedule
             else:
                 remaining = self.cfg.total_steps - self.model.num_timesteps
                 if remaining > 0:

@@ -11,11 +11,12 @@ from frarl.counterexamples import find_counterexamples
 from frarl.envs.closed_loop import ClosedLoopSystem
 from frarl.envs.rollout import rollout
 from frarl.envs.vec_env import CarFollowingVecEnv
+from frarl.rarl import InputControlledVecEnv
 from frarl.training.data import scenario_set
 from frarl.training.envs import base_env, make_vec_env, spec_for
 from frarl.training.falsification import falsify_policy, frarl_callback, pool_scenarios
 from frarl.training.ppo import make_ppo
-from frarl.training.rarl import LeaderControlledVecEnv, make_role_env
+from frarl.training.rarl import RarlAdversary, make_role_env
 
 
 def accelerate(obs):
@@ -129,8 +130,8 @@ def test_falsification_rounds_follow_algorithm_one():
 def test_leader_controlled_env_gives_the_adversary_the_leader(tiny):
     cfg = tiny("rarl", rarl={"accel_bounds": [-10.0, 3.0]})
     train_set = scenario_set(cfg.env, "test")
-    env = LeaderControlledVecEnv(
-        CarFollowingVecEnv(4, "ba", train_set, seed=0), "adversary", (-10.0, 3.0)
+    env = InputControlledVecEnv(
+        CarFollowingVecEnv(4, "ba", train_set, seed=0), {"a_lead": (-10.0, 3.0)}, "adversary"
     )
 
     class Coast:
@@ -152,7 +153,7 @@ def test_adversary_reward_is_minus_the_protagonist_reward(tiny):
     cfg = tiny("rarl")
     scenarios = scenario_set(cfg.env, "test")[:4]
     inner = CarFollowingVecEnv(4, "ba", scenarios, seed=0)
-    env = LeaderControlledVecEnv(inner, "adversary", (-10.0, 3.0))
+    env = InputControlledVecEnv(inner, {"a_lead": (-10.0, 3.0)}, "adversary")
 
     class FullThrottle:
         def predict(self, obs, deterministic=False):
@@ -176,7 +177,7 @@ def test_rarl_alternates_n_mu_and_n_nu_iterations(tiny, tmp_path, monkeypatch):
     def recording_learn(self, total_timesteps, *args, **kwargs):
         role = (
             "nu"
-            if isinstance(getattr(self.env, "venv", None), LeaderControlledVecEnv)
+            if isinstance(getattr(self.env, "venv", None), InputControlledVecEnv)
             and self.env.venv.role == "adversary"
             else "mu"
         )
@@ -199,14 +200,17 @@ def test_rarl_alternates_n_mu_and_n_nu_iterations(tiny, tmp_path, monkeypatch):
 
 
 def test_rarl_protagonist_faces_the_adversary_after_warmup(tiny):
-    cfg = tiny("rarl")
+    cfg = tiny("rarl", total_steps=1024, rarl={"accel_bounds": [-8.0, 2.0]})
     train_set = scenario_set(cfg.env, "train")
     env = make_role_env(cfg, train_set, seed=0, role="protagonist")
     inner = env.venv
-    assert isinstance(inner, LeaderControlledVecEnv)
+    assert isinstance(inner, InputControlledVecEnv)  # the public wrapper, one input a_lead
+    assert inner.bounds == {"a_lead": (-8.0, 2.0)}
     assert inner.opponent is None  # warm-up: the leader follows the dataset
-    from frarl.training.rarl import RarlAdversary
-
     model = make_ppo(cfg.ppo, env, seed=0)
-    adversary = RarlAdversary(cfg, model, env, train_set)
+    adversary = RarlAdversary(cfg, model, train_set)
+    adversary.fit(None)  # warm-up to 768 (t > t_f = 512), then one round
+    assert model.num_timesteps == 1024
+    assert adversary.model.num_timesteps == 256  # N_nu = 1 iteration of 8 x 32 steps
+    assert inner.opponent is adversary.model  # after the warm-up nu drives the leader
     assert adversary.env.venv.opponent is model  # the adversary trains against mu

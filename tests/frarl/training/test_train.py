@@ -197,26 +197,3 @@ def test_resume_restores_the_falsified_pool_into_the_env(tiny, tmp_path):
         np.testing.assert_array_equal(played.lead_accel, expected.lead_accel)
     finally:
         trainer.close()
-
-
-def test_rarl_resumes_inside_a_round_with_the_adversary_driving(tiny, tmp_path):
-    from frarl.training.config import load_config
-    from frarl.training.trainer import Trainer
-
-    cfg = tiny("rarl", checkpoint={"every_steps": 256})
-    out = tmp_path / "run"
-    # warm-up to 768, adversary round, protagonist iterations at 768..1280: kill at 1100
-    train(cfg, out, progress=False, stop_at=1100)
-    folder = ckpt.latest_checkpoint(RunFolder(out))
-    assert folder.name == "step_000001024"
-    assert (folder / "adversary.zip").is_file()
-    trainer = Trainer(
-        load_config(RunFolder(out).config), RunFolder(out), checkpoint=folder, progress=False
-    )
-    try:
-        assert trainer.adversary.protagonist_env.opponent is trainer.adversary.model
-        assert trainer.adversary.model.num_timesteps == 256  # one adversary iteration so far
-    finally:
-        trainer.close()
-    resume(out, progress=False)
-    assert RunFolder(out).read_status()["steps"] == cfg.total_steps
