@@ -10,6 +10,13 @@ float64 trace equals the numpy simulator's wherever the policy returns the same 
 does for the same module on the same batch; BLAS may round a matmul differently when the
 numpy rollout compacts its batch, a last-ulp difference).
 
+Two ways to the gradient. For an SB3 actor-critic (:func:`sb3_actor`, :func:`closed_loop`)
+``simulate_torch`` runs the numba closed loop of :mod:`frarl.envs.adjoint` and its hand-written
+reverse sweep (one ``torch.autograd.Function``, milliseconds per candidate); for any other
+differentiable actor, :meth:`DifferentiableClosedLoop.simulate_autograd` steps the closed loop
+in torch operations and autograd differentiates it (seconds per candidate). Both make the
+choices below, and are tested to give the same gradients.
+
 Discrete events, and what the gradient sees:
 
 * *Leader stop at v = 0.* A leader whose velocity would cross zero stops at
@@ -32,6 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from frarl.envs.adjoint import ClosedLoopFunction, read_mlp
 from frarl.envs.closed_loop import ClosedLoopSystem
 from frarl.envs.dynamics import (
     DEFAULT_PARAMS,
@@ -48,16 +56,36 @@ Tensor = torch.Tensor
 Actor = Callable[[Tensor], Tensor]
 
 
+def closed_loop(
+    system: str, policy: Callable[[np.ndarray], Any], params: CarFollowingParams = DEFAULT_PARAMS
+) -> ClosedLoopSystem:
+    """The closed loop of a batched deterministic policy, differentiable where it can be.
+
+    A policy made by :func:`frarl.evaluation.evaluate.deterministic_policy` from an SB3
+    Gaussian actor-critic carries that actor-critic (``policy.actor_critic``): its closed
+    loop is a :class:`DifferentiableClosedLoop` (``simulate`` still runs ``policy``, so the
+    trace is the evaluation's; ``simulate_torch`` runs the adjoint of
+    :mod:`frarl.envs.adjoint`). Any other policy gives a plain :class:`ClosedLoopSystem`.
+    This is the one construction the training paths (``frarl.training.envs`` and the VecEnv
+    that FRARL's callback falsifies) share, so ``falsification.method: gradient`` works in both.
+    """
+    actor_critic = getattr(policy, "actor_critic", None)
+    if actor_critic is None:
+        return ClosedLoopSystem(system, policy, params)
+    return DifferentiableClosedLoop(system, sb3_actor(actor_critic), params, policy=policy)
+
+
 def sb3_actor(model: Any) -> Actor:
     """The deterministic action of an SB3 Gaussian actor-critic as a differentiable function.
 
     The same computation as :func:`frarl.evaluation.evaluate.deterministic_policy`: the mean
     ``action_net(mlp_extractor.forward_actor(features(obs)))`` clamped to the action box.
+    ``model`` is the SB3 model or its ``policy`` (the actor-critic module).
 
     Raises:
         ConfigError: If ``model`` has no such policy.
     """
-    policy = getattr(model, "policy", None)
+    policy = model if isinstance(model, torch.nn.Module) else getattr(model, "policy", None)
     needed = ("extract_features", "action_net", "mlp_extractor", "action_space")
     if policy is None or not all(hasattr(policy, name) for name in needed):
         raise ConfigError(f"{type(model).__name__} has no SB3 actor-critic policy to differentiate")
@@ -117,6 +145,10 @@ class DifferentiableClosedLoop(ClosedLoopSystem):
     ) -> None:
         super().__init__(system, numpy_policy(actor) if policy is None else policy, params)
         self.actor = actor
+        #: The actor's layers for the adjoint (frarl.envs.adjoint), None: torch autograd.
+        self.mlp = None
+        if isinstance(actor, _MeanAction):
+            self.mlp = read_mlp(actor.policy, actor.low, actor.high)
 
     def simulate_torch(
         self, x0: Mapping[str, Tensor], inputs: Mapping[str, Tensor], times: np.ndarray
@@ -140,6 +172,21 @@ class DifferentiableClosedLoop(ClosedLoopSystem):
         state = self._initial_state(x0, commands)
         lo_lead, hi_lead = p.lead_accel_bounds
         commands = torch.clamp(commands, lo_lead, hi_lead)
+        if self.mlp is not None:  # the numba closed loop and its adjoint (frarl.envs.adjoint)
+            out = ClosedLoopFunction.apply(
+                state["s_lead"], state["v_lead"], state["v_ego"], commands, self.mlp, p
+            )
+            return TensorTrace(t, dict(zip(SIGNAL_NAMES, out, strict=True)))
+        return self.simulate_autograd(state, commands, t)
+
+    def simulate_autograd(
+        self, state: dict[str, Tensor], commands: Tensor, t: np.ndarray
+    ) -> TensorTrace:
+        """The closed loop in torch operations from an initial state, differentiated by autograd.
+
+        The path of actors :func:`~frarl.envs.adjoint.read_mlp` cannot read (any
+        differentiable callable), and the reference the adjoint is tested against.
+        """
         running = torch.ones(commands.shape[0], dtype=torch.bool, device=commands.device)
         samples = [self._signals(state)]
         for k in range(t.size - 1):

@@ -177,7 +177,15 @@ class CarFollowingVecEnv(VecEnv):
             self._scenarios = MixtureSource([base, pooled], [1.0 - mixing_ratio, mixing_ratio])
 
     def closed_loop_system(self, policy: Policy) -> ClosedLoopSystem:
-        """The batched closed loop of ``policy`` in this world (what FRARL falsifies)."""
+        """The batched closed loop of ``policy`` in this world (what FRARL falsifies).
+
+        Differentiable for an SB3 actor-critic's mean action
+        (:func:`frarl.envs.differentiable.closed_loop`: ``falsification.method: gradient``).
+        """
+        if getattr(policy, "actor_critic", None) is not None:  # torch is there: SB3 made it
+            from frarl.envs.differentiable import closed_loop
+
+            return closed_loop(self.system, policy, self.params)
         return ClosedLoopSystem(self.system, policy, self.params)
 
     def set_next_inputs(self, inputs: Mapping[str, np.ndarray]) -> None:

@@ -40,7 +40,9 @@ def deterministic_policy(model: Any) -> Any:
     we compute exactly that under ``torch.no_grad`` without building the distribution object
     ``predict`` builds (a third of the evaluation time at 28,000 cars). Other models go
     through ``predict(obs, deterministic=True)``; anything without ``predict`` (a plain
-    callable, e.g. a hand-written policy) is returned unchanged.
+    callable, e.g. a hand-written policy) is returned unchanged. The mean-action policy
+    carries its actor-critic as ``actor_critic``, so a closed loop built from it can be
+    differentiated (:func:`frarl.envs.differentiable.closed_loop`).
     """
     if not hasattr(model, "predict"):
         return model
@@ -58,6 +60,7 @@ def deterministic_policy(model: Any) -> Any:
                 mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
                 return torch.clamp(mean, low, high).numpy()
 
+        mean_action.actor_critic = policy  # type: ignore[attr-defined]  # for gradients
         return mean_action
 
     def act(obs: np.ndarray) -> np.ndarray:

@@ -136,12 +136,9 @@ def closed_loop_system(
     its numpy ``simulate`` is the same either way. ``params``: the world (e.g. the run's
     :func:`world_params`).
     """
-    policy = deterministic_policy(model)
-    if hasattr(getattr(model, "policy", None), "action_net"):
-        from frarl.envs.differentiable import DifferentiableClosedLoop, sb3_actor
+    from frarl.envs.differentiable import closed_loop
 
-        return DifferentiableClosedLoop(system, sb3_actor(model), params, policy=policy)
-    return ClosedLoopSystem(system, policy, params)
+    return closed_loop(system, deterministic_policy(model), params)
 
 
 def candidates_to_scenarios(
