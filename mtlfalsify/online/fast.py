@@ -35,7 +35,7 @@ from collections import deque
 
 import numpy as np
 
-from mtlfalsify.online.nodes import Atom
+from mtlfalsify.online.nodes import Atom, is_plain, plain_robustness
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics.robustness import _FLIPPED, _iff, _implies
 from mtlfalsify.syntax import ast
@@ -170,7 +170,7 @@ class _Plain(_Node):
 
     def __init__(self, engine: Engine, formula: ast.Predicate) -> None:
         self.engine = engine
-        self.compute = _plain_robustness(formula)
+        self.compute = plain_robustness(formula)
 
     def step(self) -> list:
         """The robustness at the latest sample (``engine.sample``)."""
@@ -180,44 +180,6 @@ class _Plain(_Node):
     def finished(self) -> tuple:
         """:meth:`step` after the end of the stream: no more values."""
         return ()
-
-
-def _plain_robustness(node: ast.Predicate):
-    """``sample -> robustness`` of ``left op right``: offline's ``predicate_robustness``.
-
-    ``<``, ``<=``: ``right - left``; ``>``, ``>=``: ``left - right`` (``left`` itself when
-    ``right`` is the number 0, as offline); ``==``: ``-|left - right|``. The same IEEE
-    operations on floats or on ``(B,)`` arrays (the numpy ufuncs) as the offline engine.
-    """
-    names = [e.name if isinstance(e, ast.Signal) else None for e in (node.left, node.right)]
-    numbers = [
-        None if n else float(e.value) for n, e in zip(names, (node.left, node.right), strict=True)
-    ]
-    op = node.op
-    left_name, right_name = names
-    left_number, right_number = numbers
-    if left_name and right_name is None:  # x op c: the common case, one operation
-        if op in ("<", "<="):
-            return lambda sample: right_number - sample[left_name]
-        if op in (">", ">="):
-            if right_number == 0.0:
-                return lambda sample: sample[left_name]
-            return lambda sample: sample[left_name] - right_number
-        return lambda sample: -abs(sample[left_name] - right_number)
-
-    def value(sample, name, number):
-        return sample[name] if name else number
-
-    def compute(sample):
-        left = value(sample, left_name, left_number)
-        right = value(sample, right_name, right_number)
-        if op in ("<", "<="):
-            return right - left
-        if op in (">", ">="):
-            return left if right_name is None and right == 0.0 else left - right
-        return -abs(left - right)
-
-    return compute
 
 
 class _Const(_Atom):
@@ -558,7 +520,7 @@ def build(formula: ast.Formula, rows: int, until: str, batched: bool):
             atoms.append(made)
         elif (
             isinstance(node, ast.Predicate)
-            and all(isinstance(e, (ast.Signal, ast.Num)) for e in (node.left, node.right))
+            and is_plain(node)
             and ast.signals_of(node)  # (number op number: the chunk atom broadcasts it)
         ):
             made = _Plain(engine, node)

@@ -532,7 +532,8 @@ class OnlineMonitor:
         # the common case in two reductions; the located message only when one fails
         increasing = times.size < 2 or bool((times[1:] > times[:-1]).all())
         ordered = increasing and (times.size == 0 or float(times[0]) > last)
-        if not (ordered and np.isfinite(times).all()):
+        # ordered: no NaN, and t_0 > last >= -inf, so every time is finite iff the last is
+        if not (ordered and (times.size == 0 or math.isfinite(times[-1]))):
             self._raise_for_times(times, last, where)
         chunk: dict[str, FloatArray] = {}
         for name in self.signals:
@@ -585,7 +586,10 @@ class OnlineMonitor:
         if not times.size:
             return [None] * len(self._atoms)
         try:
-            return [atom.evaluate(chunk, times) for atom in self._atoms]
+            # one errstate for the chunk: a plain predicate's difference may overflow to inf
+            # without a warning, as offline (per atom it would cost more than the arithmetic)
+            with np.errstate(over="ignore"):
+                return [atom.evaluate(chunk, times) for atom in self._atoms]
         except TraceError as exc:  # sample numbers are chunk-relative: make them absolute
             message = re.sub(
                 r"at sample (\d+)",

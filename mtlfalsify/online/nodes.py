@@ -142,6 +142,8 @@ class Atom(Node):
         self.formula = formula
         self.scratch = scratch
         self._staged: FloatArray | None = None
+        plain = isinstance(formula, ast.Predicate) and not truth and is_plain(formula)
+        self._plain = plain_robustness(formula) if plain and ast.signals_of(formula) else None
 
     def evaluate(self, signals: dict[str, FloatArray], times: FloatArray) -> FloatArray:
         """Robustness of the atom on a chunk, shape ``(rows, k)``.
@@ -155,11 +157,10 @@ class Atom(Node):
         """
         node = self.formula
         cache: dict = {}
-        if isinstance(node, ast.Predicate) and not self.truth and _plain(node):
+        if self._plain is not None:
             # signal and number operands: the samples are validated finite already, and the
             # offline engine does not check a predicate's own difference either
-            left, right = (_plain_value(e, signals) for e in (node.left, node.right))
-            value = _common.predicate_robustness(node.op, left, right)
+            value = self._plain(signals)
         elif isinstance(node, ast.Const):
             value: FloatArray | float = INF if node.value else -INF
         elif isinstance(node, ast.Predicate):
@@ -177,7 +178,7 @@ class Atom(Node):
             shape = np.broadcast_shapes(*(np.shape(c) for c in coordinates), times.shape)
             points = _common.stack_points(coordinates, shape)
             value = (_common.set_truth if self.truth else _common.set_robustness)(node, points)
-        return np.broadcast_to(np.asarray(value, np.float64), (self.rows, times.size))
+        return _as_rows(value, (self.rows, times.size))
 
     def stage(self, values: FloatArray) -> None:
         """Hand over the values computed by :meth:`evaluate` for the next :meth:`advance`."""
@@ -232,12 +233,60 @@ def _streamed_until(
     return out
 
 
-def _plain(node: ast.Predicate) -> bool:
+def is_plain(node: ast.Predicate) -> bool:
+    """Whether both operands of the predicate are signals or numbers (no arithmetic)."""
     return all(isinstance(e, (ast.Signal, ast.Num)) for e in (node.left, node.right))
 
 
-def _plain_value(expr: ast.Expr, signals: dict[str, FloatArray]) -> FloatArray | float:
-    return signals[expr.name] if isinstance(expr, ast.Signal) else float(expr.value)
+def plain_robustness(node: ast.Predicate):
+    """``signals -> robustness`` of ``left op right``: offline's ``predicate_robustness``.
+
+    For a predicate over signals and numbers (:func:`is_plain`): the same function serves
+    one sample (Python floats, the fast path) and a chunk (arrays, :class:`Atom`).
+
+    ``<``, ``<=``: ``right - left``; ``>``, ``>=``: ``left - right`` (``left`` itself when
+    ``right`` is the number 0, as offline); ``==``: ``-|left - right|``. The same IEEE
+    operations on floats or on ``(B,)`` arrays (the numpy ufuncs) as the offline engine.
+    """
+    names = [e.name if isinstance(e, ast.Signal) else None for e in (node.left, node.right)]
+    numbers = [
+        None if n else float(e.value) for n, e in zip(names, (node.left, node.right), strict=True)
+    ]
+    op = node.op
+    left_name, right_name = names
+    left_number, right_number = numbers
+    if left_name and right_name is None:  # x op c: the common case, one operation
+        if op in ("<", "<="):
+            return lambda sample: right_number - sample[left_name]
+        if op in (">", ">="):
+            if right_number == 0.0:
+                return lambda sample: sample[left_name]
+            return lambda sample: sample[left_name] - right_number
+        return lambda sample: -abs(sample[left_name] - right_number)
+
+    def value(sample, name, number):
+        return sample[name] if name else number
+
+    def compute(sample):
+        left = value(sample, left_name, left_number)
+        right = value(sample, right_name, right_number)
+        if op in ("<", "<="):
+            return right - left
+        if op in (">", ">="):
+            return left if right_name is None and right == 0.0 else left - right
+        return -abs(left - right)
+
+    return compute
+
+
+def _as_rows(value: FloatArray | float, shape: tuple[int, int]) -> FloatArray:
+    """An atom's values as ``(rows, k)``: a view where the shape allows, else broadcast."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        if value.shape == shape:
+            return value
+        if value.ndim == 1 and shape[0] == 1:
+            return value.reshape(shape)
+    return np.broadcast_to(np.asarray(value, np.float64), shape)
 
 
 # --------------------------------------------------------------------------- connectives
@@ -411,14 +460,9 @@ class Temporal(Node):
             if not (ok and (not k or float(times[k - 1]) < lower)):
                 return None
         elif count:
-            at = times[:count]
-            upper, lower = at + self.c_hi, at + self.c_lo
-            ok = (times[m : m + count] <= upper) & (times[m + 1 : m + 1 + count] > upper)
-            if check_lo:
-                ok &= times[k : k + count] >= lower
-            if k:
-                ok &= times[k - 1 : k - 1 + count] < lower
-            if not ok.all():
+            from mtlfalsify.online.kernels import uniform_windows  # (numba: on first use)
+
+            if not uniform_windows(times, count, k, m, self.c_lo, self.c_hi, bool(check_lo)):
                 return None
         if count < pending:  # the next sample must not be final yet
             bound = float(times[count]) + self.c_hi
@@ -482,7 +526,7 @@ class Temporal(Node):
         out = self._fast_out.view(first, first + count)
         if self.op == "until" and self.until == "strict" and k == 0:  # the j = i term
             out = np.maximum(out, self.children[1].values.view(self.done, self.done + count))
-        return out.copy()
+        return out  # (a view of the kernel's output: published, i.e. copied, at once)
 
     def _start_fast(self, stream: Stream, k: int, m: int) -> None:
         rows = stream.rows
