@@ -198,8 +198,11 @@ def test_frarl_train_runs_a_user_env_from_its_config(tmp_path, method):
             rounds = list(csv.DictReader(handle))
         assert [int(r["step"]) for r in rounds] == [512, 768]
         assert int(rounds[-1]["pool"]) > 0
-    else:
-        assert run.adversary.is_file()
+    else:  # frarl.rarl.learn: warm-up to 512 (first boundary past 300), one round of N_nu = 1
+        assert PPO.load(run.adversary).num_timesteps == 256
+        with run.progress_csv.open() as handle:
+            logged = [r["rarl/adversary_steps"] for r in csv.DictReader(handle)]
+        assert [int(x) for x in logged if x] == [256]
 
 
 def test_user_env_config_errors_name_the_key(tmp_path):
