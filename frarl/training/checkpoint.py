@@ -63,6 +63,8 @@ class TrainingState:
         falsification_rounds: FRARL falsification rounds done.
         last_boundary_step: Step at which the iteration-boundary hooks last ran (a resumed run
             must not run them twice at its checkpoint step).
+        extra: Kept so older checkpoints load: their RARL schedule wrote ``adversary_round``
+            here; RARL now resumes from the two models' step counts (:func:`frarl.rarl.learn`).
     """
 
     steps: int = 0
