@@ -10,7 +10,7 @@ env:
   kwargs: {max_torque: 6.0}
   n_envs: 4
 falsification:
-  spec: frarl/examples/pendulum.mtl   # relative to the working directory
+  spec: pendulum.mtl   # a relative path is read from this file's folder
   spec_name: upright
   every_iterations: 5
   n_scenarios: 10

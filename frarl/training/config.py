@@ -658,11 +658,12 @@ def load_config(path: str | Path) -> TrainConfig:
     """Read a YAML config file into a validated :class:`TrainConfig`.
 
     The file is read with :class:`ConfigLoader` (safe, no duplicate keys, YAML 1.2 floats);
-    errors name the file and, where the key is known, its line.
+    errors name the file and, where the key is known, its line. Relative file paths in it
+    (:data:`PATH_KEYS`) are read from the file's folder (:func:`resolve_paths`).
 
     Raises:
         ConfigError: If the file is missing, is not UTF-8 or valid YAML, or has bad keys or
-            values.
+            values, or a file it names does not exist.
     """
     path = Path(path)
     try:
@@ -689,7 +690,46 @@ def load_config(path: str | Path) -> TrainConfig:
         mark = getattr(exc, "problem_mark", None)
         loc = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
         raise ConfigError(f"{path}{loc}: invalid YAML: {getattr(exc, 'problem', exc)}") from None
-    return config_from_dict(data, where=str(path), lines=_key_lines(node))
+    lines = _key_lines(node)
+    cfg = config_from_dict(data, where=str(path), lines=lines)
+    return resolve_paths(cfg, path.parent, where=_Where(str(path), lines))
+
+
+#: Config keys that name a file or a folder (what each must be). A relative path is read from
+#: the folder of the config file that holds it, never from the working directory.
+PATH_KEYS: dict[str, str] = {"falsification.spec": "file", "env.highd_path": "folder"}
+
+
+def resolve_paths(
+    cfg: TrainConfig, folder: str | Path, *, where: _Where | None = None
+) -> TrainConfig:
+    """``cfg`` with every path of :data:`PATH_KEYS` absolute, relative ones read from ``folder``.
+
+    The absolute paths are what a run folder's ``config.yaml`` records, so ``frarl evaluate``,
+    ``falsify`` and ``train --resume`` find the files from any working directory.
+
+    Raises:
+        ConfigError: Naming the key (and its line), if the file or folder does not exist.
+    """
+    where = where or _Where(str(folder))
+    base = Path(folder).absolute()
+    sections: dict[str, dict[str, str]] = {}
+    for key, kind in PATH_KEYS.items():
+        section, name = key.split(".")
+        value = getattr(getattr(cfg, section), name)
+        if value is None:
+            continue
+        path = base / Path(value).expanduser()  # an absolute value stays as it is
+        if not (path.is_file() if kind == "file" else path.is_dir()):
+            raise where.error(
+                key,
+                f"'{value}' is not a {kind}: looked for {path} (a relative path is read from "
+                "the folder of the config file)",
+            )
+        sections.setdefault(section, {})[name] = str(path)
+    return dataclasses.replace(
+        cfg, **{s: dataclasses.replace(getattr(cfg, s), **c) for s, c in sections.items()}
+    )
 
 
 def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
