@@ -10,7 +10,9 @@ A *scenario env* is any gymnasium env that
     every step.
 
 Optional, for RARL (:mod:`frarl.rarl`): ``set_next_input({name: float})`` overrides the input
-signals of the next step only.
+signals of the next step only. Optional, for an exact ``frarl train --resume``
+(:mod:`frarl.training.gym_episodes`): ``episode_state() -> {name: array}`` and
+``restore_episode_state(state)`` capture and continue the episode in flight.
 
 :class:`ScenarioWrapper` makes a training env draw its next scenarios from a pool: FRARL's
 callback calls ``set_scenario_pool(pool, mixing_ratio)`` on every training env (SB3's
@@ -69,6 +71,11 @@ class ScenarioWrapper(gym.Wrapper):
         self._n = 0
         self._ratio = 0.0
         self._rng = np.random.default_rng()
+
+    @property
+    def generator(self) -> np.random.Generator:
+        """The Generator that picks pooled scenarios (reseeded by ``reset(seed=...)``)."""
+        return self._rng
 
     def set_scenario_pool(
         self, pool: Mapping[str, np.ndarray] | None, mixing_ratio: float = 1.0

@@ -135,6 +135,25 @@ class GustyPendulumEnv(gym.Env):
         self._next_gust = None
         return self._obs(), {"signals": self._signals()}
 
+    def episode_state(self) -> dict[str, np.ndarray]:
+        """The episode in flight (the optional resume hook of the scenario-env protocol)."""
+        return {
+            "theta": np.array(self.theta),
+            "omega": np.array(self.omega),
+            "torque": np.array(self.torque),
+            "t": np.array(self.t),
+            "gust": self._gust.copy(),
+            "next_gust": np.array(np.nan if self._next_gust is None else self._next_gust),
+        }
+
+    def restore_episode_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Continue the episode :meth:`episode_state` captured."""
+        self.theta, self.omega = float(state["theta"]), float(state["omega"])
+        self.torque, self.t = float(state["torque"]), int(state["t"])
+        self._gust = np.array(state["gust"], dtype=np.float64)
+        next_gust = float(state["next_gust"])
+        self._next_gust = None if np.isnan(next_gust) else next_gust
+
     def set_next_input(self, inputs: Mapping[str, float]) -> None:
         """Override the gust of the next step only (RARL's adversary, :mod:`frarl.rarl`)."""
         self._next_gust = float(inputs["gust"])

@@ -5,7 +5,8 @@ the next rollout has not started. The weights, Adam state and RNGs alone would r
 env's episode on resume; these arrays let it continue each one exactly instead:
 
 - the native VecEnv's simulator arrays and pending actions
-  (:meth:`~frarl.envs.vec_env.CarFollowingVecEnv.episode_state`);
+  (:meth:`~frarl.envs.vec_env.CarFollowingVecEnv.episode_state`), or on a user's env each
+  copy's state and wrapper counters (:class:`frarl.training.gym_episodes.VecGymEpisodes`);
 - SB3's ``VecMonitor``: running return and length of each env's episode, episodes counted;
 - the agent: ``_last_obs`` and ``_last_episode_starts`` (SB3 would otherwise reset the env
   at ``learn``), and the ``ep_info_buffer`` / ``ep_success_buffer`` the ``rollout/*`` log
@@ -24,6 +25,15 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from frarl.rarl import InputControlledVecEnv
 from frarl.training.envs import base_env
+from frarl.training.gym_episodes import VecGymEpisodes
+
+
+def _simulator(env: VecEnv) -> Any:
+    """What holds the episodes' state: the native VecEnv, or a user env's copies (or None)."""
+    try:
+        return base_env(env)
+    except TypeError:  # a user's scenario env (env.id)
+        return VecGymEpisodes.of(env)
 
 
 def _monitor(env: VecEnv) -> VecMonitor | None:
@@ -35,8 +45,15 @@ def _monitor(env: VecEnv) -> VecMonitor | None:
 
 
 def capture(model: Any, env: VecEnv, role: str) -> dict[str, np.ndarray]:
-    """The episode state of ``model`` training on ``env``, keyed ``<role>/<name>``."""
-    arrays = {f"env.{k}": v for k, v in base_env(env).episode_state().items()}
+    """The episode state of ``model`` training on ``env``, keyed ``<role>/<name>``.
+
+    Nothing (an empty dict) for a user's env whose copies lack the resume hooks
+    (:mod:`frarl.training.gym_episodes`): a resume restarts their episodes.
+    """
+    simulator = _simulator(env)
+    if simulator is None:
+        return {}
+    arrays = {f"env.{k}": v for k, v in simulator.episode_state().items()}
     monitor = _monitor(env)
     if monitor is not None:
         arrays["monitor.returns"] = np.array(monitor.episode_returns)
@@ -63,8 +80,9 @@ def restore(model: Any, env: VecEnv, role: str, saved: dict[str, np.ndarray]) ->
     arrays = {k.removeprefix(prefix): v for k, v in saved.items() if k.startswith(prefix)}
     if not arrays:
         return
-    base = base_env(env)
-    base.restore_episode_state(
+    simulator = _simulator(env)
+    assert simulator is not None  # capture saved nothing for envs without the hooks
+    simulator.restore_episode_state(
         {k.removeprefix("env."): v for k, v in arrays.items() if k.startswith("env.")}
     )
     monitor = _monitor(env)

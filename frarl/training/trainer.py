@@ -94,16 +94,7 @@ class Trainer:
     ) -> None:
         use_one_torch_thread()
         self.cfg, self.run, self.stop_at = cfg, run, stop_at
-        self.train_set = scenario_set(cfg.env, "train")
-        ev = cfg.evaluation
-        self.curve_sets = {
-            name: fixed_subset(scenario_set(cfg.env, name), ev.n_scenarios, ev.seed)
-            for name in ("test", "random")
-        }
-        if cfg.method == "rarl":
-            self.env = make_role_env(cfg, self.train_set, seed=cfg.seed, role="protagonist")
-        else:
-            self.env = make_vec_env(cfg, self.train_set, seed=cfg.seed)
+        self.build_world()
         tb = str(run.root / "tensorboard") if cfg.tensorboard else None
         self.state = ckpt.TrainingState()
         if checkpoint is None:
@@ -130,16 +121,16 @@ class Trainer:
         self.adversary: RarlAdversary | None = None
         self.frarl: FrarlCallback | None = None  # FRARL is the public callback (frarl.callback)
         if cfg.method == "frarl":
-            self.frarl = frarl_callback(cfg, run)
+            self.frarl = self.make_frarl()
         elif cfg.method == "rarl":
-            self.adversary = RarlAdversary(cfg, self.model, self.train_set)
+            self.adversary = self.make_adversary()
         if checkpoint is not None:
             if self.adversary is not None:
                 self.adversary.load(checkpoint)
             if self.frarl is not None:
                 self.restore_frarl(checkpoint)
             ckpt.restore_rng(ckpt.load_rng(checkpoint), self.generators())
-            keep_generator(self.env)
+            self.keep_env_generators()
             self.restore_episodes(checkpoint)
         self.bar = tqdm(
             total=cfg.total_steps,
@@ -147,8 +138,46 @@ class Trainer:
             unit="step",
             file=sys.stderr,
             disable=not progress or None,
-            desc=f"{cfg.system}/{cfg.method}",
+            desc=f"{cfg.env.id or cfg.system}/{cfg.method}",
         )
+
+    # -- the world: car following here, a user's env in frarl.training.user_env ----------
+    def build_world(self) -> None:
+        """The training env (``self.env``) and the learning-curve scenario sets."""
+        cfg = self.cfg
+        self.train_set = scenario_set(cfg.env, "train")
+        ev = cfg.evaluation
+        self.curve_sets = {
+            name: fixed_subset(scenario_set(cfg.env, name), ev.n_scenarios, ev.seed)
+            for name in ("test", "random")
+        }
+        if cfg.method == "rarl":
+            self.env = make_role_env(cfg, self.train_set, seed=cfg.seed, role="protagonist")
+        else:
+            self.env = make_vec_env(cfg, self.train_set, seed=cfg.seed)
+
+    def make_frarl(self) -> FrarlCallback:
+        """The run's FRARL callback (the public one, :mod:`frarl.callback`)."""
+        return frarl_callback(self.cfg, self.run)
+
+    def make_adversary(self) -> RarlAdversary:
+        """The run's RARL adversary (agent and env)."""
+        return RarlAdversary(self.cfg, self.model, self.train_set)
+
+    def env_generators(self) -> dict[str, np.random.Generator]:
+        """The training env's numpy Generators (saved in checkpoints)."""
+        return {"env": env_generator(self.env)}
+
+    def keep_env_generators(self) -> None:
+        """Keep the restored Generator states through the reseed ``PPO.load`` schedules."""
+        keep_generator(self.env)
+
+    def save_final_pool(self) -> None:
+        """Write the FRARL pool as ``falsified_pool.npz`` (the scenarios the env plays)."""
+        assert self.frarl is not None
+        scenarios = pool_scenarios(self.frarl.pool.arrays)
+        assert scenarios is not None
+        write_with(self.run.pool, scenarios.save, overwrite=True)
 
     # -- hooks ---------------------------------------------------------------------------
     def restore_frarl(self, checkpoint: Path) -> None:
@@ -163,7 +192,7 @@ class Trainer:
 
     def generators(self) -> dict[str, np.random.Generator]:
         """The numpy Generators whose state a checkpoint must carry."""
-        gens = {"env": env_generator(self.env)}
+        gens = self.env_generators()
         if self.adversary is not None:
             gens.update(self.adversary.generators())
         return gens
@@ -280,7 +309,8 @@ class Trainer:
     # -- the loop ------------------------------------------------------------------------
     def fit(self) -> bool:
         """Train to ``total_steps`` (or ``stop_at``); return True if the run finished."""
-        self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=self.cfg.system)
+        system = self.cfg.env.id or self.cfg.system
+        self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=system)
         started = time.perf_counter()
         try:
             boundary = _BoundaryCallback(self)
@@ -316,12 +346,22 @@ class Trainer:
         if isinstance(self.adversary, RarlAdversary):
             write_with(self.run.adversary, self.adversary.model.save, overwrite=True)
         elif self.frarl is not None and len(self.frarl.pool):
-            scenarios = pool_scenarios(self.frarl.pool.arrays)
-            assert scenarios is not None
-            write_with(self.run.pool, scenarios.save, overwrite=True)
+            self.save_final_pool()
         self.run.write_status(
             state=STATUS_FINISHED, steps=self.model.num_timesteps, wall_time_s=round(wall_time, 2)
         )
+
+
+def trainer_class(cfg: TrainConfig) -> type[Trainer]:
+    """The trainer of a config: :class:`Trainer`, or for a user's env (``env.id``) its subclass.
+
+    :class:`frarl.training.user_env.UserEnvTrainer` runs the same loop, hooks and checkpoints.
+    """
+    if cfg.env.id is None:
+        return Trainer
+    from frarl.training.user_env import UserEnvTrainer
+
+    return UserEnvTrainer
 
 
 def train(
@@ -360,13 +400,9 @@ def train(
     try:
         run = create_run_folder(out, force=force, lock=lock)
         save_config(cfg, run.config)
-        run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=cfg.system)
-        if cfg.env.id is not None:  # a user's scenario env: the public API, in one go
-            from frarl.training.user_env import UserEnvTrainer
-
-            UserEnvTrainer(cfg, run).fit()
-        else:
-            Trainer(cfg, run, progress=progress, stop_at=stop_at).fit()
+        system = cfg.env.id or cfg.system
+        run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=system)
+        trainer_class(cfg)(cfg, run, progress=progress, stop_at=stop_at).fit()
     finally:
         lock.release()
     return run.root
@@ -392,5 +428,5 @@ def resume(out: str | Path, *, progress: bool = True, stop_at: int | None = None
         cfg = load_config(run.config)
         folder = ckpt.latest_checkpoint(run)
         run.mark()  # runs from before the marker: a later --force may clear them
-        Trainer(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
+        trainer_class(cfg)(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
     return run.root
