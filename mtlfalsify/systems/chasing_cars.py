@@ -143,66 +143,159 @@ def _advance(mode: int, y: float, v: float, tau: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def _car1_step(y1: float, v1: float, u: float, b: float, h: float) -> tuple[float, float]:
-    """Exact step of ``v' = -u - b v``, ``y' = v`` for constant ``u``, ``b`` over ``h``.
+def _car1_phis(b: float, h: float) -> tuple[float, float]:
+    """``phi1 = (1 - e^{-bh}) / b`` and ``phi2 = (h - phi1) / b`` of :func:`_car1_step`.
 
-    ``v(h) = v e^{-bh} - u phi1`` and ``y(h) = y + v phi1 - u phi2`` with
-    ``phi1 = (1 - e^{-bh}) / b`` and ``phi2 = (h - phi1) / b`` (limits ``h``, ``h^2 / 2`` as
-    ``b -> 0``, evaluated by series below ``bh = 1e-4`` to avoid cancellation).
+    Their limits ``h``, ``h^2 / 2`` as ``b -> 0`` are evaluated by series below ``bh = 1e-4``
+    to avoid cancellation.
     """
     bh = b * h
     if bh < 1e-4:
-        phi1 = h * (1.0 - bh / 2.0)
-        phi2 = h * h * (0.5 - bh / 6.0)
-    else:
-        phi1 = -math.expm1(-bh) / b
-        phi2 = (h - phi1) / b
-    return y1 + v1 * phi1 - u * phi2, v1 * math.exp(-bh) - u * phi1
+        return h * (1.0 - bh / 2.0), h * h * (0.5 - bh / 6.0)
+    phi1 = -math.expm1(-bh) / b
+    return phi1, (h - phi1) / b
+
+
+@njit(cache=True)
+def _car1_step(y1: float, v1: float, u: float, b: float, h: float) -> tuple[float, float]:
+    """Exact step of ``v' = -u - b v``, ``y' = v`` for constant ``u``, ``b`` over ``h``.
+
+    ``v(h) = v e^{-bh} - u phi1`` and ``y(h) = y + v phi1 - u phi2`` (:func:`_car1_phis`).
+    """
+    phi1, phi2 = _car1_phis(b, h)
+    return y1 + v1 * phi1 - u * phi2, v1 * math.exp(-b * h) - u * phi1
+
+
+@njit(cache=True, inline="always")
+def _follower_step(mode, y, v, lead_start, lead_end, h):
+    """One step of a follower behind a leader that moved from ``lead_start`` to ``lead_end``.
+
+    The guard is checked on the gap at the start of the step (a transition left over from the
+    last step) and at its end; if it fires at the end, the crossing fraction ``theta`` of the
+    step is found by linear interpolation of the gap and the step is integrated in two parts.
+
+    Returns:
+        ``(y_end, v_end, mode_in_step, mode_after, threshold, theta_code)``: the guard's
+        threshold is NaN where none fired at the end; ``theta_code`` is NaN without a switch
+        inside the step, ``theta`` if the interpolation fell in [0, 1], else ``2 + theta``
+        of the clamped value (the adjoint needs to know which).
+    """
+    gap_start = y - lead_start
+    m, _ = _transition(mode, gap_start)
+    y_end, v_end = _advance(m, y, v, h)
+    gap_end = y_end - lead_end
+    m_next, threshold = _transition(m, gap_end)
+    code = math.nan
+    if m_next != m:
+        raw = (threshold - gap_start) / (gap_end - gap_start)
+        theta = min(max(raw, 0.0), 1.0)
+        code = theta if theta == raw else 2.0 + theta
+        y_mid, v_mid = _advance(m, y, v, theta * h)
+        y_end, v_end = _advance(m_next, y_mid, v_mid, (1.0 - theta) * h)
+    return y_end, v_end, m, m_next, threshold, code
+
+
+@njit(cache=True)
+def _steps_in(span, max_step):
+    """The number of equal integration steps of at most ``max_step`` over ``span``."""
+    return max(1, math.ceil(span / max_step - 1e-9))
+
+
+@njit(cache=True, inline="always")
+def _inputs_at(throttle, brake, k, s, n_steps):
+    """``(u, br, w)``: the inputs in the middle of step ``s`` of interval ``k`` (weight ``w``)."""
+    w = (s + 0.5) / n_steps
+    u = throttle[k] * (1.0 - w) + throttle[k + 1] * w
+    br = brake[k] * (1.0 - w) + brake[k + 1] * w
+    return u, br, w
+
+
+@njit(cache=True)
+def _initial_state(y, v, mode):
+    """The fixed initial state: cars 10 m apart at rest, the followers in Keeping."""
+    for i in range(5):
+        y[i] = 10.0 * i
+        v[i] = 0.0
+        mode[i] = KEEPING
 
 
 @njit(cache=True)
 def _integrate(times, throttle, brake, max_step, out):
     """Fill ``out[0:5]`` with y1..y5 and ``out[5:10]`` with v1..v5, shape ``(10, B, T)``."""
-    n_times = times.size
+    unused = np.empty((0, 5))
+    unused_modes = np.empty((0, 5), dtype=np.int64)
+    for b in range(throttle.shape[0]):
+        _run(
+            times,
+            throttle[b],
+            brake[b],
+            max_step,
+            out[:, b],
+            False,
+            unused,
+            unused,
+            unused,
+            unused_modes,
+            unused_modes,
+            unused,
+            unused,
+        )
+
+
+@njit(cache=True)
+def _run(
+    times,
+    throttle,
+    brake,
+    max_step,
+    out,
+    record,
+    y_pre,
+    v_pre,
+    y_post,
+    modes,
+    nexts,
+    thetas,
+    thresholds,
+):
+    """One run (inputs ``(T,)``, ``out (10, T)``); with ``record``, the adjoint's tape too.
+
+    The tape (rows: integration steps, columns: cars) holds the states before and the
+    positions after each step, and for each follower :func:`_follower_step`'s mode in the
+    step, mode after it, guard threshold and ``theta`` code.
+    """
     y = np.empty(5)
     v = np.empty(5)
     mode = np.empty(5, dtype=np.int64)
-    for b in range(throttle.shape[0]):
+    _initial_state(y, v, mode)
+    for i in range(5):
+        out[i, 0] = y[i]
+        out[5 + i, 0] = v[i]
+    step = 0
+    for k in range(times.size - 1):
+        n_steps = _steps_in(times[k + 1] - times[k], max_step)
+        h = (times[k + 1] - times[k]) / n_steps
+        for s in range(n_steps):
+            u, br, _ = _inputs_at(throttle, brake, k, s, n_steps)
+            if record:
+                y_pre[step] = y
+                v_pre[step] = v
+            lead_start = y[0]
+            y[0], v[0] = _car1_step(y[0], v[0], u, br, h)
+            lead_end = y[0]
+            for i in range(1, 5):
+                start = y[i]
+                y_end, v_end, m, m_next, threshold, code = _follower_step(
+                    mode[i], start, v[i], lead_start, lead_end, h
+                )
+                if record:
+                    modes[step, i], nexts[step, i] = m, m_next
+                    thresholds[step, i], thetas[step, i] = threshold, code
+                y[i], v[i], mode[i] = y_end, v_end, m_next
+                lead_start, lead_end = start, y_end
+            if record:
+                y_post[step] = y
+            step += 1
         for i in range(5):
-            y[i] = 10.0 * i
-            v[i] = 0.0
-            mode[i] = KEEPING
-            out[i, b, 0] = y[i]
-            out[5 + i, b, 0] = v[i]
-        for k in range(n_times - 1):
-            span = times[k + 1] - times[k]
-            n_steps = max(1, math.ceil(span / max_step - 1e-9))
-            h = span / n_steps
-            for s in range(n_steps):
-                w = (s + 0.5) / n_steps
-                u = throttle[b, k] * (1.0 - w) + throttle[b, k + 1] * w
-                br = brake[b, k] * (1.0 - w) + brake[b, k + 1] * w
-                lead_start = y[0]
-                y[0], v[0] = _car1_step(y[0], v[0], u, br, h)
-                lead_end = y[0]
-                for i in range(1, 5):
-                    start = y[i]
-                    m, _ = _transition(mode[i], start - lead_start)
-                    y_end, v_end = _advance(m, start, v[i], h)
-                    gap_start = start - lead_start
-                    gap_end = y_end - lead_end
-                    m_next, threshold = _transition(m, gap_end)
-                    if m_next != m:
-                        theta = (threshold - gap_start) / (gap_end - gap_start)
-                        theta = min(max(theta, 0.0), 1.0)
-                        y_mid, v_mid = _advance(m, start, v[i], theta * h)
-                        y_end, v_end = _advance(m_next, y_mid, v_mid, (1.0 - theta) * h)
-                        m = m_next
-                    lead_start = start
-                    lead_end = y_end
-                    y[i] = y_end
-                    v[i] = v_end
-                    mode[i] = m
-            for i in range(5):
-                out[i, b, k + 1] = y[i]
-                out[5 + i, b, k + 1] = v[i]
+            out[i, k + 1] = y[i]
+            out[5 + i, k + 1] = v[i]

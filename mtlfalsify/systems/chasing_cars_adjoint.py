@@ -2,10 +2,10 @@
 
 :class:`DifferentiableChasingCars` adds ``simulate_torch`` to
 :class:`~mtlfalsify.systems.chasing_cars.ChasingCars`. The forward pass is the same event-
-located integration (:func:`_integrate_taped` runs the steps of
-:func:`~mtlfalsify.systems.chasing_cars._integrate` with the same numba helpers and records a
-tape), so the trace equals ``simulate``'s bit for bit. The backward pass (:func:`_adjoint`)
-walks the tape in reverse with the exact derivatives of every closed form: car 1's
+located integration (:func:`_integrate_taped` runs the one integration loop
+:func:`~mtlfalsify.systems.chasing_cars._run` that ``simulate`` runs, recording a tape), so
+the trace equals ``simulate``'s bit for bit. The backward pass (:func:`_adjoint`) walks
+the tape in reverse with the exact derivatives of every closed form: car 1's
 ``(phi1, phi2)`` step in the throttle and brake, each follower's mode ODE in its state and the
 step length, and, where a guard fired inside a step, the crossing fraction
 ``theta = (threshold - gap_start) / (gap_end - gap_start)`` in both cars' positions.
@@ -31,8 +31,10 @@ from mtlfalsify.systems.chasing_cars import (
     CHASING,
     ChasingCars,
     _advance,
-    _car1_step,
-    _transition,
+    _car1_phis,
+    _inputs_at,
+    _run,
+    _steps_in,
     njit,
 )
 from mtlfalsify.torch import TensorTrace
@@ -96,70 +98,32 @@ class _Simulate(torch.autograd.Function):
 
 @njit(cache=True)
 def _integrate_taped(times, throttle, brake, max_step, out):
-    """One run of :func:`chasing_cars._integrate` (out (10, T)) that records its tape."""
-    n_times = times.size
+    """One run of ``simulate`` (out (10, T)) through :func:`chasing_cars._run`, with its tape."""
     total = 0
-    for k in range(n_times - 1):
-        total += max(1, math.ceil((times[k + 1] - times[k]) / max_step - 1e-9))
+    for k in range(times.size - 1):
+        total += _steps_in(times[k + 1] - times[k], max_step)
     y_pre = np.empty((total, 5))
     v_pre = np.empty((total, 5))
+    y_post = np.empty((total, 5))
     modes = np.empty((total, 5), dtype=np.int64)
     nexts = np.empty((total, 5), dtype=np.int64)
     thetas = np.full((total, 5), np.nan)  # NaN: no switch; theta, or 2 + theta if clamped
     thresholds = np.zeros((total, 5))
-    y_post = np.empty((total, 5))
-    y = np.empty(5)
-    v = np.empty(5)
-    mode = np.empty(5, dtype=np.int64)
-    for i in range(5):
-        y[i] = 10.0 * i
-        v[i] = 0.0
-        mode[i] = 1  # KEEPING
-        out[i, 0] = y[i]
-        out[5 + i, 0] = v[i]
-    step = 0
-    for k in range(n_times - 1):
-        span = times[k + 1] - times[k]
-        n_steps = max(1, math.ceil(span / max_step - 1e-9))
-        h = span / n_steps
-        for s in range(n_steps):
-            w = (s + 0.5) / n_steps
-            u = throttle[k] * (1.0 - w) + throttle[k + 1] * w
-            br = brake[k] * (1.0 - w) + brake[k + 1] * w
-            for i in range(5):
-                y_pre[step, i] = y[i]
-                v_pre[step, i] = v[i]
-            lead_start = y[0]
-            y[0], v[0] = _car1_step(y[0], v[0], u, br, h)
-            lead_end = y[0]
-            for i in range(1, 5):
-                start = y[i]
-                m, _ = _transition(mode[i], start - lead_start)
-                modes[step, i] = m
-                y_end, v_end = _advance(m, start, v[i], h)
-                gap_start = start - lead_start
-                gap_end = y_end - lead_end
-                m_next, threshold = _transition(m, gap_end)
-                nexts[step, i] = m_next
-                thresholds[step, i] = threshold
-                if m_next != m:
-                    raw = (threshold - gap_start) / (gap_end - gap_start)
-                    theta = min(max(raw, 0.0), 1.0)
-                    thetas[step, i] = theta if theta == raw else 2.0 + theta  # 2+: clamped
-                    y_mid, v_mid = _advance(m, start, v[i], theta * h)
-                    y_end, v_end = _advance(m_next, y_mid, v_mid, (1.0 - theta) * h)
-                    m = m_next
-                lead_start = start
-                lead_end = y_end
-                y[i] = y_end
-                v[i] = v_end
-                mode[i] = m
-            for i in range(5):
-                y_post[step, i] = y[i]
-            step += 1
-        for i in range(5):
-            out[i, k + 1] = y[i]
-            out[5 + i, k + 1] = v[i]
+    _run(
+        times,
+        throttle,
+        brake,
+        max_step,
+        out,
+        True,
+        y_pre,
+        v_pre,
+        y_post,
+        modes,
+        nexts,
+        thetas,
+        thresholds,
+    )
     return y_pre, v_pre, y_post, modes, nexts, thetas, thresholds
 
 
@@ -202,9 +166,8 @@ def _adjoint(
         for i in range(5):
             ay[i] += g[i, k + 1]
             av[i] += g[5 + i, k + 1]
-        span = times[k + 1] - times[k]
-        n_steps = max(1, math.ceil(span / max_step - 1e-9))
-        h = span / n_steps
+        n_steps = _steps_in(times[k + 1] - times[k], max_step)
+        h = (times[k + 1] - times[k]) / n_steps
         for s in range(n_steps - 1, -1, -1):
             step -= 1
             pre_y[:] = 0.0
@@ -247,19 +210,14 @@ def _adjoint(
                 pre_y[i] += b_y
                 pre_v[i] += b_v
             # car 1
-            w = (s + 0.5) / n_steps
-            u = throttle[k] * (1.0 - w) + throttle[k + 1] * w
-            b = brake[k] * (1.0 - w) + brake[k + 1] * w
+            u, b, w = _inputs_at(throttle, brake, k, s, n_steps)
             v1 = v_pre[step, 0]
             bh = b * h
-            if bh < 1e-4:
-                phi1 = h * (1.0 - bh / 2.0)
-                phi2 = h * h * (0.5 - bh / 6.0)
+            phi1, phi2 = _car1_phis(b, h)
+            if bh < 1e-4:  # the series branch of _car1_phis, differentiated
                 dphi1 = -h * h / 2.0
                 dphi2 = -h * h * h / 6.0
             else:
-                phi1 = -math.expm1(-bh) / b
-                phi2 = (h - phi1) / b
                 dphi1 = (h * math.exp(-bh) - phi1) / b
                 dphi2 = (-dphi1 - phi2) / b
             decay = math.exp(-bh)

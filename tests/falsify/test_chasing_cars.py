@@ -172,9 +172,10 @@ def test_plain_python_kernel_matches_the_compiled_one():
     if not hasattr(chasing_cars._integrate, "py_func"):
         pytest.skip("numba is not installed: the kernel already is plain Python")
     namespace = dict(vars(chasing_cars))
-    for name in ("_transition", "_advance", "_car1_step", "_integrate"):
-        namespace[name] = getattr(chasing_cars, name).py_func
-    plain = types.FunctionType(chasing_cars._integrate.py_func.__code__, namespace)
+    for name, value in vars(chasing_cars).items():  # every kernel function, as plain Python
+        if hasattr(value, "py_func"):
+            namespace[name] = types.FunctionType(value.py_func.__code__, namespace, name)
+    plain = namespace["_integrate"]
     times = np.linspace(0.0, 12.0, 121)
     rng = np.random.default_rng(5)
     throttle, brake = rng.random((2, 2, times.size))
