@@ -162,10 +162,11 @@ def _build_parser() -> argparse.ArgumentParser:
 def _train(args: argparse.Namespace) -> int:
     from frarl.training.config import load_config, override
     from frarl.training.post import evaluate_run
+    from frarl.training.run_folder import RunFolder
+    from frarl.training.run_policy import evaluation_sets
     from frarl.training.trainer import resume, train
 
     progress = not args.no_progress
-    user_env = False  # a user's env (env.id): no car-following test sets to evaluate on
     if args.resume:
         if args.config or args.out:
             raise ConfigError("--resume RUN takes no CONFIG or --out (the run keeps its config)")
@@ -181,9 +182,8 @@ def _train(args: argparse.Namespace) -> int:
             labels={"seed": "--seed", "total_steps": "--steps"},
         )
         out = train(cfg, args.out, force=args.force, progress=progress)
-        user_env = cfg.env.id is not None
-    if not args.no_final_eval and not user_env:
-        for scenarios in ("test", "random"):
+    if not args.no_final_eval:  # the run's own sets (a user env: test, where it can be tested)
+        for scenarios in evaluation_sets(load_config(RunFolder(out).config)):
             metrics = evaluate_run(out, scenarios)
             print(_metrics_line(scenarios, metrics))
     print(f"run folder: {out}")

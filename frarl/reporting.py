@@ -7,6 +7,10 @@ spread over 10 seeds (Figs. 4, 5). :func:`write_report` renders the same from ru
 cells are ``mean ± std`` over seeds (sample std, ``ddof=1``; 0 for a single seed), curves show
 the seed median with a min-max band over seeds (never below a rate's 0, unlike mean ± std),
 with a third panel for the failure rate (collision + reverse, the tables' headline numbers).
+
+Runs on a user's env (``env: {id: ...}``) are reported by their env id: a table of the spec's
+violation rate, robustness and return on their ``test`` draw (``evaluation/test.json``), the
+falsification table, and learning curves of the same three (:data:`USER_CURVE_METRICS`).
 """
 
 from __future__ import annotations
@@ -35,6 +39,19 @@ CURVE_METRICS = {
     "mean_reward": "episode reward",
     "mean_safe_distance_violations": "safe-distance violations (steps)",
     "failure_rate": "collision + reverse rate (%)",
+}
+#: The learning-curve panels of a user-env run (its ``curves.csv`` columns).
+USER_CURVE_METRICS = {
+    "mean_return": "episode return",
+    "violation_rate": "spec violation rate",
+    "mean_robustness": "mean robustness",
+}
+#: The columns of a user-env run's table (:func:`user_env_table`), from its evaluation JSON.
+USER_COLUMNS = {
+    "violation_rate": "spec violated",
+    "mean_robustness": "mean robustness",
+    "min_robustness": "min robustness",
+    "mean_return": "mean return",
 }
 
 
@@ -71,6 +88,7 @@ class RunSummary:
         curves: The learning curves (``curves.csv``), possibly empty.
         falsification: ``falsification/summary.json`` of ``frarl falsify``, or None.
         warmup_steps: t_f of the run (marked on the curves of adversarial methods).
+        user_env: The run trained on a user's env; ``system`` is then its ``env.id``.
     """
 
     root: Path
@@ -81,6 +99,7 @@ class RunSummary:
     curves: pd.DataFrame
     falsification: dict[str, Any] | None
     warmup_steps: int = 0
+    user_env: bool = False
 
 
 def load_run(root: str | Path) -> RunSummary:
@@ -101,15 +120,17 @@ def load_run(root: str | Path) -> RunSummary:
     curves = pd.read_csv(run.curves_csv) if run.curves_csv.is_file() else pd.DataFrame()
     summary = run.falsification_dir / "summary.json"
     falsification = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
+    env_id = (cfg.get("env") or {}).get("id")
     return RunSummary(
         run.root,
         cfg["method"],
-        cfg["system"],
+        env_id or cfg["system"],
         int(cfg["seed"]),
         metrics,
         curves,
         falsification,
         int(cfg.get("warmup_steps", 0)),
+        env_id is not None,
     )
 
 
@@ -233,6 +254,33 @@ def metrics_table(runs: Sequence[RunSummary], scenarios: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def user_env_table(runs: Sequence[RunSummary]) -> str:
+    """Markdown table of user-env runs on their ``test`` draw: violations, robustness, return."""
+    agg = aggregate([r for r in runs if r.user_env], "test")
+    if agg.empty:
+        return "_no evaluation of the runs on user environments (run `frarl evaluate RUN`)_\n"
+    present = [c for c in USER_COLUMNS if f"{c}_mean" in agg.columns]
+    lines = [
+        "| Env | Method | seeds | " + " | ".join(USER_COLUMNS[c] for c in present) + " |",
+        "|---" * (3 + len(present)) + "|",
+    ]
+    for system in sorted(agg.index.get_level_values(0).unique()):
+        for method in _ordered(agg.loc[system].index, METHOD_ORDER):
+            row = agg.loc[(system, method)]
+            n = int(row["n_seeds"])
+            cells = [system, method.upper(), str(n)]
+            for c in present:
+                fmt = _percent if c.endswith("_rate") else _number
+                cells.append(fmt(row[f"{c}_mean"], row[f"{c}_std"], n))
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _system_label(run: RunSummary) -> str:
+    """``BA`` / ``ACC`` for car following, the env id of a user-env run."""
+    return run.system if run.user_env else run.system.upper()
+
+
 def falsification_table(runs: Sequence[RunSummary]) -> str:
     """Markdown table of ``frarl falsify`` results: runs falsified and minimum robustness."""
     rows = [r for r in runs if r.falsification is not None]
@@ -246,7 +294,7 @@ def falsification_table(runs: Sequence[RunSummary]) -> str:
         f = r.falsification
         assert f is not None
         lines.append(
-            f"| {r.system.upper()} | {r.method.upper()} | {r.seed} | "
+            f"| {_system_label(r)} | {r.method.upper()} | {r.seed} | "
             f"{f['n_falsified']}/{f['n_runs']} | {f['min_robustness']:.4g} | "
             f"{f['simulations']} |"
         )
@@ -259,6 +307,7 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
     Each method's line is the median over seeds, its band the min-max over seeds.
 
     A dotted vertical line marks the warm-up t_f after which RARL's and FRARL's adversaries act.
+    A user env's runs (``system`` its env id) get the panels of :data:`USER_CURVE_METRICS`.
 
     Seeds are aligned on the evaluation steps they share (linear interpolation onto the first
     seed's steps inside the common range), so runs of different length still average.
@@ -272,7 +321,9 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-    fig, axes = plt.subplots(1, len(CURVE_METRICS), figsize=(15, 3.8), constrained_layout=True)
+    user_env = any(r.user_env for r in runs if r.system == system)
+    panels = USER_CURVE_METRICS if user_env else CURVE_METRICS
+    fig, axes = plt.subplots(1, len(panels), figsize=(15, 3.8), constrained_layout=True)
     for method in _ordered({r.method for r in runs if r.system == system}, METHOD_ORDER):
         seeds = [
             r.curves[r.curves["scenarios"] == scenarios].sort_values("step")
@@ -285,7 +336,7 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
         end = min(c["step"].max() for c in seeds)
         steps = seeds[0]["step"].to_numpy(float)
         steps = steps[steps <= end]
-        for ax, (key, label) in zip(axes, CURVE_METRICS.items(), strict=True):
+        for ax, (key, label) in zip(axes, panels.items(), strict=True):
             columns = [curve_values(c, key) for c in seeds]
             if any(column is None for column in columns):
                 continue  # an older curves.csv without this column
@@ -311,7 +362,10 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend()
-    fig.suptitle(f"{system.upper()}: learning curves on {SCENARIO_TITLES[scenarios]} scenarios")
+    if user_env:
+        fig.suptitle(f"{system}: learning curves on the seeded draws of its search space")
+    else:
+        fig.suptitle(f"{system.upper()}: learning curves on {SCENARIO_TITLES[scenarios]} scenarios")
     return fig
 
 
@@ -339,21 +393,29 @@ def write_report(paths: Iterable[str | Path], out: str | Path, *, force: bool = 
     out = Path(out)
     with staged_folder(out, force=force, ours=_report_entry) as staging:
         parts = [f"# FRARL report ({len(runs)} runs)\n"]
+        cars = [r for r in runs if not r.user_env]
         for number, (scenarios, title) in zip(("II", "III"), SCENARIO_TITLES.items(), strict=True):
+            if not cars:
+                break  # a report of user-env runs only
             parts.append(
                 f"## Average rate of unsafe behaviours over {title} scenarios "
                 f"(shaped like Table {number})\n"
             )
-            parts.append(rate_table(runs, scenarios))
+            parts.append(rate_table(cars, scenarios))
             parts.append(f"\n### Reward, safe-distance violations, robustness ({title})\n")
-            parts.append(metrics_table(runs, scenarios))
+            parts.append(metrics_table(cars, scenarios))
+        if len(cars) < len(runs):
+            parts.append("\n## Runs on user environments (test: seeded draws of their space)\n")
+            parts.append(user_env_table(runs))
         parts.append("\n## Falsification of the final policies\n")
         parts.append(falsification_table(runs))
         parts.append("\n## Learning curves\n")
         for system in _ordered({r.system for r in runs if not r.curves.empty}, SYSTEM_ORDER):
-            for scenarios in SCENARIO_TITLES:
+            user_env = any(r.user_env for r in runs if r.system == system)
+            stem = re.sub(r"\W+", "_", system)  # an env id: frarl/Pendulum-v0
+            for scenarios in ("test",) if user_env else SCENARIO_TITLES:
                 fig = plot_learning_curves(runs, system, scenarios)
-                name = f"curves_{system}_{scenarios}.png"
+                name = f"curves_{stem}_{scenarios}.png"
                 write_with(staging / name, functools.partial(fig.savefig, dpi=110))
                 plt.close(fig)
                 parts.append(f"![{system} {scenarios}]({name})\n")

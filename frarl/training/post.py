@@ -83,8 +83,8 @@ def evaluate_run(
     metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead.
 
     A user-env run has one set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded
-    draws from its search space (:func:`frarl.training.run_policy.evaluate_user_policy`),
-    reported, not saved.
+    draws from its search space (:func:`frarl.training.run_policy.evaluate_user_policy`);
+    with ``n`` None the metrics of that set are saved as ``evaluation/test.json``, as above.
 
     Raises:
         ConfigError: On a bad run folder, or ``random`` or no search space on a user-env run.
@@ -96,7 +96,10 @@ def evaluate_run(
                 f"--scenarios {scenarios}: a run on env.id {cfg.env.id} has one evaluation set "
                 "(test: seeded draws from falsification.space)"
             )
-        return {**evaluate_user_policy(cfg, model, n), "steps": int(model.num_timesteps)}
+        metrics = {**evaluate_user_policy(cfg, model, n), "steps": int(model.num_timesteps)}
+        if n is None:
+            write_json(RunFolder(Path(out)).evaluation(scenarios), metrics)
+        return metrics
     data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
     params = world_params(cfg.env)
     metrics = evaluate(model, data, system=cfg.system, name=scenarios, params=params).to_dict()

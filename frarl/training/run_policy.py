@@ -22,6 +22,19 @@ def is_user_env(cfg: Any) -> bool:
     return cfg.env.id is not None
 
 
+def evaluation_sets(cfg: Any) -> tuple[str, ...]:
+    """The scenario sets ``frarl evaluate`` (and ``frarl train`` at the end) measures a run on.
+
+    Car following: ``test`` and ``random``. A user env: ``test`` (seeded draws from
+    ``falsification.space``, :func:`evaluate_user_policy`) where the config has a spec and a
+    search space, else none.
+    """
+    if not is_user_env(cfg):
+        return ("test", "random")
+    f = cfg.falsification
+    return ("test",) if f.spec is not None and f.space else ()
+
+
 def load_policy(path: str | Path, cfg: Any) -> Any:
     """The PPO agent saved at ``path`` by a run of ``cfg``, loaded without unpickling.
 

@@ -1,0 +1,146 @@
+"""Issue 11: a user-env run (`env: {id: ...}`) gets what a car-following run gets.
+
+Learning curves, checkpoints and an exact resume through the trainer's machinery, the saved
+evaluation, `frarl report`, and file paths read from the config's folder.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from frarl.cli import main
+from frarl.examples import pendulum
+from frarl.reporting import load_run, write_report
+from frarl.training import checkpoint as ckpt
+from frarl.training.config import load_config
+from frarl.training.run_folder import RunBusyError, RunFolder, RunLock
+from frarl.training.run_policy import load_policy
+from frarl.training.trainer import resume, train
+
+SPACE = {
+    "initial": {"theta0": [-0.1, 0.1]},
+    "inputs": {"gust": {"bounds": [-4.5, 4.5], "control_points": 6}},
+    "horizon": 5.0,
+    "dt": 0.05,
+}
+
+
+def _config(method: str) -> dict:
+    """1536 steps in iterations of 256; curves and checkpoints every 512; rounds from 512."""
+    return {
+        "method": method,
+        "total_steps": 1536,
+        "warmup_steps": 300,
+        "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
+        "env": {"id": "frarl/Pendulum-v0", "n_envs": 2},
+        "falsification": {
+            "spec": "specs/pendulum.mtl",  # relative: read from the config's folder
+            "spec_name": "upright",
+            "space": SPACE,
+            "every_iterations": 2,
+            "n_scenarios": 3,
+            "budget": 40,
+            "max_runs": 1,
+        },
+        "rarl": {"protagonist_iterations": 2},
+        "evaluation": {"every_steps": 512, "n_scenarios": 8},
+        "checkpoint": {"every_steps": 512, "keep": 2},
+    }
+
+
+def _write_config(folder, method: str):
+    (folder / "specs").mkdir(parents=True, exist_ok=True)
+    shutil.copy(pendulum.SPEC_PATH, folder / "specs" / "pendulum.mtl")
+    path = folder / f"{method}.yaml"
+    path.write_text(yaml.safe_dump(_config(method)), encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def frarl_run(tmp_path_factory):
+    """A FRARL run on the pendulum trained by `frarl train` from another working directory."""
+    root = tmp_path_factory.mktemp("user_env_runs")
+    config = _write_config(root / "configs", "frarl")
+    elsewhere = root / "elsewhere"
+    elsewhere.mkdir()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(elsewhere)
+        assert main(["train", str(config), "--out", str(root / "run"), "--no-progress"]) == 0
+    return config, root / "run"
+
+
+@pytest.mark.parametrize("method", ["frarl", "rarl"])
+def test_stopped_and_resumed_equals_the_uninterrupted_run_bit_for_bit(tmp_path, frarl_run, method):
+    config = frarl_run[0] if method == "frarl" else _write_config(tmp_path, method)
+    cfg = load_config(config)
+    whole = frarl_run[1] if method == "frarl" else train(cfg, tmp_path / "whole", progress=False)
+    stopped = train(cfg, tmp_path / "stopped", progress=False, stop_at=1100)  # mid-rollout
+    run = RunFolder(stopped)
+    assert run.read_status()["state"] == "running"
+    assert [p.name for p in ckpt.list_checkpoints(run)] == ["step_000000512", "step_000001024"]
+    with RunLock(stopped), pytest.raises(RunBusyError):  # the run lock of car-following runs
+        resume(stopped, progress=False)
+    resume(stopped, progress=False)
+    assert run.read_status()["state"] == "finished"
+    a = load_policy(whole / "model.zip", cfg).policy.state_dict()
+    b = load_policy(stopped / "model.zip", cfg).policy.state_dict()
+    for name in a:
+        np.testing.assert_array_equal(a[name].numpy(), b[name].numpy(), err_msg=name)
+    curves = (whole / "curves.csv").read_text()
+    assert curves == (stopped / "curves.csv").read_text()
+    assert [int(line.split(",")[0]) for line in curves.splitlines()[1:]] == [0, 512, 1024, 1536]
+    if method == "frarl":
+        log, again = (
+            [line.split(",")[:8] for line in (folder / "falsification_log.csv").read_text().split()]
+            for folder in (whole, stopped)
+        )
+        assert log == again  # all but the wall time
+        assert [row[0] for row in log[1:]] == ["512", "1024"]
+        assert (stopped / "falsified_pool.npz").is_file()
+
+
+def test_the_run_records_the_spec_read_from_the_config_folder(frarl_run, tmp_path, capsys):
+    config, run = frarl_run
+    recorded = yaml.safe_load((run / "config.yaml").read_text())["falsification"]["spec"]
+    assert recorded == str(config.parent / "specs" / "pendulum.mtl")
+    bad = yaml.safe_load(config.read_text())
+    bad["falsification"]["spec"] = "specs/missing.mtl"
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad, sort_keys=False))
+    assert main(["train", str(path), "--out", str(tmp_path / "never"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "falsification.spec 'specs/missing.mtl' is not a file" in err
+    assert str(tmp_path / "specs" / "missing.mtl") in err
+    assert not (tmp_path / "never").exists()
+
+
+def test_evaluate_saves_the_full_set_json_and_report_reads_the_run(frarl_run, tmp_path, capsys):
+    _, run = frarl_run
+    saved = json.loads((run / "evaluation" / "test.json").read_text())  # frarl train's final
+    assert saved["steps"] == 1536
+    assert saved["n_episodes"] == 8
+    assert main(["evaluate", str(run), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == saved
+    assert main(["evaluate", str(run), "--json", "--n", "2"]) == 0  # a subset is not saved
+    assert json.loads(capsys.readouterr().out)["n_episodes"] == 2
+    assert json.loads((run / "evaluation" / "test.json").read_text()) == saved
+    falsified = ["falsify", str(run), "--runs", "1", "--budget", "30", "--json"]
+    assert main(falsified) in (0, 1)
+    capsys.readouterr()
+
+    summary = load_run(run)
+    assert (summary.system, summary.method) == ("frarl/Pendulum-v0", "frarl")
+    report = write_report([run], tmp_path / "report")
+    text = report.read_text()
+    assert "frarl/Pendulum-v0" in text
+    rate = f"{100 * saved['violation_rate']:.3g}%"
+    row = next(line for line in text.splitlines() if line.startswith("| frarl/Pendulum-v0 |"))
+    assert rate in row
+    assert f"{saved['mean_return']:.4g}" in row
+    assert "1/1" in text or "0/1" in text  # the falsification table
+    assert (tmp_path / "report" / "curves_frarl_Pendulum_v0_test.png").is_file()
