@@ -172,6 +172,7 @@ def _pendulum_config(method, **falsification):
             "warmup_steps": 300,
             "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
             "env": {"id": "frarl/Pendulum-v0", "kwargs": {"max_torque": 6.0}, "n_envs": 2},
+            "evaluation": {"n_scenarios": 16},  # learning-curve points at steps 0 and 1024
             "falsification": {
                 "spec": str(pendulum.SPEC_PATH),
                 "space": space,
