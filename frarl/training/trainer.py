@@ -20,6 +20,10 @@ A checkpoint taken at step n records that the hooks of step n already ran; a res
 it, truncates the logs to step n and continues with ``learn(..., reset_num_timesteps=False)``.
 The episodes in flight at the checkpoint continue where they were
 (:mod:`frarl.training.episode_state`), so a resumed run ends bit for bit like an uninterrupted one.
+
+A run on a user's scenario env (``env: {id: ...}``) trains in this same loop:
+:func:`trainer_class` picks :class:`frarl.training.user_env.UserEnvTrainer`, a subclass that
+replaces only the world (:meth:`Trainer.build_world` and the methods after it).
 """
 
 from __future__ import annotations
