@@ -9,6 +9,20 @@ uniform random start, or from the best points of a cross-entropy warm-up
 (``init="cross-entropy"``), and restarts a chain from a fresh uniform point when its best
 robustness has not improved for ``patience`` steps (or its gradient vanishes).
 
+Line search (``line_search=n > 0``) replaces Adam by a projected backtracking search along the
+*projection arc* (Bertsekas, Nonlinear Programming, sec. 2.3): from a chain's point ``x`` with
+gradient ``g``, the next round proposes the ``n`` points ``P(x - alpha_j g / |g|_inf)``,
+``alpha_j = alpha 2^-j`` (``P`` clips into the box; ``alpha = 1`` first, so the largest step
+moves the steepest coordinate across the whole box and saturates every coordinate whose
+gradient is within a factor 2 of it). The chain moves to the best of them if it improves on
+``x``, and the next arc starts at twice the accepted step (at most 1); otherwise the next arc
+continues the backtracking below the smallest step tried, and after ``patience`` arcs without
+improvement the chain restarts from a fresh uniform point. The gradient of every proposed point
+is taken (all are candidates to move to), so the arc costs ``n`` simulations like any other
+``n`` points. The robustness of a trajectory jumps where a mode switch moves between steps
+(chasing cars): the arc's large steps jump across such switches, the small ones stay inside
+the current mode sequence where the gradient is exact.
+
 Counting. Each proposed point costs one forward + backward pass of the torch simulation (in
 :meth:`ask`, where the gradient is taken) and one numpy simulation by :func:`falsify`'s loop,
 which recomputes the robustness with the exact numpy engine: that is the value told back,
@@ -51,7 +65,7 @@ class DifferentiableSystem(Protocol):
 
 
 class GradientDescent(Falsifier):
-    """Projected Adam over [0, 1]^d with restarts (module docstring).
+    """Projected Adam, or a projected line search, over [0, 1]^d with restarts (module docstring).
 
     Args:
         learning_rate: Adam's step size in unit-box coordinates.
@@ -60,6 +74,7 @@ class GradientDescent(Falsifier):
         init: ``"random"`` (uniform starts) or ``"cross-entropy"`` (start from the best
             points of ``init_samples`` cross-entropy simulations).
         init_samples: Simulations of the cross-entropy warm-up.
+        line_search: Points of the projection arc per step (module docstring); 0: Adam.
         gradient: ``"exact"``, ``"logsumexp"`` or ``"gmsr"`` (:mod:`mtlfalsify.torch.smooth`).
         temperature: Temperature of ``logsumexp``.
         beta1: Adam's first-moment decay.
@@ -79,6 +94,7 @@ class GradientDescent(Falsifier):
         init_samples: int = 0,
         gradient: str = "exact",
         temperature: float = 0.1,
+        line_search: int = 0,
         beta1: float = 0.9,
         beta2: float = 0.999,
         seed: Seed = 0,
@@ -91,6 +107,7 @@ class GradientDescent(Falsifier):
         self.init_samples = init_samples
         self.gradient = gradient
         self.temperature = temperature
+        self.line_search = line_search
         self.beta1 = beta1
         self.beta2 = beta2
         self._problem: tuple[Any, Any, Any] | None = None
@@ -134,6 +151,8 @@ class GradientDescent(Falsifier):
             raise ConfigError(f"chains must be a positive integer, got {self.chains!r}")
         if not (isinstance(self.patience, int) and self.patience >= 1):
             raise ConfigError(f"patience must be a positive integer, got {self.patience!r}")
+        if not (isinstance(self.line_search, int) and self.line_search >= 0):
+            raise ConfigError(f"line_search must be an integer >= 0, got {self.line_search!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ConfigError(f"learning_rate must be positive, got {self.learning_rate!r}")
         warmup = self.init_samples if self.init == "cross-entropy" else 0
@@ -151,18 +170,23 @@ class GradientDescent(Falsifier):
         self._stall = np.zeros(self.chains, dtype=np.int64)
         self._grad = np.zeros(shape)
         self._asked = 0
+        self._alpha = np.ones(self.chains)  # line search: the next arc's largest step
+        self._pending: list[tuple[int, float, FloatArray]] = []  # (chain, alpha, point)
+        self._asked_grad = np.zeros((0, self.dim))
 
     @property
     def batch_size(self) -> int:
-        """The chains, or a warm-up round."""
+        """The chains (Adam), their arcs (line search), or a warm-up round."""
         if self._seeder is not None and self._warmup_left > 0:
             return min(self._seeder.batch_size, self._warmup_left)
+        if self.line_search and self._pending:
+            return len(self._pending)
         return self.chains
 
     # ------------------------------------------------------------------ ask / tell
 
     def ask(self, n: int) -> FloatArray:
-        """Warm-up points, or the chains' current points (their gradients are taken here)."""
+        """Warm-up points, the chains' points (Adam) or arcs; their gradients are taken here."""
         if self._seeder is not None and self._warmup_left > 0:
             self._asked = min(n, self._warmup_left)
             return self._seeder.ask(self._asked)
@@ -173,13 +197,20 @@ class GradientDescent(Falsifier):
             )
         if self._x is None:
             self._x = self._initial_points()
+            if self.line_search:  # the starts are the first "arc" (alpha 0.5: next arc at 1)
+                self._pending = [(c, 0.5, self._x[c].copy()) for c in range(self.chains)]
+        if self.line_search:
+            self._asked = min(n, len(self._pending))
+            points = np.array([p for _, _, p in self._pending[: self._asked]])
+            self._asked_grad = self._gradient(points)
+            return points
         self._asked = min(n, self.chains)
         points = self._x[: self._asked].copy()
         self._grad[: self._asked] = self._gradient(points)
         return points
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
-        """Adam step of every chain told, or a restart where it stalled."""
+        """Adam step (or arc search) of every chain told, or a restart where it stalled."""
         points, rho = check_told(points, robustness, self.dim)
         if self._seeder is not None and self._warmup_left > 0:
             self._seeder.tell(points, rho)
@@ -187,6 +218,9 @@ class GradientDescent(Falsifier):
             self._warmup_left -= len(rho)
             return
         assert self._x is not None
+        if self.line_search:
+            self._tell_arc(points, rho)
+            return
         rows = np.arange(len(rho))
         improved = rho < self._best[rows]
         self._best[rows] = np.minimum(self._best[rows], rho)
@@ -196,10 +230,48 @@ class GradientDescent(Falsifier):
         restart = (self._stall[rows] >= self.patience) | flat
         self._adam(rows[~restart])
         for row in rows[restart]:
-            self._x[row] = self.rng.random(self.dim)
-            self._m[row] = self._v[row] = 0.0
-            self._steps[row] = self._stall[row] = 0
-            self._best[row] = math.inf
+            self._restart(row)
+
+    def _restart(self, chain: int) -> None:
+        """Send ``chain`` to a fresh uniform point (line search: its next, one-point arc)."""
+        assert self._x is not None
+        self._x[chain] = self.rng.random(self.dim)
+        self._m[chain] = self._v[chain] = 0.0
+        self._steps[chain] = self._stall[chain] = 0
+        self._best[chain] = math.inf
+        self._alpha[chain] = 1.0
+
+    def _tell_arc(self, points: FloatArray, rho: FloatArray) -> None:
+        """Move each chain to the best point of its arc if it improved, then plan the next arcs."""
+        assert self._x is not None
+        told = self._pending[: len(rho)]
+        self._pending = []
+        owners = np.array([c for c, _, _ in told])
+        for chain in range(self.chains):
+            rows = np.flatnonzero(owners == chain)
+            if rows.size == 0:
+                continue
+            best = rows[int(np.argmin(rho[rows]))]
+            if rho[best] < self._best[chain]:
+                self._x[chain], self._best[chain] = points[best], rho[best]
+                self._grad[chain] = self._asked_grad[best]
+                self._alpha[chain] = min(1.0, 2.0 * told[best][1])
+                self._stall[chain] = 0
+            else:
+                self._alpha[chain] = min(told[r][1] for r in rows) / 2.0
+                self._stall[chain] += 1
+        for chain in range(self.chains):
+            grad = self._grad[chain]
+            flat = not np.isfinite(grad).all() or np.abs(grad).max() == 0
+            if self._stall[chain] >= self.patience or flat:
+                self._restart(chain)
+                self._pending.append((chain, 0.5, self._x[chain].copy()))
+                continue
+            direction = grad / np.abs(grad).max()
+            for j in range(self.line_search):
+                alpha = self._alpha[chain] / 2.0**j
+                point = np.clip(self._x[chain] - alpha * direction, 0.0, 1.0)
+                self._pending.append((chain, alpha, point))
 
     def _adam(self, rows: np.ndarray) -> None:
         assert self._x is not None

@@ -126,3 +126,68 @@ def test_bad_options_are_config_errors():
             budget=5,
             options={"init": "sobol"},
         )
+
+
+def test_line_search_proposes_the_projection_arc():
+    # After the start (one point, its gradient taken), the next round is the arc
+    # P(x - 2^-j g / |g|_inf), j = 0..n-1, clipped into the box, with g the torch gradient.
+    from mtlfalsify.falsify.gradient import GradientDescent
+    from mtlfalsify.torch import TorchMonitor
+
+    spec = parse("G (h < 0.9)")
+    falsifier = GradientDescent(line_search=3, seed=4)
+    falsifier.reset(SPACE.dim)
+    falsifier.bind(Tank(), spec, SPACE)
+    start = falsifier.ask(falsifier.batch_size)
+    assert start.shape == (1, SPACE.dim)
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(start), SPACE.times))
+    falsifier.tell(start, rho)
+    x = torch.tensor(start, requires_grad=True)
+    TorchMonitor(spec.formula).robustness(Tank().simulate_torch(*decode(SPACE, x), SPACE.times))[
+        0
+    ].backward()
+    direction = x.grad.numpy()[0] / np.abs(x.grad.numpy()).max()
+    assert falsifier.batch_size == 3
+    arc = falsifier.ask(3)
+    expected = np.clip(start[0] - np.array([1.0, 0.5, 0.25])[:, None] * direction, 0.0, 1.0)
+    np.testing.assert_array_equal(arc, expected)
+
+
+def test_line_search_finds_a_planted_violation_deterministically():
+    spec = parse("G (h < 0.9)")
+    runs = [
+        falsify(
+            Tank(), spec, SPACE, method="gradient", budget=40, seed=2, options={"line_search": 3}
+        )
+        for _ in range(2)
+    ]
+    assert runs[0].falsified
+    assert runs[0].robustness < 0
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(runs[0].point), SPACE.times))
+    assert float(rho[0]) == runs[0].robustness
+    np.testing.assert_array_equal(runs[0].point, runs[1].point)
+    assert runs[0].simulations_to_falsification == runs[1].simulations_to_falsification
+
+
+@settings(max_examples=6, deadline=None)
+@given(threshold=st.floats(0.2, 3.0), seed=st.integers(0, 100), chains=st.integers(1, 2))
+def test_line_search_never_falsified_with_nonnegative_robustness(threshold, seed, chains):
+    spec = parse(f"G (h < {threshold})")
+    options = {"line_search": 3, "patience": 1, "chains": chains}
+    result = falsify(Tank(), spec, SPACE, method="gradient", budget=11, seed=seed, options=options)
+    assert result.simulations <= 11  # a truncated last arc is handled
+    assert result.falsified == (result.robustness < 0)
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(result.point), SPACE.times))
+    assert float(rho[0]) == result.robustness
+
+
+def test_bad_line_search_is_a_config_error():
+    with pytest.raises(ConfigError, match="line_search"):
+        falsify(
+            Tank(),
+            parse("G (h < 0.9)"),
+            SPACE,
+            method="gradient",
+            budget=5,
+            options={"line_search": -1},
+        )
