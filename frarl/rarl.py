@@ -162,10 +162,25 @@ def alternation(iteration: int, start: int, protagonist_iterations: int) -> tupl
     )
 
 
-class _StopAware(CallbackList):
-    """The protagonist's callbacks, remembering whether one of them stopped training."""
+class _ProtagonistCallbacks(CallbackList):
+    """The protagonist's callbacks, plus RARL's own bookkeeping around them.
 
-    stopped = False
+    It remembers whether a callback stopped training, and puts ``records`` (the last
+    adversary round's log keys) into the protagonist's logger when its next ``learn`` starts:
+    SB3 configures a model's logger inside ``learn`` (a loaded model has none before), so keys
+    recorded between two ``learn`` calls would be lost or fail.
+    """
+
+    def __init__(self, callbacks: list[BaseCallback]) -> None:
+        super().__init__(callbacks)
+        self.stopped = False
+        self.records: dict[str, float] = {}
+
+    def _on_training_start(self) -> None:
+        for key, value in self.records.items():
+            self.logger.record(key, value)
+        self.records = {}
+        super()._on_training_start()
 
     def _on_step(self) -> bool:
         go = super()._on_step()
@@ -225,7 +240,7 @@ def learn(
     rollout = protagonist.n_steps * protagonist.get_env().num_envs
     per_round = adversary_iterations * adversary.n_steps * adversary.get_env().num_envs
     start = warmup_steps // rollout + 1
-    watch = _StopAware(
+    watch = _ProtagonistCallbacks(
         callback if isinstance(callback, list) else [] if callback is None else [callback]
     )
     while protagonist.num_timesteps < total_timesteps:
@@ -235,7 +250,7 @@ def learn(
         if adversary.num_timesteps < rounds * per_round:  # the adversary's turn (mu frozen)
             pro_env.opponent = adversary
             adversary.learn(per_round, reset_num_timesteps=False)
-            _log_adversary(protagonist, adversary)
+            watch.records = _adversary_records(adversary)
         pro_env.opponent = adversary if rounds else None
         steps = min(chunk * rollout, total_timesteps - protagonist.num_timesteps)
         protagonist.learn(steps, callback=watch, reset_num_timesteps=False)
@@ -244,9 +259,10 @@ def learn(
     return protagonist
 
 
-def _log_adversary(protagonist: Any, adversary: Any) -> None:
-    """Record the adversary's steps and mean episode return (``-r``) in the protagonist's log."""
-    protagonist.logger.record("rarl/adversary_steps", adversary.num_timesteps)
+def _adversary_records(adversary: Any) -> dict[str, float]:
+    """The log keys of an adversary round: its steps and mean episode return (``-r``)."""
+    records = {"rarl/adversary_steps": adversary.num_timesteps}
     episodes = [e["r"] for e in adversary.ep_info_buffer or []]
     if episodes:
-        protagonist.logger.record("rarl/adversary_ep_rew_mean", float(np.mean(episodes)))
+        records["rarl/adversary_ep_rew_mean"] = float(np.mean(episodes))
+    return records

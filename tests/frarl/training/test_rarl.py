@@ -5,6 +5,7 @@ uninterrupted run ends."""
 
 from __future__ import annotations
 
+import csv
 import doctest
 
 import pytest
@@ -12,13 +13,14 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor
 
 from frarl import rarl
 from frarl.envs.vec_env import CarFollowingVecEnv
 from frarl.examples import pendulum
 from frarl.training.data import scenario_set
-from frarl.training.ppo import make_ppo
+from frarl.training.ppo import make_ppo, use_one_torch_thread
 from frarl.training.run_folder import RunFolder
 from frarl.training.trainer import resume, train
 from mtlfalsify.errors import ConfigError
@@ -81,6 +83,7 @@ def test_frarl_train_rarl_is_the_public_learn_and_resumes_bit_for_bit(tiny, tmp_
 
 
 def _pendulum_pair():
+    use_one_torch_thread()  # as frarl train does: tiny updates on a busy machine
     kwargs = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "seed": 0}
 
     def role_env(role):
@@ -108,17 +111,33 @@ def learn_calls(monkeypatch):
 def test_learn_continues_saved_models_inside_their_round(tmp_path, learn_calls):
     # 128 steps per iteration; warmup 0: rounds begin at iterations 1, 3, 5 (N_mu = 2)
     protagonist, adversary, role_env = _pendulum_pair()
+
+    def reload(protagonist, adversary):
+        protagonist.save(tmp_path / "pro.zip")
+        adversary.save(tmp_path / "adv.zip")
+        learn_calls.clear()
+        return (
+            PPO.load(tmp_path / "pro.zip", env=role_env("protagonist")),
+            PPO.load(tmp_path / "adv.zip", env=role_env("adversary")),
+        )
+
+    rarl.learn(protagonist, adversary, 384, protagonist_iterations=2)
+    assert learn_calls == [("pro", 128), ("adv", 128), ("pro", 256)]
+    # stopped where round 2 begins: its adversary iterations come first (the loaded
+    # protagonist has no logger yet; the round's log keys wait for its learn)
+    protagonist, adversary = reload(protagonist, adversary)
     rarl.learn(protagonist, adversary, 512, protagonist_iterations=2)
-    assert learn_calls == [("pro", 128), ("adv", 128), ("pro", 256), ("adv", 128), ("pro", 128)]
-    protagonist.save(tmp_path / "pro.zip")
-    adversary.save(tmp_path / "adv.zip")
-    learn_calls.clear()
-    protagonist = PPO.load(tmp_path / "pro.zip", env=role_env("protagonist"))
-    adversary = PPO.load(tmp_path / "adv.zip", env=role_env("adversary"))
+    assert learn_calls == [("adv", 128), ("pro", 128)]
+    # stopped inside round 2, whose adversary iterations were done: none again
+    protagonist, adversary = reload(protagonist, adversary)
+    protagonist.set_logger(configure(str(tmp_path / "log"), ["csv"]))
     rarl.learn(protagonist, adversary, 768, protagonist_iterations=2)
-    # iteration 4 is inside round 2, whose adversary iterations were done: none again
     assert learn_calls == [("pro", 128), ("adv", 128), ("pro", 128)]
     assert (protagonist.num_timesteps, adversary.num_timesteps) == (768, 3 * 128)
+    protagonist.logger.close()
+    with open(tmp_path / "log" / "progress.csv") as handle:
+        logged = [row["rarl/adversary_steps"] for row in csv.DictReader(handle)]
+    assert logged == ["", "384"]  # the round's keys, in the row of the iteration after it
 
 
 def test_learn_stops_when_a_callback_stops_training(learn_calls):
