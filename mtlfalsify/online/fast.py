@@ -88,6 +88,8 @@ class Engine:
         sample: The current sample's signals (floats or ``(B,)`` arrays).
     """
 
+    compiled = False  # (:class:`mtlfalsify.online.compiled.CompiledEngine`: True)
+
     def __init__(self, rows: int) -> None:
         self.rows = rows
         self.root: _Node
@@ -119,12 +121,21 @@ class Engine:
                 node.step = node.finished
         return self.root.step()
 
-    def trim(self) -> None:
-        """Forget the timestamps no node reads any more (in blocks: amortised O(1))."""
-        need = min(node.need() for node in self.nodes)
-        del self.times[: need - self.base]
-        self.base = need
-        self.trim_at = len(self.times) + TRIM_AFTER
+    def time_at(self, index: int) -> float:
+        """The timestamp of absolute sample ``index`` (one the nodes still hold)."""
+        return self.times[index - self.base]
+
+    def times_between(self, first: int, last: int) -> list:
+        """The timestamps of absolute samples ``[first, last)``."""
+        return self.times[first - self.base : last - self.base]
+
+    def maybe_trim(self) -> None:
+        """Forget the timestamps no node reads any more, in blocks (amortised O(1))."""
+        if len(self.times) > self.trim_at:
+            need = min(node.need() for node in self.nodes)
+            del self.times[: need - self.base]
+            self.base = need
+            self.trim_at = len(self.times) + TRIM_AFTER
 
 
 class _Node:

@@ -150,7 +150,7 @@ class OnlineMonitor:
         # per-sample fast path (block 1): verdicts at once; the chunk engine follows in blocks
         self._fast = None
         if block == 1 and not boolean:
-            self._fast = fast_path.build(formula, rows, self.until, batch is not None)
+            self._fast = _fast_engine(formula, rows, self.until, batch is not None)
         self._sync_block = SYNC_BLOCK if batch is None else SYNC_BLOCK_BATCH
         # lazy: a formula without past operators reads no sample before its pending ones, so
         # the chunk engine can start late from the samples [_kept_base, n) (at absolute index
@@ -182,7 +182,10 @@ class OnlineMonitor:
             TraceError: A missing signal, a non-finite value or time, a time not after the
                 previous one, or non-finite arithmetic; the monitor is left unchanged.
         """
-        if self._fast is not None:
+        fast = self._fast
+        if fast is not None:
+            if fast.compiled:
+                return self._update_compiled(time, signals)
             if self.batch is None:
                 return self._update_scalar(time, signals)
             return self._update_fast(time, signals)
@@ -276,7 +279,7 @@ class OnlineMonitor:
             first = fast.root.done - 1
             if len(out) == 1 and first >= self._delivered and first:  # the steady state
                 times, values = np.empty(1), np.empty(1)
-                times[0] = fast.times[first - fast.base]
+                times[0] = fast.time_at(first)
                 values[0] = out[0]
                 self._delivered = first + 1
                 verdicts = _new(Verdicts)
@@ -285,11 +288,44 @@ class OnlineMonitor:
                 verdicts = self._fast_verdicts(out)
         return self._after_fast_step(verdicts)
 
+    def _update_compiled(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
+        """:meth:`_update_scalar` on the compiled engine (:mod:`mtlfalsify.online.compiled`).
+
+        Python floats only, written straight into the engine's signal slots; anything else
+        takes :meth:`_update_fast` (which validates, converts, or raises). A lone steady-state
+        verdict is a :class:`_Single`, whose arrays are built when read.
+        """
+        fast = self._fast
+        if time.__class__ is not float or not time > self._fast_last or time - time != 0.0:
+            return self._update_fast(time, signals)
+        slots = fast.slots
+        for j, name in fast.named_slots:
+            value = signals.get(name)
+            if value.__class__ is not float or value - value != 0.0:
+                return self._update_fast(time, signals)
+            slots[j] = value
+        count, at, value = fast.take(time)
+        self._kept.append(signals)  # (the call's own keyword dict: nobody else holds it)
+        self._kept_times.append(time)
+        self._fast_last = time
+        verdicts = self._empty
+        if count:
+            first = fast.done - count
+            if count == 1 and first >= self._delivered and first:  # the steady state
+                self._delivered = first + 1
+                verdicts = _new(_Single)
+                verdicts.__dict__.update(_time=at, _value=value)
+            else:
+                verdicts = self._fast_verdicts(fast.values_between(first, fast.done))
+        if len(self._kept_times) >= self._kept_limit:
+            self._forget_kept() if self._lazy else self._flush()
+        if self._pending.times.size:
+            return self._deliver(verdicts)
+        return verdicts
+
     def _after_fast_step(self, verdicts: Verdicts) -> Verdicts:
         """Trim the fast nodes, hand kept samples to the chunk engine when due, deliver."""
-        fast = self._fast
-        if len(fast.times) > fast.trim_at:
-            fast.trim()
+        self._fast.maybe_trim()
         if len(self._kept_times) >= self._kept_limit:
             self._forget_kept() if self._lazy else self._flush()
         if self._pending.times.size:
@@ -307,12 +343,11 @@ class OnlineMonitor:
             count = len(out)
         if not count:
             return self._empty
-        at = first - fast.base
         values = np.array(out) if self.batch is None else np.stack(out, axis=1)
         if first == 0:
             self._first = np.array(values[..., 0], ndmin=1)
         self._delivered = first + count
-        return _verdicts(np.array(fast.times[at : at + count]), values)
+        return _verdicts(np.array(fast.times_between(first, first + count)), values)
 
     def _forget_kept(self) -> None:
         """Lazy mode: drop the kept samples before the first pending one (amortised O(1))."""
@@ -646,6 +681,20 @@ def _as_column(value: ArrayLike) -> FloatArray | ArrayLike:
         return value
 
 
+def _fast_engine(formula: ast.Formula, rows: int, until: str, batched: bool):
+    """The per-sample engine: compiled for one stream where it can be, else the Python nodes.
+
+    (:mod:`mtlfalsify.online.compiled` loads numba: imported only for a one-stream monitor.)
+    """
+    if not batched:
+        from mtlfalsify.online import compiled
+
+        engine = compiled.build(formula, until)
+        if engine is not None:
+            return engine
+    return fast_path.build(formula, rows, until, batched)
+
+
 def _reads_the_past(formula: ast.Formula) -> bool:
     """Whether ``formula`` has a past operator (H, O, S): its values read earlier samples."""
     if isinstance(formula, (ast.Historically, ast.Once, ast.Since)):
@@ -668,6 +717,37 @@ def _verdicts(times: FloatArray, robustness: FloatArray) -> Verdicts:
     verdicts = _new(Verdicts)
     verdicts.__dict__.update(times=times, robustness=robustness)
     return verdicts
+
+
+class _Single(Verdicts):
+    """One verdict whose ``times`` and ``robustness`` arrays are built when first read.
+
+    The per-sample path returns one of these per final verdict; most callers read the
+    robustness only, so the time array is usually never made.
+    """
+
+    def __len__(self) -> int:
+        return 1
+
+    def __repr__(self) -> str:
+        return f"Verdicts(times={self.times!r}, robustness={self.robustness!r})"
+
+    @property
+    def times(self) -> FloatArray:  # type: ignore[override]
+        """Shape ``(1,)``."""
+        return self._array("_times", self._time)
+
+    @property
+    def robustness(self) -> FloatArray:  # type: ignore[override]
+        """Shape ``(1,)``."""
+        return self._array("_robustness", self._value)
+
+    def _array(self, key: str, value: float) -> FloatArray:
+        cached = self.__dict__.get(key)
+        if cached is None:
+            cached = self.__dict__[key] = np.empty(1)
+            cached[0] = value
+        return cached
 
 
 def _joined(first: Verdicts, second: Verdicts) -> Verdicts:

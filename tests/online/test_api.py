@@ -9,6 +9,7 @@ import pytest
 
 import mtlfalsify
 from mtlfalsify import MtlError, Trace, TraceError, parse
+from mtlfalsify.online.monitor import Verdicts
 
 
 def _stream(monitor, times, **signals):
@@ -236,3 +237,16 @@ def test_a_value_or_time_that_is_not_a_number_is_a_trace_error(block, text):
     with pytest.raises(TraceError, match="not a number"):
         monitor.update("noon", x=1.0)
     assert monitor.samples == 0
+
+
+def test_a_per_sample_verdict_reads_as_verdicts():
+    """The per-sample path's lone verdict builds its arrays when read, as Verdicts would."""
+    monitor = parse("G[0, 1] (x > 0)").online()
+    out = [monitor.update(float(t), x=v) for t, v in enumerate([2.0, 3.0, 1.0, 4.0])]
+    one = out[-1]
+    assert isinstance(one, Verdicts)
+    assert len(one) == 1
+    assert one.robustness is one.robustness  # built once
+    np.testing.assert_array_equal(one.times, [1.0])
+    np.testing.assert_array_equal(one.robustness, [1.0])
+    assert repr(one) == "Verdicts(times=array([1.]), robustness=array([1.]))"

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mtlfalsify import Trace, parse
-from mtlfalsify.online import OnlineMonitor, fast
+from mtlfalsify.online import OnlineMonitor, compiled, fast
 from mtlfalsify.online import monitor as monitor_module
 from mtlfalsify.semantics.robustness import UNTIL_VARIANTS, compile_formula
 from mtlfalsify.syntax import ast
@@ -174,11 +174,15 @@ def fast_cases(draw):
 def test_fast_path_equals_offline_signal(until, case, data):
     trace, formula = case
     sync = data.draw(st.sampled_from([1, 3, 7, 4096]))
+    python_nodes = data.draw(st.booleans())  # one stream: the Python nodes, not compiled
     expected = compile_formula(formula, until=until).robustness_signal(trace)
     with pytest.MonkeyPatch.context() as patch:  # sync and trim every few samples
         patch.setattr(monitor_module, "SYNC_BLOCK", sync)
         patch.setattr(monitor_module, "SYNC_BLOCK_BATCH", sync)
         patch.setattr(fast, "TRIM_AFTER", 4)
+        patch.setattr(compiled, "INITIAL_CAPACITY", 2)  # the rings grow as the stream goes
+        if python_nodes:
+            patch.setattr(compiled, "build", lambda formula, until: None)
         monitor = OnlineMonitor(formula, batch=trace.batch_size, until=until)
     assert monitor._fast is not None, formula  # the fast path runs
     # one sample at a time, with RoSI / status queries now and then (they sync the chunk
@@ -249,6 +253,44 @@ def test_fast_path_verdicts_are_those_the_chunk_engine_finalises(case, data):
 def test_benchmark_formulas_take_the_fast_path(text):
     assert parse(text).online()._fast is not None
     assert parse(text).online(batch=4)._fast is not None
+    compiled_engine = isinstance(parse(text).online()._fast, compiled.CompiledEngine)
+    assert compiled_engine == ("H" not in text)  # past operators: the Python nodes
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        # hand-computed: G over [i, i + 2] (truncated at the end), F over [i, i + 1]
+        ("G[0, 2] (x > 0)", [-1.0, -1.0, -1.0, 2.0, 4.0]),
+        ("F[0, 1] (x < 0)", [-1.0, 1.0, 1.0, -2.0, -4.0]),
+        # strict until: max(psi_i, RU(i + 1, i + 2)), psi = -x, phi = x - 2; e.g. at 0:
+        # max(-1, max(psi_1, min(psi_2, phi_1))) = max(-1, max(-3, min(1, 1))) = 1
+        ("(x > 2) U[0, 2] (x < 0)", [1.0, 1.0, 1.0, -2.0, -4.0]),
+    ],
+)
+def test_compiled_engine_hand_computed(text, expected):
+    """x = 1, 3, -1, 2, 4 at t = 0..4; every verdict final one window after its sample."""
+    monitor = parse(text).online(until="strict")
+    assert isinstance(monitor._fast, compiled.CompiledEngine)
+    got = [monitor.update(float(t), x=v) for t, v in enumerate([1.0, 3.0, -1.0, 2.0, 4.0])]
+    got.append(monitor.finish())
+    np.testing.assert_array_equal(np.concatenate([g.robustness for g in got]), expected)
+
+
+def test_compiled_rings_grow_for_a_dense_window(monkeypatch):
+    """A burst of samples inside one window outgrows the rings; nothing read is lost."""
+    monkeypatch.setattr(compiled, "INITIAL_CAPACITY", 4)
+    text = "G[0, 1] (x > 0.5 -> F[0, 0.5] (x < 0)) & (x < 2) U[0, 1] (x < 0)"
+    times = np.concatenate([np.arange(5.0), 5.0 + np.arange(200) / 400, 6.0 + np.arange(5.0)])
+    x = np.sin(np.arange(times.size) * 0.7) * 2
+    spec = parse(text)
+    monitor = spec.online()
+    assert isinstance(monitor._fast, compiled.CompiledEngine)
+    got = [monitor.update(float(t), x=float(v)) for t, v in zip(times, x, strict=True)]
+    assert monitor._fast.rings.shape[1] >= 256  # (the window held 200 samples)
+    got.append(monitor.finish())
+    expected = spec.robustness_signal(Trace(times, {"x": x}))
+    np.testing.assert_array_equal(np.concatenate([g.robustness for g in got]), expected)
 
 
 @pytest.mark.parametrize(

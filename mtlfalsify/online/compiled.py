@@ -1,0 +1,462 @@
+"""The per-sample path for one stream, compiled: one numba call per sample for the formula.
+
+:mod:`mtlfalsify.online.fast` steps one Python object per sub-formula per sample; for one
+stream of Python floats this module runs the same node rules in one compiled call
+(:func:`step_kernel`), so a sample costs the call and not a few microseconds per node. The
+fragment: predicates over signals and numbers, the connectives, bounded future ``G``/``F``
+over any ``[a, b]`` and bounded ``U`` over ``[0, b]`` (every until variant); other formulas
+keep the Python nodes (:func:`build` returns None).
+
+The rules and their float operations are exactly those of :mod:`mtlfalsify.online.fast`
+(windows decided by the offline comparisons ``t_i + c_lo <= t_j <= t_i + c_hi``, values
+final once a sample past the window has arrived, until by the two-stack queue of clamp
+compositions, min and max as Python's ``min``/``max`` pick them); ``G``/``F`` keep a
+monotone wedge of window indices instead of a two-stack queue -- the same minimum or
+maximum of the same floats. Every node writes its values into a ring indexed by absolute
+sample index (``index & mask``), read by its parents; the rings keep the samples
+``[need, n)`` that some node still reads, and double (:meth:`CompiledEngine._grow`) before a
+sample would overwrite one of them, so memory is O(window) as for the Python nodes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mtlfalsify.online.nodes import is_plain
+from mtlfalsify.semantics import _common
+from mtlfalsify.semantics.robustness import _FLIPPED
+from mtlfalsify.syntax import ast
+
+INF = math.inf
+
+#: The rings' initial size (a power of two); they double when a window outgrows them.
+INITIAL_CAPACITY = 1024
+
+# node kinds
+PLAIN, NOT, AND, OR, IMPLIES, IFF, WINDOW, UNTIL = range(8)
+# plain predicate arithmetic: right - left, left - right, left, -|left - right|
+RIGHT_MINUS_LEFT, LEFT_MINUS_RIGHT, LEFT, MINUS_DISTANCE = range(4)
+# until variants
+STRICT, NON_STRICT, INCLUSIVE = range(3)
+
+# the columns of a node's row in the int table ``state`` (row 0: the stream)
+KIND, CHILD_A, CHILD_B, DONE, ROW, Q_LO, Q_HI, HEAD, TAIL, AUX, SIG_A, SIG_B, FRONT, BACK, TOTAL = (
+    range(15)
+)
+STATE_COLUMNS = 15
+# the columns of a node's row in the float table ``params`` (row 0: the sample's signals)
+C_LO, C_HI, NUM_A, NUM_B, TOTAL_P, TOTAL_Q = range(6)
+# the stream's row 0 of ``state``: samples taken, whether the stream ended, mask, root id
+N, CLOSED, MASK, ROOT = range(4)
+
+
+class CompiledEngine:
+    """The compiled per-sample engine of one formula over one stream.
+
+    It offers what the monitor reads of :class:`mtlfalsify.online.fast.Engine`: ``atoms``
+    (none: every atom is plain), ``sample`` (the latest sample's signals), :meth:`step`,
+    :meth:`finish`, ``root.done``, :meth:`time_at`, :meth:`times_between`, :meth:`maybe_trim`;
+    and, for the monitor's float-only path, :attr:`slots` and :meth:`take`.
+
+    Attributes:
+        rings: Float rings ``(rows, capacity)``: row 0 the timestamps, then each node's values
+            (an until node has four more rows: its front and back stacks, P and Q parts).
+        wedges: Int rings ``(rows, capacity)``: the wedge of window indices of each window node.
+        state: Int table ``(1 + nodes, STATE_COLUMNS)``; params: float table.
+    """
+
+    compiled = True
+
+    def __init__(self, nodes: list[dict], signals: tuple[str, ...]) -> None:
+        self.signals = signals
+        self.atoms: list = []
+        self.sample: dict = {}
+        self.root = self  # (``root.done``, as the Python engine's root node)
+        self.done = 0
+        count = len(nodes)
+        self.state = np.zeros((1 + count, STATE_COLUMNS), np.int64)
+        self.params = np.zeros((1 + count, max(6, len(signals))), np.float64)
+        self._kinds = np.array([node["kind"] for node in nodes], np.int64)
+        self._wedges = np.full(count, -1, np.int64)  # each window node's row of wedges
+        rows = 1  # (row 0 of the rings: the timestamps)
+        for k, node in enumerate(nodes, start=1):
+            row, children = self.state[k], node.get("children", ())
+            row[KIND], row[AUX], row[ROW] = node["kind"], node.get("aux", 0), rows
+            row[CHILD_A], row[CHILD_B] = (*children, 0, 0)[:2]
+            row[SIG_A], row[SIG_B] = node.get("signals", (-1, -1))
+            self.params[k, NUM_A], self.params[k, NUM_B] = node.get("numbers", (0.0, 0.0))
+            self.params[k, C_LO], self.params[k, C_HI] = node.get("window", (0.0, 0.0))
+            rows += 5 if node["kind"] == UNTIL else 1
+        windows = np.flatnonzero(self._kinds == WINDOW)
+        self._wedges[windows] = np.arange(windows.size)
+        self.state[0, ROOT] = count
+        self.state[0, MASK] = INITIAL_CAPACITY - 1
+        self._root_row = int(self.state[count, ROW])
+        self.rings = np.zeros((rows, INITIAL_CAPACITY))
+        self.wedges = np.zeros((max(windows.size, 1), INITIAL_CAPACITY), np.int64)
+        self.slots = self.params[0]  # the current sample's signals, in ``signals`` order
+        self.named_slots = tuple(enumerate(signals))
+
+    # ----------------------------------------------------------------- the monitor's view
+
+    def step(self, time: float) -> list:
+        """Take the sample at ``time`` (signals in :attr:`sample`); return the new root values."""
+        sample, slots = self.sample, self.slots
+        for j, name in self.named_slots:
+            slots[j] = sample[name]
+        count = self.take(time)[0]
+        return self.values_between(self.done - count, self.done)
+
+    def take(self, time: float) -> tuple[int, float, float]:
+        """Take the sample at ``time`` whose signals are in :attr:`slots` already.
+
+        Returns:
+            How many root values became final, the time and value of the first of them.
+        """
+        result = step_kernel(self.rings, self.wedges, self.state, self.params, self._wedges, time)
+        if result[0] < 0:  # a ring would overwrite a value still read: grow, then take it
+            self._grow()
+            result = step_kernel(
+                self.rings, self.wedges, self.state, self.params, self._wedges, time
+            )
+        self.done += result[0]
+        return result
+
+    def finish(self) -> list:
+        """End the stream: the remaining root values, windows truncated at the end."""
+        self.state[0, CLOSED] = 1
+        count = step_kernel(self.rings, self.wedges, self.state, self.params, self._wedges, 0.0)[0]
+        self.done += count
+        return self.values_between(self.done - count, self.done)
+
+    def values_between(self, first: int, last: int) -> list:
+        """The root values of absolute samples ``[first, last)`` (floats)."""
+        return self.rings[self._root_row, np.arange(first, last) & self._mask()].tolist()
+
+    def _mask(self) -> int:
+        return self.rings.shape[1] - 1
+
+    def time_at(self, index: int) -> float:
+        """The timestamp of absolute sample ``index`` (one the nodes still hold)."""
+        return float(self.rings[0, index & self._mask()])
+
+    def times_between(self, first: int, last: int) -> list:
+        """The timestamps of absolute samples ``[first, last)``."""
+        return self.rings[0, np.arange(first, last) & self._mask()].tolist()
+
+    def maybe_trim(self) -> None:
+        """Nothing to do: the rings drop what no node reads as they wrap."""
+
+    # ----------------------------------------------------------------- growth
+
+    def _grow(self) -> None:
+        """Double the rings, each live entry moved to its index in the larger ring."""
+        old_capacity = self.rings.shape[1]
+        capacity = 2 * old_capacity
+        old_mask, mask = old_capacity - 1, capacity - 1
+        n = int(self.state[0, N])
+        indices = np.arange(max(0, n - old_capacity), n)  # every index a ring can hold
+        rings = np.zeros((self.rings.shape[0], capacity))
+        is_ring = np.ones(self.rings.shape[0], bool)  # (until stacks are plain stacks)
+        for k, kind in enumerate(self._kinds, start=1):
+            if kind == UNTIL:
+                is_ring[self.state[k, ROW] + 1 : self.state[k, ROW] + 5] = False
+        for r in range(self.rings.shape[0]):
+            if is_ring[r]:
+                rings[r, indices & mask] = self.rings[r, indices & old_mask]
+            else:
+                rings[r, :old_capacity] = self.rings[r]
+        wedges = np.zeros((self.wedges.shape[0], capacity), np.int64)
+        for k in np.flatnonzero(self._kinds == WINDOW):
+            row, head, tail = self._wedges[k], self.state[k + 1, HEAD], self.state[k + 1, TAIL]
+            positions = np.arange(head, tail)
+            wedges[row, positions & mask] = self.wedges[row, positions & old_mask]
+        self.rings, self.wedges = rings, wedges
+        self.state[0, MASK] = mask
+
+
+def build(formula: ast.Formula, until: str) -> CompiledEngine | None:
+    """The compiled engine of ``formula`` for one stream, or None outside the fragment."""
+    signals = tuple(sorted(ast.signals_of(formula)))
+    index = {name: j for j, name in enumerate(signals)}
+    nodes: list[dict] = []
+    variant = {"strict": STRICT, "non-strict": NON_STRICT, "inclusive": INCLUSIVE}[until]
+    connectives = {ast.And: AND, ast.Or: OR, ast.Implies: IMPLIES, ast.Iff: IFF}
+
+    def make(node: ast.Formula) -> int:  # the node's id, 1-based
+        child = node.child if isinstance(node, ast.Not) else None
+        if isinstance(child, ast.Predicate) and child.op in _FLIPPED:  # as the offline engine
+            node = ast.Predicate(_FLIPPED[child.op], child.left, child.right, span=child.span)
+        if isinstance(node, ast.Predicate) and is_plain(node) and ast.signals_of(node):
+            made = _plain(node, index)
+        elif isinstance(node, ast.Not):
+            made = {"kind": NOT, "children": (make(node.child),)}
+        elif type(node) in connectives:
+            made = {
+                "kind": connectives[type(node)],
+                "children": (make(node.left), make(node.right)),
+            }
+        elif isinstance(node, (ast.Always, ast.Eventually)) and not math.isinf(node.interval.hi):
+            made = {
+                "kind": WINDOW,
+                "aux": int(isinstance(node, ast.Always)),  # 1: min (G), 0: max (F)
+                "children": (make(node.child),),
+                "window": _common.window_constants(node.interval),
+            }
+        elif (
+            isinstance(node, ast.Until)
+            and not math.isinf(node.interval.hi)
+            and node.interval.lo - _common.TIME_TOLERANCE <= 0.0
+        ):
+            made = {
+                "kind": UNTIL,
+                "aux": variant,
+                "children": (make(node.left), make(node.right)),  # (phi, psi)
+                "window": _common.window_constants(node.interval),
+            }
+        else:
+            raise _Unsupported
+        nodes.append(made)
+        return len(nodes)
+
+    try:
+        make(formula)
+    except _Unsupported:
+        return None
+    return CompiledEngine(nodes, signals)
+
+
+def _plain(node: ast.Predicate, index: dict[str, int]) -> dict:
+    """A plain predicate's operands and arithmetic, as :func:`~.nodes.plain_robustness`."""
+    operands = (node.left, node.right)
+    sigs = tuple(index[e.name] if isinstance(e, ast.Signal) else -1 for e in operands)
+    numbers = tuple(0.0 if isinstance(e, ast.Signal) else float(e.value) for e in operands)
+    if node.op in ("<", "<="):
+        aux = RIGHT_MINUS_LEFT
+    elif node.op in (">", ">="):
+        zero = sigs[1] < 0 and numbers[1] == 0.0  # x - 0 is x (as offline)
+        aux = LEFT if zero else LEFT_MINUS_RIGHT
+    else:
+        aux = MINUS_DISTANCE
+    return {"kind": PLAIN, "aux": aux, "signals": sigs, "numbers": numbers}
+
+
+class _Unsupported(Exception):
+    """The formula is outside the compiled fragment."""
+
+
+# --------------------------------------------------------------------------- the kernel
+
+
+@njit(inline="always")
+def _min(a, b):  # pragma: no cover - compiled
+    """Python's ``min(a, b)``: ``b`` only if strictly smaller."""
+    return b if b < a else a
+
+
+@njit(inline="always")
+def _max(a, b):  # pragma: no cover - compiled
+    """Python's ``max(a, b)``: ``b`` only if strictly larger."""
+    return b if b > a else a
+
+
+@njit(inline="always")
+def _window(rings, wedge, state, params, k, n, mask, closed, last):  # pragma: no cover
+    """Bounded future ``G``/``F``: fast.py's ``_Window`` rule, with a monotone wedge."""
+    times = rings[0]
+    out = rings[state[k, ROW]]
+    child = rings[state[state[k, CHILD_A], ROW]]
+    child_done = state[state[k, CHILD_A], DONE]
+    c_lo, c_hi = params[k, C_LO], params[k, C_HI]
+    is_min = state[k, AUX] == 1
+    i, q_lo, q_hi = state[k, DONE], state[k, Q_LO], state[k, Q_HI]
+    head, tail = state[k, HEAD], state[k, TAIL]
+    while i < n:
+        at = times[i & mask]
+        bound = at + c_hi
+        if not last > bound:  # no sample past the window yet
+            break
+        while q_hi < child_done and times[q_hi & mask] <= bound:  # j <= hi_i enters
+            value = child[q_hi & mask]
+            if is_min:
+                while tail > head and not child[wedge[(tail - 1) & mask] & mask] < value:
+                    tail -= 1
+            else:
+                while tail > head and not child[wedge[(tail - 1) & mask] & mask] > value:
+                    tail -= 1
+            wedge[tail & mask] = q_hi
+            tail += 1
+            q_hi += 1
+        if not closed and q_hi == child_done and (q_hi == n or not times[q_hi & mask] > bound):
+            break  # the window's last value is not final yet
+        lower = at + c_lo
+        if lower < at:
+            lower = at
+        while q_lo < q_hi and times[q_lo & mask] < lower:  # j < lo_i leaves
+            q_lo += 1
+        while tail > head and wedge[head & mask] < q_lo:
+            head += 1
+        if tail > head:
+            out[i & mask] = child[wedge[head & mask] & mask]
+        else:
+            out[i & mask] = INF if is_min else -INF
+        i += 1
+    state[k, DONE], state[k, Q_LO], state[k, Q_HI] = i, q_lo, q_hi
+    state[k, HEAD], state[k, TAIL] = head, tail
+
+
+@njit(inline="always")
+def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
+    """Bounded ``phi U[0, b] psi``: fast.py's ``_Until`` rule (two stacks of clamps).
+
+    The front stack (rows ``ROW + 1``, ``ROW + 2``: P, Q) holds suffix compositions of the
+    older clamps, the back stack (``ROW + 3``, ``ROW + 4``) the newer clamps and their
+    running composition (``params[k, TOTAL_P/Q]``, valid iff ``state[k, TOTAL]``).
+    """
+    times = rings[0]
+    base = state[k, ROW]
+    out, front_p, front_q, back_p, back_q = (
+        rings[base],
+        rings[base + 1],
+        rings[base + 2],
+        rings[base + 3],
+        rings[base + 4],
+    )
+    a, b = state[k, CHILD_A], state[k, CHILD_B]
+    phis, psis = rings[state[a, ROW]], rings[state[b, ROW]]
+    child_done = min(state[a, DONE], state[b, DONE])
+    c_hi = params[k, C_HI]
+    variant = state[k, AUX]
+    strict, inclusive = variant == STRICT, variant == INCLUSIVE
+    i, q_lo, q_hi = state[k, DONE], state[k, Q_LO], state[k, Q_HI]
+    fronts, backs, has_total = state[k, FRONT], state[k, BACK], state[k, TOTAL]
+    total_p, total_q = params[k, TOTAL_P], params[k, TOTAL_Q]
+    while i < n:
+        at = times[i & mask]
+        bound = at + c_hi
+        if not last > bound:
+            break
+        while q_hi < child_done and times[q_hi & mask] <= bound:
+            phi, psi = phis[q_hi & mask], psis[q_hi & mask]
+            p = _min(psi, phi) if inclusive else psi
+            back_p[backs], back_q[backs] = p, phi
+            backs += 1
+            if has_total:  # total o clamp
+                total_p, total_q = _max(total_p, _min(total_q, p)), _min(total_q, phi)
+            else:
+                total_p, total_q, has_total = p, phi, 1
+            q_hi += 1
+        if not closed and q_hi == child_done and (q_hi == n or not times[q_hi & mask] > bound):
+            break
+        first = i + 1 if strict else i
+        while q_lo < first:  # (q_lo < q_hi: the window holds i)
+            if not fronts:  # the back stack's suffix compositions become the front
+                acc_p, acc_q = 0.0, 0.0
+                for j in range(backs - 1, -1, -1):
+                    p, q = back_p[j], back_q[j]
+                    if j == backs - 1:
+                        acc_p, acc_q = p, q
+                    else:  # clamp o acc
+                        acc_p, acc_q = _max(p, _min(q, acc_p)), _min(q, acc_q)
+                    front_p[fronts], front_q[fronts] = acc_p, acc_q
+                    fronts += 1
+                backs, has_total = 0, 0
+            fronts -= 1
+            q_lo += 1
+        if fronts:
+            head_p, head_q = front_p[fronts - 1], front_q[fronts - 1]
+            value = _max(head_p, _min(head_q, total_p)) if has_total else head_p
+        else:
+            value = total_p if has_total else -INF
+        out[i & mask] = _max(value, psis[i & mask]) if strict else value
+        i += 1
+    state[k, DONE], state[k, Q_LO], state[k, Q_HI] = i, q_lo, q_hi
+    state[k, FRONT], state[k, BACK], state[k, TOTAL] = fronts, backs, has_total
+    params[k, TOTAL_P], params[k, TOTAL_Q] = total_p, total_q
+
+
+# (last: compiled at import, after the functions it inlines)
+@njit(
+    "Tuple((int64, float64, float64))"
+    "(float64[:, :], int64[:, :], int64[:, :], float64[:, :], int64[:], float64)",
+    cache=True,
+)
+def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cover - compiled
+    """Take one sample at ``time`` (or end the stream, ``state[0, CLOSED]``); step every node.
+
+    Returns the number of new root values (at absolute indices ``[done, done + count)`` of
+    the root's ring) with the time and value of the first (0.0 when none), or -1 without any
+    change when the new sample would overwrite a ring entry still read (the caller grows the
+    rings and calls again).
+    """
+    n, closed, mask, count = state[0, N], state[0, CLOSED], state[0, MASK], state[0, ROOT]
+    if not closed:
+        need = n
+        for k in range(1, count + 1):
+            kind = state[k, KIND]
+            held = state[k, DONE]
+            if kind in (WINDOW, UNTIL):
+                held = min(held, state[k, Q_LO])
+            need = min(need, held)
+        if n - need >= mask:  # (index n must not land on index need)
+            return -1, 0.0, 0.0
+        rings[0, n & mask] = time
+        n += 1
+        state[0, N] = n
+    last = INF if closed else time
+    root_before = state[count, DONE]
+    for k in range(1, count + 1):
+        kind = state[k, KIND]
+        out = rings[state[k, ROW]]
+        i = state[k, DONE]
+        if kind == PLAIN:
+            if closed:
+                continue
+            a, b = state[k, SIG_A], state[k, SIG_B]
+            left = params[0, a] if a >= 0 else params[k, NUM_A]
+            right = params[0, b] if b >= 0 else params[k, NUM_B]
+            aux = state[k, AUX]
+            if aux == RIGHT_MINUS_LEFT:
+                value = right - left
+            elif aux == LEFT_MINUS_RIGHT:
+                value = left - right
+            elif aux == LEFT:
+                value = left
+            else:
+                value = -abs(left - right)
+            out[i & mask] = value
+            state[k, DONE] = i + 1
+        elif kind <= IFF:  # connectives: where the operands are final
+            first = rings[state[state[k, CHILD_A], ROW]]
+            a_done = state[state[k, CHILD_A], DONE]
+            if kind == NOT:
+                while i < a_done:
+                    out[i & mask] = -first[i & mask]
+                    i += 1
+            else:
+                second = rings[state[state[k, CHILD_B], ROW]]
+                end = min(a_done, state[state[k, CHILD_B], DONE])
+                while i < end:
+                    left, right = first[i & mask], second[i & mask]
+                    if kind == AND:
+                        value = _min(left, right)
+                    elif kind == OR:
+                        value = _max(left, right)
+                    elif kind == IMPLIES:
+                        value = _max(-left, right)  # (fast.py: right if right > -left)
+                    else:
+                        value = _min(_max(-left, right), _max(-right, left))
+                    out[i & mask] = value
+                    i += 1
+            state[k, DONE] = i
+        elif kind == WINDOW:
+            _window(rings, wedges[wedge_of[k - 1]], state, params, k, n, mask, closed, last)
+        else:
+            _until(rings, state, params, k, n, mask, closed, last)
+    new = state[count, DONE] - root_before
+    if not new:
+        return 0, 0.0, 0.0
+    return new, rings[0, root_before & mask], rings[state[count, ROW], root_before & mask]
