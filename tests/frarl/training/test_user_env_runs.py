@@ -17,8 +17,8 @@ from frarl.cli import main
 from frarl.examples import pendulum
 from frarl.reporting import load_run, write_report
 from frarl.training import checkpoint as ckpt
-from frarl.training.config import load_config
-from frarl.training.run_folder import RunBusyError, RunFolder, RunLock
+from frarl.training.config import config_from_dict, load_config, save_config
+from frarl.training.run_folder import RunBusyError, RunFolder, RunLock, write_json
 from frarl.training.run_policy import load_policy
 from frarl.training.trainer import resume, train
 
@@ -135,8 +135,11 @@ def test_evaluate_saves_the_full_set_json_and_report_reads_the_run(frarl_run, tm
 
     summary = load_run(run)
     assert (summary.system, summary.method) == ("frarl/Pendulum-v0", "frarl")
-    report = write_report([run], tmp_path / "report")
+    car = _car_following_run(tmp_path / "ba_ppo")
+    report = write_report([run, car], tmp_path / "report")
     text = report.read_text()
+    assert "| PPO | 10% | 20% |" in text  # the car-following run keeps its Table II
+    assert (tmp_path / "report" / "curves_ba_random.png").is_file()
     assert "frarl/Pendulum-v0" in text
     rate = f"{100 * saved['violation_rate']:.3g}%"
     row = next(line for line in text.splitlines() if line.startswith("| frarl/Pendulum-v0 |"))
@@ -144,3 +147,18 @@ def test_evaluate_saves_the_full_set_json_and_report_reads_the_run(frarl_run, tm
     assert f"{saved['mean_return']:.4g}" in row
     assert "1/1" in text or "0/1" in text  # the falsification table
     assert (tmp_path / "report" / "curves_frarl_Pendulum_v0_test.png").is_file()
+
+
+def _car_following_run(root):
+    """A BA run folder with its evaluation and curves written by hand (no training)."""
+    run = RunFolder(root)
+    root.mkdir()
+    save_config(config_from_dict({"method": "ppo", "system": "ba"}), run.config)
+    metrics = {"n_episodes": 10, "reverse_rate": 0.1, "collision_rate": 0.2, "mean_reward": 1.0}
+    for scenarios in ("test", "random"):
+        write_json(run.evaluation(scenarios), metrics)
+    rows = ["step,scenarios,mean_reward"] + [
+        f"{s},{n},1.0" for s in (0, 9) for n in ("test", "random")
+    ]
+    run.curves_csv.write_text("\n".join(rows) + "\n")
+    return root
