@@ -76,6 +76,11 @@ class FrarlCallback(BaseCallback):
             often (0: uniform).
         perturbations: Also play this many random neighbours of the worst counterexamples.
         perturbation_scale: A neighbour's standard deviation, as a fraction of each range.
+        certify_rounds: The falsification *certificate* (issue 12): stop training once this
+            many consecutive rounds found no counterexample, each within its whole budget
+            (``max_runs`` runs of ``budget`` simulations); 0 (default) never stops. With
+            several spaces, ``certify_rounds >= len(space)`` makes every space fail in turn.
+            :attr:`certified_step` says when it fired.
     """
 
     def __init__(
@@ -100,6 +105,7 @@ class FrarlCallback(BaseCallback):
         replay_worst: int = 0,
         perturbations: int = 0,
         perturbation_scale: float = 0.05,
+        certify_rounds: int = 0,
     ) -> None:
         super().__init__(verbose)
         if every_iterations < 1 or n_scenarios < 1 or warmup_steps < 0:
@@ -110,6 +116,8 @@ class FrarlCallback(BaseCallback):
             raise ConfigError(
                 "replay_worst and perturbations must be >= 0, perturbation_scale in [0, 1]"
             )
+        if certify_rounds < 0:
+            raise ConfigError(f"certify_rounds must be >= 0, got {certify_rounds}")
         self.spec = load_spec(spec, spec_name)
         self.spaces = [space] if isinstance(space, SearchSpace) else list(space)
         if not self.spaces:
@@ -126,6 +134,9 @@ class FrarlCallback(BaseCallback):
         self.rounds = 0
         self.last_step = -1
         self.history: list[dict[str, Any]] = []
+        self.certify_rounds = certify_rounds
+        self.clean_rounds = 0  # consecutive rounds without a counterexample, up to now
+        self.certified_step: int | None = None
 
     # -- schedule --------------------------------------------------------------------------
     def rollout_steps(self) -> int:
@@ -158,7 +169,12 @@ class FrarlCallback(BaseCallback):
             self.falsify_round()
 
     def _on_step(self) -> bool:
-        return True
+        return self.certified_step is None  # False ends learn(): the policy is certified
+
+    @property
+    def certified(self) -> bool:
+        """Whether the certificate fired: ``certify_rounds`` clean rounds in a row."""
+        return self.certified_step is not None
 
     # -- the round -------------------------------------------------------------------------
     def falsify_round(self) -> dict[str, Any]:
@@ -183,6 +199,9 @@ class FrarlCallback(BaseCallback):
         self.rounds += 1
         if found is not None:
             self.pool.add(found, robustness)
+        self.clean_rounds = 0 if found is not None else self.clean_rounds + 1
+        if self.certify_rounds and self.clean_rounds >= self.certify_rounds:
+            self.certified_step = step
         self.apply_pool(self.training_env)
         row = {"step": step, "round": self.rounds, "pool": len(self.pool), **cost}
         if len(self.spaces) > 1:
@@ -196,6 +215,7 @@ class FrarlCallback(BaseCallback):
             self.logger.record(f"falsifier/{key}", value)
         self.logger.record("falsifier/rounds", self.rounds)
         self.logger.record("falsifier/pool_size", len(self.pool))
+        self.logger.record("falsifier/clean_rounds", self.clean_rounds)
         return row
 
     def apply_pool(self, env: VecEnv | gym.Env) -> None:

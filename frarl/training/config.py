@@ -181,6 +181,9 @@ class FalsificationConfig:
             join the scenarios the envs play (0: off).
         perturbation_scale: Standard deviation of a perturbation, as a fraction of each
             search-space range (values are clipped to the range).
+        certify_rounds: Issue 12's falsification certificate: training ends early once this
+            many consecutive rounds found no counterexample within their whole budget
+            (``max_runs`` x ``budget`` simulations each); 0: off (train ``total_steps``).
     """
 
     every_iterations: int = 10
@@ -203,6 +206,7 @@ class FalsificationConfig:
     replay_worst: int = 0
     perturbations: int = 0
     perturbation_scale: float = 0.05
+    certify_rounds: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -376,6 +380,7 @@ RANGES: dict[str, Range] = {
     "falsification.replay_worst": _STEPS,
     "falsification.perturbations": _STEPS,
     "falsification.perturbation_scale": Range(0.0, 1.0, why="a fraction of each range"),
+    "falsification.certify_rounds": _STEPS,
     "env.safe_distance_weight": Range(0.0, why="a reward weight"),
     "ppo.log_std_final": Range(-20.0, 2.0, why="a log standard deviation"),
     "evaluation.every_steps": _STEPS,

@@ -11,6 +11,7 @@ specific to the trainer. Each round appends a row to ``falsification_log.csv``.
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,8 @@ def callback_options(cfg: TrainConfig, log_csv: Path | None) -> dict[str, Any]:
     """The :class:`FrarlCallback` keyword arguments a run config sets, for every kind of env.
 
     Algorithm 1's k (``every_iterations``), n (``n_scenarios``), t_f (``warmup_steps``) and
-    mixing ratio, the falsifier and its budget, the pool and its replay options.
+    mixing ratio, the falsifier and its budget, the pool and its replay options, and the
+    certificate stopping rule.
     """
     f = cfg.falsification
     return {
@@ -46,6 +48,7 @@ def callback_options(cfg: TrainConfig, log_csv: Path | None) -> dict[str, Any]:
         "replay_worst": f.replay_worst,
         "perturbations": f.perturbations,
         "perturbation_scale": f.perturbation_scale,
+        "certify_rounds": f.certify_rounds,
     }
 
 
@@ -64,6 +67,24 @@ def pool_scenarios(pool: dict[str, Any] | None) -> ScenarioSet | None:
     from frarl.scenarios.adversarial import scenarios_from_values
 
     return None if pool is None else scenarios_from_values(pool)
+
+
+def clean_streak(log_csv: Path) -> int:
+    """Consecutive rounds at the end of ``falsification_log.csv`` that verified nothing.
+
+    What the certificate (``certify_rounds``) has counted so far: a resumed run reads it back
+    from the log, which a resume has cut at the checkpoint's step.
+    """
+    if not log_csv.is_file():
+        return 0
+    with log_csv.open(newline="", encoding="utf-8") as handle:
+        verified = [int(row["verified"]) for row in csv.DictReader(handle)]
+    streak = 0
+    for count in reversed(verified):
+        if count:
+            break
+        streak += 1
+    return streak
 
 
 def load_checkpoint_pool(path: str | Path, capacity: int) -> CounterexamplePool:

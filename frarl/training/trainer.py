@@ -44,7 +44,12 @@ from frarl.training import episode_state
 from frarl.training.config import TrainConfig, load_config, save_config
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import env_generator, keep_generator, make_vec_env, world_params
-from frarl.training.falsification import frarl_callback, load_checkpoint_pool, pool_scenarios
+from frarl.training.falsification import (
+    clean_streak,
+    frarl_callback,
+    load_checkpoint_pool,
+    pool_scenarios,
+)
 from frarl.training.init_model import load_initial_weights
 from frarl.training.logs import append_row, make_logger, require_tensorboard, truncate_csv
 from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
@@ -191,6 +196,7 @@ class Trainer:
         if path.is_file():
             self.frarl.pool = load_checkpoint_pool(path, self.cfg.falsification.pool_size)
         self.frarl.rounds = self.state.falsification_rounds
+        self.frarl.clean_rounds = clean_streak(self.run.falsification_log)
         self.frarl.last_step = self.state.last_boundary_step
         self.frarl.apply_pool(self.env)  # before learn's first reset, as in the killed run
 
@@ -328,7 +334,8 @@ class Trainer:
                 remaining = self.cfg.total_steps - self.model.num_timesteps
                 if remaining > 0:
                     self.model.learn(remaining, callback=callback, reset_num_timesteps=False)
-            if self.model.num_timesteps < self.cfg.total_steps:
+            certified = self.frarl is not None and self.frarl.certified
+            if self.model.num_timesteps < self.cfg.total_steps and not certified:
                 return False  # stopped early (stop_at): leave the run as a killed process would
             self.finish(time.perf_counter() - started)
             return True
@@ -351,8 +358,12 @@ class Trainer:
             write_with(self.run.adversary, self.adversary.model.save, overwrite=True)
         elif self.frarl is not None and len(self.frarl.pool):
             self.save_final_pool()
+        certified = {} if self.frarl is None else {"certified_step": self.frarl.certified_step}
         self.run.write_status(
-            state=STATUS_FINISHED, steps=self.model.num_timesteps, wall_time_s=round(wall_time, 2)
+            state=STATUS_FINISHED,
+            steps=self.model.num_timesteps,
+            wall_time_s=round(wall_time, 2),
+            **certified,
         )
 
 
