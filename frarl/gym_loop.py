@@ -94,7 +94,8 @@ def _signals(info: Mapping[str, Any]) -> dict[str, float]:
     return {str(k): float(v) for k, v in signals.items()}
 
 
-def _unwrap(env: VecEnv) -> VecEnv:
+def unwrap_vec_env(env: VecEnv) -> VecEnv:
+    """The VecEnv under ``env``'s SB3 VecEnv wrappers (``env`` itself if it has none)."""
     while isinstance(env, VecEnvWrapper):
         env = env.venv
     return env
@@ -112,7 +113,7 @@ def closed_loop_of(
     Raises:
         ConfigError: If none applies (pass ``env_fn`` to :class:`frarl.FrarlCallback`).
     """
-    base = _unwrap(training_env)
+    base = unwrap_vec_env(training_env)
     if hasattr(base, "closed_loop_system"):
         return base.closed_loop_system(policy)
     envs = getattr(base, "envs", None)

@@ -24,5 +24,5 @@ falsification:
       gust: {bounds: [-4.5, 4.5], control_points: 6, interpolation: pchip}
     horizon: 5.0
     dt: 0.05
-evaluation: {every_steps: 0}
-checkpoint: {every_steps: 0}
+evaluation: {every_steps: 5000, n_scenarios: 200}   # curves.csv on 200 draws of the space
+checkpoint: {every_steps: 10000}                     # frarl train --resume runs/pendulum

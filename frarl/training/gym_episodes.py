@@ -26,8 +26,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from frarl.gym_loop import unwrap_vec_env
 from frarl.scenario_env import ScenarioWrapper
 
 #: Per-copy wrapper counters a checkpoint carries: (key, wrapper class, attribute).
@@ -44,9 +45,8 @@ COUNTERS = (
 
 def _copies(env: VecEnv) -> list[gym.Env]:
     """The gymnasium envs under ``env``'s VecEnv wrappers ([] unless a DummyVecEnv)."""
-    while isinstance(env, VecEnvWrapper):
-        env = env.venv
-    return list(env.envs) if isinstance(env, DummyVecEnv) else []
+    base = unwrap_vec_env(env)
+    return list(base.envs) if isinstance(base, DummyVecEnv) else []
 
 
 def _chain(env: gym.Env) -> Iterator[gym.Env]:

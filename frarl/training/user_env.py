@@ -20,10 +20,11 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
 from frarl import rarl
 from frarl.callback import FrarlCallback
+from frarl.gym_loop import unwrap_vec_env
 from frarl.scenario_env import ScenarioWrapper
 from frarl.training import gym_episodes
 from frarl.training.config import TrainConfig
@@ -154,7 +155,7 @@ class UserEnvTrainer(Trainer):
 
     def keep_env_generators(self) -> None:
         """Drop the reseed ``PPO.load`` schedules (it would apply at a reset of the VecEnv)."""
-        _base(self.env)._reset_seeds()
+        unwrap_vec_env(self.env)._reset_seeds()
         if gym_episodes.VecGymEpisodes.of(self.env) is None:
             print(
                 f"frarl: env.id {self.cfg.env.id} has no episode_state()/"
@@ -207,11 +208,4 @@ class UserEnvAdversary(RarlAdversary):
         path = folder / "adversary.zip"
         if path.is_file():
             self.model = load_ppo(path, self.cfg.ppo, self.env, device=self.cfg.ppo.device)
-            _base(self.env)._reset_seeds()
-
-
-def _base(env: VecEnv) -> VecEnv:
-    """The VecEnv under ``env``'s wrappers."""
-    while isinstance(env, VecEnvWrapper):
-        env = env.venv
-    return env
+            unwrap_vec_env(self.env)._reset_seeds()

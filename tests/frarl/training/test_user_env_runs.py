@@ -162,3 +162,23 @@ def _car_following_run(root):
     ]
     run.curves_csv.write_text("\n".join(rows) + "\n")
     return root
+
+
+def test_an_env_without_the_resume_hooks_resumes_with_new_episodes(tmp_path, capsys):
+    cfg = config_from_dict(
+        {
+            "method": "ppo",
+            "total_steps": 768,
+            "ppo": {"n_steps": 128, "batch_size": 64, "n_epochs": 1},
+            "env": {"id": "Pendulum-v1", "n_envs": 2},  # gymnasium's: no episode_state()
+            "evaluation": {"every_steps": 0},
+            "checkpoint": {"every_steps": 256},
+        }
+    )
+    out = train(cfg, tmp_path / "run", progress=False, stop_at=600)
+    with np.load(ckpt.latest_checkpoint(RunFolder(out)) / "episodes.npz") as saved:
+        assert saved.files == []  # nothing to continue the episodes from
+    resume(out, progress=False)
+    assert "the resumed run starts new episodes" in capsys.readouterr().err
+    assert RunFolder(out).read_status()["state"] == "finished"
+    assert load_policy(out / "model.zip", cfg).num_timesteps == 768
