@@ -60,3 +60,19 @@ def test_gradient_falsifies_cc1():
         options={"learning_rate": 0.1},
     )
     assert result.falsified
+
+
+def test_line_search_falsifies_cc2():
+    # CC2 fails where car 5 stays within 15 m of car 4 for 30 s: the first arc reaches it.
+    system = DifferentiableChasingCars()
+    result = falsify(
+        system,
+        load("specs/arch/CC2.mtl"),
+        system.default_search_space(instance=1),
+        method="gradient",
+        budget=10,
+        seed=0,
+        options={"line_search": 4, "patience": 1},
+    )
+    assert result.falsified
+    assert result.robustness < 0
