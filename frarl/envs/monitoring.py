@@ -57,10 +57,15 @@ class EpisodeMonitor:
         system: ``"ba"`` or ``"acc"``.
         rows: Number of independent episodes (envs).
         dt: The sampling step (s): sample k of an episode is at time ``k * dt``.
+        specs: Monitor only these specs of the file (default: every one); the dense reward
+            alone needs only :data:`DENSE_SPEC`, and each spec costs a monitor per row.
     """
 
-    def __init__(self, system: str, rows: int, dt: float) -> None:
-        self._formulas = monitored_formulas(system)
+    def __init__(
+        self, system: str, rows: int, dt: float, specs: tuple[str, ...] | None = None
+    ) -> None:
+        formulas = monitored_formulas(system)
+        self._formulas = formulas if specs is None else {name: formulas[name] for name in specs}
         self.names = tuple(self._formulas)
         self.rows = rows
         self.dt = dt

@@ -38,7 +38,7 @@ from frarl.envs.dynamics import (
     Outcome,
     action_to_accel,
 )
-from frarl.envs.monitoring import EpisodeMonitor
+from frarl.envs.monitoring import DENSE_SPEC, EpisodeMonitor
 from frarl.envs.rewards import check_system, step_reward
 from frarl.envs.rollout import Policy
 from frarl.scenarios.adversarial import scenarios_from_values
@@ -78,7 +78,8 @@ class CarFollowingVecEnv(VecEnv):
         # online monitors of the shipped specs (issue 13), one set per env: envs restart apart
         self.safe_distance_weight = float(safe_distance_weight)
         wanted = monitor_specs or self.safe_distance_weight != 0.0
-        self._monitor = EpisodeMonitor(self.system, n_envs, params.dt) if wanted else None
+        specs = None if monitor_specs else (DENSE_SPEC,)  # the dense term needs only its own
+        self._monitor = EpisodeMonitor(self.system, n_envs, params.dt, specs) if wanted else None
         self.render_mode = None  # read by VecEnv.__init__ through get_attr
         self._sim = CarFollowingBatch(n_envs, params)
         super().__init__(n_envs, observation_space(), action_space())

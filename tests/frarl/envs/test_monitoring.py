@@ -102,3 +102,30 @@ def test_vec_env_monitors_each_env_across_auto_resets():
         if checked >= 2:
             break
     assert checked >= 2
+
+
+@pytest.mark.parametrize("system", ["ba", "acc"])
+def test_the_dense_term_alone_monitors_only_its_spec_and_rewards_the_same(system):
+    def rewards(monitor_specs):
+        venv = CarFollowingVecEnv(
+            3,
+            system,
+            random_scenarios(6, seed=4),
+            seed=0,
+            monitor_specs=monitor_specs,
+            safe_distance_weight=0.5,
+        )
+        venv.reset()
+        actions = np.random.default_rng(1).uniform(-1.0, 0.5, (120, 3, 1)).astype(np.float32)
+        out = []
+        for action in actions:
+            venv.step_async(action)
+            out.append(venv.step_wait()[1])
+        return venv, np.array(out)
+
+    dense_only, alone = rewards(False)
+    everything, together = rewards(True)
+    assert dense_only._monitor.names == ("safe_distance",)
+    assert len(everything._monitor.names) == len(_specs(system))
+    np.testing.assert_array_equal(alone, together)
+    assert (alone != 0).any()
