@@ -69,30 +69,28 @@ class Mlp:
     high: float
 
 
-def read_mlp(policy: Any, low: Any, high: Any) -> Mlp | None:
+def read_mlp(features: Any, policy_net: Any, head: Any, low: Any, high: Any) -> Mlp | None:
     """The mean-action network of an SB3 actor-critic as an :class:`Mlp`, or None.
 
-    The actor is ``action_net(mlp_extractor.policy_net(features(obs)))`` clamped to
-    ``[low, high]``; features are SB3's ``FlattenExtractor`` or a trunk of Linear / Tanh /
-    ReLU modules (:class:`frarl.training.ppo.SharedMlp`). Anything else (another feature
-    extractor, another activation, a multi-dimensional action) gives None: the caller then
+    The actor is ``head(policy_net(features(obs)))`` clamped to ``[low, high]``: SB3's
+    ``pi_features_extractor``, ``mlp_extractor.policy_net`` and ``action_net``. Features are
+    SB3's ``FlattenExtractor`` or a ``trunk`` of Linear / Tanh / ReLU modules
+    (:class:`frarl.training.ppo.SharedMlp`). Anything else (another feature extractor,
+    another activation, a multi-dimensional action) gives None: the caller then
     differentiates the torch modules instead.
     """
     from torch import nn
 
-    extractor = getattr(policy, "pi_features_extractor", None)
     modules: list[nn.Module] = []
-    if isinstance(extractor, nn.Module) and type(extractor).__name__ == "FlattenExtractor":
+    if isinstance(features, nn.Module) and type(features).__name__ == "FlattenExtractor":
         pass  # flattening a (B, 5) batch is the identity
-    elif isinstance(getattr(extractor, "trunk", None), nn.Sequential):
-        modules += list(extractor.trunk)
+    elif isinstance(getattr(features, "trunk", None), nn.Sequential):
+        modules += list(features.trunk)
     else:
         return None
-    net = getattr(getattr(policy, "mlp_extractor", None), "policy_net", None)
-    head = getattr(policy, "action_net", None)
-    if not isinstance(net, nn.Sequential) or not isinstance(head, nn.Linear):
+    if not isinstance(policy_net, nn.Sequential) or not isinstance(head, nn.Linear):
         return None
-    modules += [*net, head]
+    modules += [*policy_net, head]
     low, high = np.asarray(low, dtype=np.float32).reshape(-1), np.asarray(high).reshape(-1)
     if low.size != 1 or head.out_features != 1:
         return None

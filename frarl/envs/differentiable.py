@@ -93,24 +93,34 @@ def sb3_actor(model: Any) -> Actor:
     high = torch.as_tensor(policy.action_space.high)
     # a frozen copy: gradients flow to the inputs only, never into the agent's .grad (the
     # system is rebuilt for every falsification round, so the copy is the current policy)
-    module = copy.deepcopy(_MeanAction(policy, low, high)).requires_grad_(False)
-    return module
+    return _MeanAction(policy, low, high).requires_grad_(False)
 
 
 class _MeanAction(torch.nn.Module):
-    """``clamp(action_net(mlp_extractor.forward_actor(features(obs))), low, high)``."""
+    """``clamp(action_net(mlp_extractor.forward_actor(features(obs))), low, high)``.
+
+    Holds copies of the three actor modules only: the policy object itself may carry the
+    last rollout's distribution (non-leaf tensors of the autograd graph), which
+    ``copy.deepcopy`` refuses.
+    """
 
     def __init__(self, policy: Any, low: Tensor, high: Tensor) -> None:
         super().__init__()
-        self.policy = policy
+        self.features = copy.deepcopy(policy.pi_features_extractor)
+        self.mlp_extractor = copy.deepcopy(policy.mlp_extractor)
+        self.action_net = copy.deepcopy(policy.action_net)
+        self.observation_space = policy.observation_space
+        self.normalize_images = policy.normalize_images
         self.low, self.high = low, high
 
     def forward(self, obs: Tensor) -> Tensor:
         """The deterministic action of a batch of observations."""
-        p = self.policy
-        features = p.extract_features(obs, p.pi_features_extractor)
+        from stable_baselines3.common.preprocessing import preprocess_obs
+
+        x = preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
+        features = self.features(x)
         return torch.clamp(
-            p.action_net(p.mlp_extractor.forward_actor(features)), self.low, self.high
+            self.action_net(self.mlp_extractor.forward_actor(features)), self.low, self.high
         )
 
 
@@ -148,7 +158,8 @@ class DifferentiableClosedLoop(ClosedLoopSystem):
         #: The actor's layers for the adjoint (frarl.envs.adjoint), None: torch autograd.
         self.mlp = None
         if isinstance(actor, _MeanAction):
-            self.mlp = read_mlp(actor.policy, actor.low, actor.high)
+            net = actor.mlp_extractor.policy_net
+            self.mlp = read_mlp(actor.features, net, actor.action_net, actor.low, actor.high)
 
     def simulate_torch(
         self, x0: Mapping[str, Tensor], inputs: Mapping[str, Tensor], times: np.ndarray

@@ -181,6 +181,9 @@ class FalsificationConfig:
             join the scenarios the envs play (0: off).
         perturbation_scale: Standard deviation of a perturbation, as a fraction of each
             search-space range (values are clipped to the range).
+        options: Constructor options of ``method``'s falsifier (e.g. ``learning_rate`` of
+            ``gradient``, docs/differentiable.md); None: its defaults. Used by training rounds
+            and ``frarl falsify`` when it runs ``method`` (another ``--method``: defaults).
         certify_rounds: Issue 12's falsification certificate: training ends early once this
             many consecutive rounds found no counterexample within their whole budget
             (``max_runs`` x ``budget`` simulations each); 0: off (train ``total_steps``).
@@ -202,6 +205,7 @@ class FalsificationConfig:
     pool_size: int = 10
     seed: int = 0
     space: dict[str, Any] | None = None
+    options: dict[str, Any] | None = None
     spaces: tuple[str, ...] = ("train",)
     replay_worst: int = 0
     perturbations: int = 0

@@ -39,6 +39,7 @@ def callback_options(cfg: TrainConfig, log_csv: Path | None) -> dict[str, Any]:
         "n_scenarios": f.n_scenarios,
         "warmup_steps": cfg.warmup_steps,
         "method": f.method,
+        "options": f.options,
         "budget": f.budget,
         "max_runs": f.max_runs,
         "mixing_ratio": f.mixing_ratio,
@@ -132,5 +133,6 @@ def falsify_policy(
         budget=f.budget,
         max_runs=f.max_runs,
         seed=seed,
+        options=f.options,
     )
     return pool_scenarios(found), cost

@@ -70,6 +70,8 @@ def run_job(job: FalsifyJob) -> FalsificationResult:
         method=job.method,
         budget=job.budget,
         seed=job.seed,
+        # the config's falsifier options are those of its method; another --method: defaults
+        options=cfg.falsification.options if job.method == cfg.falsification.method else None,
     )
 
 

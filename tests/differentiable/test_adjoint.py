@@ -18,6 +18,7 @@ from frarl.envs.differentiable import DifferentiableClosedLoop  # noqa: E402
 from frarl.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
 from frarl.training.envs import closed_loop_system, spec_for  # noqa: E402
 from frarl.training.post import load_run_policy  # noqa: E402
+from mtlfalsify.errors import ConfigError  # noqa: E402
 from mtlfalsify.falsify import falsify  # noqa: E402
 from mtlfalsify.torch import TorchMonitor  # noqa: E402
 from mtlfalsify.torch.space import decode  # noqa: E402
@@ -88,12 +89,7 @@ def _stopping_case(mode, seed):
     head = torch.nn.Linear(16, 1)
     with torch.no_grad():
         head.bias.fill_(-0.5)  # brakes more often than not, so held egos stop in "hold"
-    policy = SimpleNamespace(
-        pi_features_extractor=SimpleNamespace(trunk=trunk),
-        mlp_extractor=SimpleNamespace(policy_net=torch.nn.Sequential()),
-        action_net=head,
-    )
-    mlp = adjoint.read_mlp(policy, -1.0, 1.0)
+    mlp = adjoint.read_mlp(SimpleNamespace(trunk=trunk), torch.nn.Sequential(), head, -1.0, 1.0)
     actor = torch.nn.Sequential(trunk, head).requires_grad_(False)
     rng = np.random.default_rng(seed)
     b, t = 6, 80
@@ -162,9 +158,9 @@ def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
     ]
     theirs = deterministic_policy(model)(obs)[:, 0]
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-6)  # a few float32 ulps
-    policy = model.policy
-    policy.mlp_extractor.policy_net.append(torch.nn.Sigmoid())  # no adjoint for this one
-    assert adjoint.read_mlp(policy, -1.0, 1.0) is None
+    p = model.policy
+    net = torch.nn.Sequential(*p.mlp_extractor.policy_net, torch.nn.Sigmoid())  # no adjoint
+    assert adjoint.read_mlp(p.pi_features_extractor, net, p.action_net, -1.0, 1.0) is None
 
 
 def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
@@ -181,3 +177,22 @@ def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
     b = falsify(system, spec_for(cfg), space, method="gradient", budget=6, seed=4)
     assert a.simulations == 6
     assert a.robustness == b.robustness
+
+
+def test_a_training_round_uses_the_configs_gradient_options(committed):
+    """``falsification: {method: gradient, options: ...}`` reaches the round's falsifier."""
+    from frarl.training.config import config_from_dict, config_to_dict
+    from frarl.training.falsification import callback_options, falsify_policy
+
+    cfg, model, _ = committed
+    data = config_to_dict(cfg)
+    data["falsification"].update(
+        method="gradient", budget=3, max_runs=1, options={"learning_rate": 1.0}
+    )
+    gradient_cfg = config_from_dict(data)
+    assert callback_options(gradient_cfg, None)["options"] == {"learning_rate": 1.0}
+    _, cost = falsify_policy(model, gradient_cfg, n_scenarios=1, seed=0)
+    assert 1 <= cost["simulations"] <= 3  # the gradient ran (its budget), not cross-entropy
+    data["falsification"]["options"] = {"learning_rat": 1.0}
+    with pytest.raises(ConfigError, match="learning_rat"):
+        falsify_policy(model, config_from_dict(data), n_scenarios=1, seed=0)
