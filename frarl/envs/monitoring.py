@@ -10,7 +10,12 @@ upper bound on the episode's robustness that can only decrease, and equal to it
 monitor was finished. Another spec shape reports its value once final (NaN before).
 
 Rows restart independently (a finished env of a VecEnv starts a new episode while the others
-go on), so each row has its own monitors: an online monitor's batch runs in lockstep.
+go on), so each row has its own monitors: an online monitor's batch runs in lockstep. The
+exception is the common shape ``G phi`` with a *state formula* phi (no temporal operator:
+every shipped BA spec, ACC's safety and safe-distance specs): phi has no memory, so one
+batched monitor of phi serves every row in lockstep (one call per step for all envs) and the
+row's current robustness is the running minimum of its verdicts since the row's restart --
+what the per-row monitor of ``H phi`` computes, the same floats.
 
 The dense reward term of ``safe_distance_weight`` is ``w * (rho_t - rho_{t-1})`` for the
 current robustness rho of ``safe_distance`` (``G (gap >= s_safe)``, eq. (12)): it sums over
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,8 +71,16 @@ class EpisodeMonitor:
         self, system: str, rows: int, dt: float, specs: tuple[str, ...] | None = None
     ) -> None:
         formulas = monitored_formulas(system)
-        self._formulas = formulas if specs is None else {name: formulas[name] for name in specs}
-        self.names = tuple(self._formulas)
+        chosen = formulas if specs is None else {name: formulas[name] for name in specs}
+        self.names = tuple(chosen)
+        # G phi with a state formula phi: one lockstep monitor of phi for all rows
+        self._lockstep = {
+            name: OnlineMonitor(formula.child, batch=rows, until="strict", name=name)
+            for name, (formula, running) in chosen.items()
+            if running and is_state_formula(formula.child)
+        }
+        self._lockstep_calls = 0  # a state formula's verdicts do not depend on the times
+        self._formulas = {k: v for k, v in chosen.items() if k not in self._lockstep}
         self.rows = rows
         self.dt = dt
         self.current = {name: np.full(rows, np.nan) for name in self.names}
@@ -87,6 +101,18 @@ class EpisodeMonitor:
 
     def update(self, signals: dict[str, FloatArray], rows: NDArray[np.int64] | None = None) -> None:
         """Feed the current sample of every row, or of ``rows`` (signals: name -> ``(rows,)``)."""
+        picked = slice(None) if rows is None else np.asarray(rows)
+        if self._lockstep:
+            time = float(self._lockstep_calls) * self.dt
+            self._lockstep_calls += 1
+            for name, monitor in self._lockstep.items():
+                rho = monitor.update(time, **_read(monitor, signals)).robustness[:, 0][picked]
+                running = self.current[name]
+                seen = running[picked]
+                running[picked] = np.where(np.isnan(seen), rho, np.minimum(seen, rho))
+        if not self._formulas:
+            self._steps[picked] += 1
+            return
         for row in range(self.rows) if rows is None else np.asarray(rows).tolist():
             sample = {name: float(values[row]) for name, values in signals.items()}
             time = float(self._steps[row]) * self.dt
@@ -126,5 +152,16 @@ class EpisodeMonitor:
             self.current[name][row] = float(verdicts.robustness[0])
 
 
-def _read(monitor: OnlineMonitor, sample: dict[str, float]) -> dict[str, float]:
+def is_state_formula(formula: ast.Formula | ast.Expr) -> bool:
+    """Whether ``formula`` has no temporal operator (its value at a sample is that sample's)."""
+    if isinstance(formula, TEMPORAL):
+        return False
+    return all(is_state_formula(child) for child in ast.children(formula))
+
+
+#: The temporal operators of the AST (future and past).
+TEMPORAL = (ast.Always, ast.Eventually, ast.Until, ast.Historically, ast.Once, ast.Since)
+
+
+def _read(monitor: OnlineMonitor, sample: dict[str, Any]) -> dict[str, Any]:
     return {name: sample[name] for name in monitor.signals}

@@ -15,7 +15,7 @@ import pytest
 from frarl.envs.car_following import CarFollowingEnv
 from frarl.envs.vec_env import CarFollowingVecEnv
 from frarl.scenarios import random_scenarios
-from mtlfalsify import Trace, load_all
+from mtlfalsify import Trace, load_all, parse
 from mtlfalsify.resources import shipped_spec
 
 
@@ -129,3 +129,27 @@ def test_the_dense_term_alone_monitors_only_its_spec_and_rewards_the_same(system
     assert len(everything._monitor.names) == len(_specs(system))
     np.testing.assert_array_equal(alone, together)
     assert (alone != 0).any()
+
+
+def test_lockstep_state_formula_monitors_equal_the_offline_prefix_at_every_step():
+    from frarl.envs.monitoring import EpisodeMonitor, is_state_formula, monitored_formulas
+
+    specs = _specs("ba")
+    assert all(is_state_formula(f.child) for f, _ in monitored_formulas("ba").values())
+    assert not is_state_formula(parse("G (x > 0) & F[0, 1] (x < 0)").formula)
+    monitor = EpisodeMonitor("ba", 3, 0.04)
+    assert set(monitor._lockstep) == set(specs)  # the lockstep path is the one under test
+    rng = np.random.default_rng(7)
+    rows = [[] for _ in range(3)]
+    for step in range(60):
+        if step in (20, 41):  # rows restart apart, as a VecEnv's envs do
+            monitor.restart(np.array([step % 3]))
+            rows[step % 3] = []
+        sample = {k: rng.uniform(-1.0, 5.0, 3) for k in ("gap", "v_ego", "v_lead")}
+        monitor.update(sample)
+        for i in range(3):
+            rows[i].append({k: v[i] for k, v in sample.items()})
+            times = np.arange(len(rows[i])) * 0.04
+            trace = Trace(times, {k: [r[k] for r in rows[i]] for k in sample})
+            for name, spec in specs.items():
+                assert monitor.values(i)[name] == spec.robustness(trace), (step, i, name)
