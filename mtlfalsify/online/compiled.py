@@ -1,11 +1,12 @@
-"""The per-sample path for one stream, compiled: one numba call per sample for the formula.
+"""The fast path for one stream, compiled: one numba call per sample, or per chunk.
 
 :mod:`mtlfalsify.online.fast` steps one Python object per sub-formula per sample; for one
-stream of Python floats this module runs the same node rules in one compiled call
-(:func:`step_kernel`), so a sample costs the call and not a few microseconds per node. The
-fragment: predicates over signals and numbers, the connectives, bounded future ``G``/``F``
-over any ``[a, b]`` and bounded ``U`` over ``[0, b]`` (every until variant); other formulas
-keep the Python nodes (:func:`build` returns None).
+stream of Python floats this module runs the same node rules compiled (:func:`_advance`), so
+a sample costs one call and not a few microseconds per node, and a chunk of
+:meth:`~mtlfalsify.online.OnlineMonitor.update_many` costs one call with one tight pass per
+node. The fragment: predicates over signals and numbers, the connectives, bounded future
+``G``/``F`` over any ``[a, b]`` and bounded ``U`` over ``[0, b]`` (every until variant);
+other formulas keep the Python nodes and the chunk engine (:func:`build` returns None).
 
 The rules and their float operations are exactly those of :mod:`mtlfalsify.online.fast`
 (windows decided by the offline comparisons ``t_i + c_lo <= t_j <= t_i + c_hi``, values
@@ -15,7 +16,7 @@ monotone wedge of window indices instead of a two-stack queue -- the same minimu
 maximum of the same floats. Every node writes its values into a ring indexed by absolute
 sample index (``index & mask``), read by its parents; the rings keep the samples
 ``[need, n)`` that some node still reads, and double (:meth:`CompiledEngine._grow`) before a
-sample would overwrite one of them, so memory is O(window) as for the Python nodes.
+call would overwrite one of them, so memory is O(window + chunk), as for the chunk engine.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numpy.typing import NDArray
 
 from mtlfalsify.online.nodes import is_plain
 from mtlfalsify.semantics import _common
@@ -31,6 +33,7 @@ from mtlfalsify.semantics.robustness import _FLIPPED
 from mtlfalsify.syntax import ast
 
 INF = math.inf
+FloatArray = NDArray[np.float64]
 
 #: The rings' initial size (a power of two); they double when a window outgrows them.
 INITIAL_CAPACITY = 1024
@@ -49,8 +52,9 @@ KIND, CHILD_A, CHILD_B, DONE, ROW, Q_LO, Q_HI, HEAD, TAIL, AUX, SIG_A, SIG_B, FR
 STATE_COLUMNS = 15
 # the columns of a node's row in the float table ``params`` (row 0: the sample's signals)
 C_LO, C_HI, NUM_A, NUM_B, TOTAL_P, TOTAL_Q = range(6)
-# the stream's row 0 of ``state``: samples taken, whether the stream ended, mask, root id
-N, CLOSED, MASK, ROOT = range(4)
+# the stream's row 0 of ``state``: samples taken, whether the stream ended, mask, root id,
+# the ring size a refused call needed
+N, CLOSED, MASK, ROOT, SPAN = range(5)
 
 
 class CompiledEngine:
@@ -58,8 +62,9 @@ class CompiledEngine:
 
     It offers what the monitor reads of :class:`mtlfalsify.online.fast.Engine`: ``atoms``
     (none: every atom is plain), ``sample`` (the latest sample's signals), :meth:`step`,
-    :meth:`finish`, ``root.done``, :meth:`time_at`, :meth:`times_between`, :meth:`maybe_trim`;
-    and, for the monitor's float-only path, :attr:`slots` and :meth:`take`.
+    :meth:`finish`, ``root.done``, :meth:`times_between`, :meth:`maybe_trim`;
+    and, for the monitor's float-only path and its chunks, :attr:`slots`, :meth:`take` and
+    :meth:`take_many`.
 
     Attributes:
         rings: Float rings ``(rows, capacity)``: row 0 the timestamps, then each node's values
@@ -125,6 +130,24 @@ class CompiledEngine:
         self.done += result[0]
         return result
 
+    def take_many(self, times: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Take a validated chunk (``values``: one row per signal, in :attr:`signals` order).
+
+        Returns:
+            The times and values of the root values that became final.
+        """
+        while True:
+            count = chunk_kernel(
+                self.rings, self.wedges, self.state, self.params, self._wedges, times, values
+            )
+            if count >= 0:
+                break
+            self._grow()
+        first = self.done
+        self.done += count
+        at = np.arange(first, first + count) & self._mask()
+        return self.rings[0, at], self.rings[self._root_row, at]
+
     def finish(self) -> list:
         """End the stream: the remaining root values, windows truncated at the end."""
         self.state[0, CLOSED] = 1
@@ -139,10 +162,6 @@ class CompiledEngine:
     def _mask(self) -> int:
         return self.rings.shape[1] - 1
 
-    def time_at(self, index: int) -> float:
-        """The timestamp of absolute sample ``index`` (one the nodes still hold)."""
-        return float(self.rings[0, index & self._mask()])
-
     def times_between(self, first: int, last: int) -> list:
         """The timestamps of absolute samples ``[first, last)``."""
         return self.rings[0, np.arange(first, last) & self._mask()].tolist()
@@ -153,9 +172,11 @@ class CompiledEngine:
     # ----------------------------------------------------------------- growth
 
     def _grow(self) -> None:
-        """Double the rings, each live entry moved to its index in the larger ring."""
+        """Double the rings until the refused call fits, each live entry moved to its index."""
         old_capacity = self.rings.shape[1]
         capacity = 2 * old_capacity
+        while capacity <= self.state[0, SPAN] + 1:
+            capacity *= 2
         old_mask, mask = old_capacity - 1, capacity - 1
         n = int(self.state[0, N])
         indices = np.arange(max(0, n - old_capacity), n)  # every index a ring can hold
@@ -264,45 +285,49 @@ def _max(a, b):  # pragma: no cover - compiled
 
 
 @njit(inline="always")
-def _window(rings, wedge, state, params, k, n, mask, closed, last):  # pragma: no cover
+def _window(rings, wedges, wedge, state, params, k, n, mask, closed, last):  # pragma: no cover
     """Bounded future ``G``/``F``: fast.py's ``_Window`` rule, with a monotone wedge."""
-    times = rings[0]
-    out = rings[state[k, ROW]]
-    child = rings[state[state[k, CHILD_A], ROW]]
+    own, child = state[k, ROW], state[state[k, CHILD_A], ROW]  # (rows, not views: no refcounts)
     child_done = state[state[k, CHILD_A], DONE]
     c_lo, c_hi = params[k, C_LO], params[k, C_HI]
     is_min = state[k, AUX] == 1
     i, q_lo, q_hi = state[k, DONE], state[k, Q_LO], state[k, Q_HI]
     head, tail = state[k, HEAD], state[k, TAIL]
     while i < n:
-        at = times[i & mask]
+        at = rings[0, i & mask]
         bound = at + c_hi
         if not last > bound:  # no sample past the window yet
             break
-        while q_hi < child_done and times[q_hi & mask] <= bound:  # j <= hi_i enters
-            value = child[q_hi & mask]
+        while q_hi < child_done and rings[0, q_hi & mask] <= bound:  # j <= hi_i enters
+            value = rings[child, q_hi & mask]
             if is_min:
-                while tail > head and not child[wedge[(tail - 1) & mask] & mask] < value:
+                while (
+                    tail > head
+                    and not rings[child, wedges[wedge, (tail - 1) & mask] & mask] < value
+                ):
                     tail -= 1
             else:
-                while tail > head and not child[wedge[(tail - 1) & mask] & mask] > value:
+                while (
+                    tail > head
+                    and not rings[child, wedges[wedge, (tail - 1) & mask] & mask] > value
+                ):
                     tail -= 1
-            wedge[tail & mask] = q_hi
+            wedges[wedge, tail & mask] = q_hi
             tail += 1
             q_hi += 1
-        if not closed and q_hi == child_done and (q_hi == n or not times[q_hi & mask] > bound):
+        if not closed and q_hi == child_done and (q_hi == n or not rings[0, q_hi & mask] > bound):
             break  # the window's last value is not final yet
         lower = at + c_lo
         if lower < at:
             lower = at
-        while q_lo < q_hi and times[q_lo & mask] < lower:  # j < lo_i leaves
+        while q_lo < q_hi and rings[0, q_lo & mask] < lower:  # j < lo_i leaves
             q_lo += 1
-        while tail > head and wedge[head & mask] < q_lo:
+        while tail > head and wedges[wedge, head & mask] < q_lo:
             head += 1
         if tail > head:
-            out[i & mask] = child[wedge[head & mask] & mask]
+            rings[own, i & mask] = rings[child, wedges[wedge, head & mask] & mask]
         else:
-            out[i & mask] = INF if is_min else -INF
+            rings[own, i & mask] = INF if is_min else -INF
         i += 1
     state[k, DONE], state[k, Q_LO], state[k, Q_HI] = i, q_lo, q_hi
     state[k, HEAD], state[k, TAIL] = head, tail
@@ -316,17 +341,10 @@ def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
     older clamps, the back stack (``ROW + 3``, ``ROW + 4``) the newer clamps and their
     running composition (``params[k, TOTAL_P/Q]``, valid iff ``state[k, TOTAL]``).
     """
-    times = rings[0]
-    base = state[k, ROW]
-    out, front_p, front_q, back_p, back_q = (
-        rings[base],
-        rings[base + 1],
-        rings[base + 2],
-        rings[base + 3],
-        rings[base + 4],
-    )
+    own = state[k, ROW]  # (rows, not views: no refcounts)
+    front_p, front_q, back_p, back_q = own + 1, own + 2, own + 3, own + 4
     a, b = state[k, CHILD_A], state[k, CHILD_B]
-    phis, psis = rings[state[a, ROW]], rings[state[b, ROW]]
+    phis, psis = state[a, ROW], state[b, ROW]
     child_done = min(state[a, DONE], state[b, DONE])
     c_hi = params[k, C_HI]
     variant = state[k, AUX]
@@ -335,112 +353,115 @@ def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
     fronts, backs, has_total = state[k, FRONT], state[k, BACK], state[k, TOTAL]
     total_p, total_q = params[k, TOTAL_P], params[k, TOTAL_Q]
     while i < n:
-        at = times[i & mask]
+        at = rings[0, i & mask]
         bound = at + c_hi
         if not last > bound:
             break
-        while q_hi < child_done and times[q_hi & mask] <= bound:
-            phi, psi = phis[q_hi & mask], psis[q_hi & mask]
+        while q_hi < child_done and rings[0, q_hi & mask] <= bound:
+            phi, psi = rings[phis, q_hi & mask], rings[psis, q_hi & mask]
             p = _min(psi, phi) if inclusive else psi
-            back_p[backs], back_q[backs] = p, phi
+            rings[back_p, backs], rings[back_q, backs] = p, phi
             backs += 1
             if has_total:  # total o clamp
                 total_p, total_q = _max(total_p, _min(total_q, p)), _min(total_q, phi)
             else:
                 total_p, total_q, has_total = p, phi, 1
             q_hi += 1
-        if not closed and q_hi == child_done and (q_hi == n or not times[q_hi & mask] > bound):
+        if not closed and q_hi == child_done and (q_hi == n or not rings[0, q_hi & mask] > bound):
             break
         first = i + 1 if strict else i
         while q_lo < first:  # (q_lo < q_hi: the window holds i)
             if not fronts:  # the back stack's suffix compositions become the front
                 acc_p, acc_q = 0.0, 0.0
                 for j in range(backs - 1, -1, -1):
-                    p, q = back_p[j], back_q[j]
+                    p, q = rings[back_p, j], rings[back_q, j]
                     if j == backs - 1:
                         acc_p, acc_q = p, q
                     else:  # clamp o acc
                         acc_p, acc_q = _max(p, _min(q, acc_p)), _min(q, acc_q)
-                    front_p[fronts], front_q[fronts] = acc_p, acc_q
+                    rings[front_p, fronts], rings[front_q, fronts] = acc_p, acc_q
                     fronts += 1
                 backs, has_total = 0, 0
             fronts -= 1
             q_lo += 1
         if fronts:
-            head_p, head_q = front_p[fronts - 1], front_q[fronts - 1]
+            head_p, head_q = rings[front_p, fronts - 1], rings[front_q, fronts - 1]
             value = _max(head_p, _min(head_q, total_p)) if has_total else head_p
         else:
             value = total_p if has_total else -INF
-        out[i & mask] = _max(value, psis[i & mask]) if strict else value
+        rings[own, i & mask] = _max(value, rings[psis, i & mask]) if strict else value
         i += 1
     state[k, DONE], state[k, Q_LO], state[k, Q_HI] = i, q_lo, q_hi
     state[k, FRONT], state[k, BACK], state[k, TOTAL] = fronts, backs, has_total
     params[k, TOTAL_P], params[k, TOTAL_Q] = total_p, total_q
 
 
-# (last: compiled at import, after the functions it inlines)
-@njit(
-    "Tuple((int64, float64, float64))"
-    "(float64[:, :], int64[:, :], int64[:, :], float64[:, :], int64[:], float64)",
-    cache=True,
-)
-def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cover - compiled
-    """Take one sample at ``time`` (or end the stream, ``state[0, CLOSED]``); step every node.
+# (last: compiled at import, after the functions they inline)
+@njit(inline="always")
+def _advance(rings, wedges, state, params, wedge_of, times, values):  # pragma: no cover
+    """Take samples (or end the stream), then step every node once, as far as they allow.
 
-    Returns the number of new root values (at absolute indices ``[done, done + count)`` of
-    the root's ring) with the time and value of the first (0.0 when none), or -1 without any
-    change when the new sample would overwrite a ring entry still read (the caller grows the
-    rings and calls again).
+    ``times`` and ``values`` (one row per signal) are the samples; with ``state[0, CLOSED]``
+    the stream ends instead (windows truncate at the last sample).
+    Stepping after a whole chunk finalises what stepping after each of its samples would
+    (finality only grows with the samples, and a final value is fixed by its window), so a
+    chunk is one pass per node. Returns the number of new root values (at absolute indices
+    ``[done, done + count)`` of the root's ring), or -1 without any change when the samples
+    would overwrite a ring entry still read; ``state[0, SPAN]`` then says how many entries
+    the rings must hold (the caller grows them and calls again).
     """
     n, closed, mask, count = state[0, N], state[0, CLOSED], state[0, MASK], state[0, ROOT]
-    if not closed:
+    size = 0 if closed else times.size
+    if not (closed or size):
+        return 0
+    if size:
         need = n
         for k in range(1, count + 1):
-            kind = state[k, KIND]
             held = state[k, DONE]
-            if kind in (WINDOW, UNTIL):
+            if state[k, KIND] in (WINDOW, UNTIL):
                 held = min(held, state[k, Q_LO])
             need = min(need, held)
-        if n - need >= mask:  # (index n must not land on index need)
-            return -1, 0.0, 0.0
-        rings[0, n & mask] = time
-        n += 1
+        if n + size - need >= mask:  # (the indices [need, n + size) must not collide)
+            state[0, SPAN] = n + size - need
+            return -1
+        for c in range(size):
+            rings[0, (n + c) & mask] = times[c]
+        n += size
         state[0, N] = n
-    last = INF if closed else time
+    last = INF if closed else times[size - 1]
     root_before = state[count, DONE]
     for k in range(1, count + 1):
         kind = state[k, KIND]
-        out = rings[state[k, ROW]]
+        own = state[k, ROW]  # (rows, not views: no reference counting in the loops)
         i = state[k, DONE]
         if kind == PLAIN:
-            if closed:
-                continue
             a, b = state[k, SIG_A], state[k, SIG_B]
-            left = params[0, a] if a >= 0 else params[k, NUM_A]
-            right = params[0, b] if b >= 0 else params[k, NUM_B]
             aux = state[k, AUX]
-            if aux == RIGHT_MINUS_LEFT:
-                value = right - left
-            elif aux == LEFT_MINUS_RIGHT:
-                value = left - right
-            elif aux == LEFT:
-                value = left
-            else:
-                value = -abs(left - right)
-            out[i & mask] = value
-            state[k, DONE] = i + 1
+            for c in range(size):
+                left = values[a, c] if a >= 0 else params[k, NUM_A]
+                right = values[b, c] if b >= 0 else params[k, NUM_B]
+                if aux == RIGHT_MINUS_LEFT:
+                    value = right - left
+                elif aux == LEFT_MINUS_RIGHT:
+                    value = left - right
+                elif aux == LEFT:
+                    value = left
+                else:
+                    value = -abs(left - right)
+                rings[own, (i + c) & mask] = value
+            state[k, DONE] = i + size
         elif kind <= IFF:  # connectives: where the operands are final
-            first = rings[state[state[k, CHILD_A], ROW]]
+            first = state[state[k, CHILD_A], ROW]
             a_done = state[state[k, CHILD_A], DONE]
             if kind == NOT:
                 while i < a_done:
-                    out[i & mask] = -first[i & mask]
+                    rings[own, i & mask] = -rings[first, i & mask]
                     i += 1
             else:
-                second = rings[state[state[k, CHILD_B], ROW]]
+                second = state[state[k, CHILD_B], ROW]
                 end = min(a_done, state[state[k, CHILD_B], DONE])
                 while i < end:
-                    left, right = first[i & mask], second[i & mask]
+                    left, right = rings[first, i & mask], rings[second, i & mask]
                     if kind == AND:
                         value = _min(left, right)
                     elif kind == OR:
@@ -449,14 +470,45 @@ def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cov
                         value = _max(-left, right)  # (fast.py: right if right > -left)
                     else:
                         value = _min(_max(-left, right), _max(-right, left))
-                    out[i & mask] = value
+                    rings[own, i & mask] = value
                     i += 1
             state[k, DONE] = i
         elif kind == WINDOW:
-            _window(rings, wedges[wedge_of[k - 1]], state, params, k, n, mask, closed, last)
+            _window(rings, wedges, wedge_of[k - 1], state, params, k, n, mask, closed, last)
         else:
             _until(rings, state, params, k, n, mask, closed, last)
-    new = state[count, DONE] - root_before
-    if not new:
-        return 0, 0.0, 0.0
-    return new, rings[0, root_before & mask], rings[state[count, ROW], root_before & mask]
+    return state[count, DONE] - root_before
+
+
+@njit(
+    "Tuple((int64, float64, float64))"
+    "(float64[:, ::1], int64[:, ::1], int64[:, ::1], float64[:, ::1], int64[::1], float64)",
+    cache=True,
+)
+def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cover - compiled
+    """:func:`_advance` on one sample, its signals in ``params[0]``.
+
+    Returns the count of new root values (or -1), and the time and value of the first.
+    """
+    times = np.empty(1)
+    times[0] = time
+    new = _advance(rings, wedges, state, params, wedge_of, times, params[:1].T)
+    if new <= 0:
+        return new, 0.0, 0.0
+    root = state[0, ROOT]
+    first = (state[root, DONE] - new) & state[0, MASK]
+    return new, rings[0, first], rings[state[root, ROW], first]
+
+
+@njit(
+    types.int64(
+        *[types.float64[:, ::1], types.int64[:, ::1], types.int64[:, ::1], types.float64[:, ::1]],
+        types.int64[::1],
+        types.Array(types.float64, 1, "A", readonly=True),  # (the caller's times, as given)
+        types.float64[:, :],
+    ),
+    cache=True,
+)
+def chunk_kernel(rings, wedges, state, params, wedge_of, times, values):  # pragma: no cover
+    """:func:`_advance` on a chunk (``values``: one row per signal)."""
+    return _advance(rings, wedges, state, params, wedge_of, times, values)

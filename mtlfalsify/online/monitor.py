@@ -160,7 +160,7 @@ class OnlineMonitor:
         self._kept_base = 0
         self._kept_limit = self._sync_block
         self._kept_times: list[float] = []  # samples the fast path took, for the chunk engine
-        self._kept: list[Mapping] = []  # their signals, one mapping per sample
+        self._kept: dict[str, list] = {name: [] for name in self.signals}  # their signals
         self._fast_last = -math.inf
         self._staged = 0
         self._stage_times = np.empty(block)
@@ -247,7 +247,8 @@ class OnlineMonitor:
             return self._update_slow(time, signals)
         fast.sample = sample
         # ---- valid: keep it for the chunk engine, then step the fast nodes
-        self._kept.append(sample)
+        for name, values in self._kept.items():
+            values.append(sample[name])
         self._kept_times.append(t)
         self._fast_last = t
         out = fast.step(t)
@@ -270,7 +271,8 @@ class OnlineMonitor:
         except TraceError:
             return self._update_slow(time, signals)
         fast.sample = signals
-        self._kept.append(signals)  # (the call's own keyword dict: nobody else holds it)
+        for name, values in self._kept.items():
+            values.append(signals[name])
         self._kept_times.append(t)
         self._fast_last = t
         out = fast.step(t)
@@ -305,7 +307,8 @@ class OnlineMonitor:
                 return self._update_fast(time, signals)
             slots[j] = value
         count, at, value = fast.take(time)
-        self._kept.append(signals)  # (the call's own keyword dict: nobody else holds it)
+        for name, values in self._kept.items():
+            values.append(signals[name])
         self._kept_times.append(time)
         self._fast_last = time
         verdicts = self._empty
@@ -354,7 +357,8 @@ class OnlineMonitor:
         drop = self._delivered - self._kept_base
         if drop > 0:
             del self._kept_times[:drop]
-            del self._kept[:drop]
+            for values in self._kept.values():
+                del values[:drop]
             self._kept_base += drop
         self._kept_limit = len(self._kept_times) + self._sync_block
 
@@ -363,11 +367,12 @@ class OnlineMonitor:
         times = np.array(self._kept_times)
         kept = self._kept
         if self.batch is None:
-            chunk = {name: np.array([s[name] for s in kept]) for name in self.signals}
+            chunk = {name: np.array(values) for name, values in kept.items()}
         else:
-            chunk = {name: np.stack([s[name] for s in kept], axis=1) for name in self.signals}
+            chunk = {name: np.stack(values, axis=1) for name, values in kept.items()}
         self._kept_times.clear()
-        kept.clear()
+        for values in kept.values():
+            values.clear()
         self._pending = _joined(self._pending, self._ingest(times, chunk))
 
     def _update_slow(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
@@ -459,9 +464,44 @@ class OnlineMonitor:
             TraceError: As :meth:`update`; nothing of the chunk is taken on error.
         """
         self._check_open()
+        times = np.asarray(times, np.float64)
+        if self._fast is not None and self._fast.compiled and times.ndim == 1:
+            return self._update_many_compiled(times, signals)
         self._flush()
         self._fast = None  # chunks go to the chunk engine from now on (it is in step)
-        return self._deliver(self._ingest(np.asarray(times, np.float64), signals))
+        return self._deliver(self._ingest(times, signals))
+
+    def _update_many_compiled(self, times: FloatArray, signals: Mapping[str, ArrayLike]):
+        """:meth:`update_many` through the compiled engine, which stays on (one call a chunk).
+
+        The chunk is validated as the chunk engine would (nothing taken on error) and kept
+        for it, as the per-sample path keeps its samples (lazily: only those not returned).
+        """
+        chunk = self._validate(times, signals, self._fast_last)
+        if not times.size:
+            return self._deliver(self._empty)
+        fast = self._fast
+        before = fast.done
+        out_times, out_values = fast.take_many(times, np.stack([chunk[n] for n in fast.signals]))
+        self._fast_last = float(times[-1])
+        skip = max(0, self._delivered - before)  # (the chunk engine returned those)
+        if before == 0 and out_times.size:
+            self._first = out_values[:1].copy()
+        self._delivered = max(self._delivered, fast.done)
+        verdicts = _verdicts(out_times[skip:], out_values[skip:])
+        start = 0
+        if self._lazy:  # keep the samples from the first one not returned
+            arrived = self._kept_base + len(self._kept_times)
+            self._forget_kept()  # (the kept samples are then [_kept_base, arrived), or none)
+            start = max(0, self._kept_base - arrived)
+        self._kept_times.extend(times[start:].tolist())
+        for name, kept in self._kept.items():
+            kept.extend(chunk[name][start:].tolist())
+        if self._lazy:
+            self._kept_limit = len(self._kept_times) + self._sync_block
+        elif len(self._kept_times) >= self._kept_limit:
+            self._flush()
+        return self._deliver(verdicts)
 
     def _ingest(self, times: FloatArray, signals: Mapping[str, ArrayLike]) -> Verdicts:
         """Validate, evaluate and commit one chunk (all or nothing); return its verdicts."""

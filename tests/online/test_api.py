@@ -167,6 +167,25 @@ def test_memory_is_bounded_by_the_window():
     assert max(c.stop - c.start for c in columns) < 2_100
 
 
+@pytest.mark.parametrize("chunk", [1, 2_000])
+def test_compiled_engine_memory_is_bounded_by_the_window(chunk):
+    # 10^5 samples one at a time or in chunks: rings and kept samples stay O(window + chunk)
+    monitor = parse("G[0, 50] (x > 0 -> F[0, 5] (y < 0)) & (x > 0) U[0, 20] (y > -5)").online()
+    rng = np.random.default_rng(3)
+    n = 100_000 if chunk > 1 else 20_000
+    x, y = rng.normal(size=n), rng.normal(size=n)
+    for first in range(0, n, chunk):
+        if chunk == 1:
+            monitor.update(float(first), x=float(x[first]), y=float(y[first]))
+        else:
+            times = np.arange(first, first + chunk, dtype=np.float64)
+            monitor.update_many(
+                times, {"x": x[first : first + chunk], "y": y[first : first + chunk]}
+            )
+    assert monitor._fast.rings.shape[1] <= 4_096
+    assert len(monitor._kept_times) <= chunk + 4_096 + 60
+
+
 def test_spec_online_uses_the_spec_until_unless_given_and_is_exported():
     spec = parse("(x > 0) U[0, 2] (x > 1)", until="non-strict")
     assert spec.online().until == "non-strict"

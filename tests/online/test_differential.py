@@ -277,7 +277,8 @@ def test_compiled_engine_hand_computed(text, expected):
     np.testing.assert_array_equal(np.concatenate([g.robustness for g in got]), expected)
 
 
-def test_compiled_rings_grow_for_a_dense_window(monkeypatch):
+@pytest.mark.parametrize("chunk", [1, 37])
+def test_compiled_rings_grow_for_a_dense_window(monkeypatch, chunk):
     """A burst of samples inside one window outgrows the rings; nothing read is lost."""
     monkeypatch.setattr(compiled, "INITIAL_CAPACITY", 4)
     text = "G[0, 1] (x > 0.5 -> F[0, 0.5] (x < 0)) & (x < 2) U[0, 1] (x < 0)"
@@ -286,7 +287,13 @@ def test_compiled_rings_grow_for_a_dense_window(monkeypatch):
     spec = parse(text)
     monitor = spec.online()
     assert isinstance(monitor._fast, compiled.CompiledEngine)
-    got = [monitor.update(float(t), x=float(v)) for t, v in zip(times, x, strict=True)]
+    if chunk == 1:
+        got = [monitor.update(float(t), x=float(v)) for t, v in zip(times, x, strict=True)]
+    else:
+        got = [
+            monitor.update_many(times[i : i + chunk], {"x": x[i : i + chunk]})
+            for i in range(0, times.size, chunk)
+        ]
     assert monitor._fast.rings.shape[1] >= 256  # (the window held 200 samples)
     got.append(monitor.finish())
     expected = spec.robustness_signal(Trace(times, {"x": x}))
