@@ -11,8 +11,9 @@ sample j is in the future window of i iff ``j >= i`` and ``t_i + c_lo <= t_j <= 
 in the past window iff ``j <= i`` and ``-t_i + c_lo <= -t_j <= -t_i + c_hi``; a future value
 is final once a sample later than ``t_i + c_hi`` has arrived and the children's values over
 the window are final (the rule of :mod:`mtlfalsify.online.nodes`). Both window ends move
-forward with i, so each window aggregate comes from a two-stack queue (:class:`_Queue`) of
-an associative operation in O(1) amortised work per sample: min or max (``G``, ``F``,
+forward with i, so each window aggregate comes from a two-stack queue (:class:`_Queue`, the
+one implementation for every operator) of an associative operation in O(1) amortised work
+per sample: min or max (``G``, ``F``,
 ``H``, ``O``), or the clamp composition of :mod:`mtlfalsify.semantics.until` for ``U``.
 These use only min and max of the operands, so every value is the same float the offline
 engine selects (min/max do not depend on the grouping). Arithmetic is the offline engine's:
@@ -23,7 +24,10 @@ the one sample.
 The fragment: every atom, the connectives, bounded future ``G``/``F`` (any interval),
 bounded future ``U`` over ``[0, b]``, and ``H``/``O`` (bounded or not). Other formulas
 (``S``, unbounded future operators, ``U`` over ``[a, b]`` with ``a > 0``) and the Boolean
-semantics take the chunk path (:func:`build` returns None). The fast path emits the
+semantics take the chunk path (:func:`build` returns None). For one stream, formulas in
+the fragment of :mod:`mtlfalsify.online.compiled` (plain predicates, connectives, bounded
+future ``G``/``F``/``U``) run compiled instead; these nodes serve batches of streams and the
+rest (past operators, atoms with arithmetic or sets). The fast path emits the
 values that are final before the end of the stream; the monitor keeps its chunk engine in
 step (fed in blocks) for ``finish``, ``interval``, ``status`` and ``update_many``.
 """
@@ -36,6 +40,7 @@ from collections import deque
 import numpy as np
 
 from mtlfalsify.online.nodes import Atom, is_plain, plain_robustness
+from mtlfalsify.online.scalar_expr import compile_predicate
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics.robustness import _FLIPPED, _iff, _implies
 from mtlfalsify.syntax import ast
@@ -159,9 +164,16 @@ class _Atom(_Node):
         self.out: list | tuple = ()
         self.done = 0
         self.names = sorted(ast.signals_of(formula))
+        predicate = isinstance(formula, ast.Predicate) and not batched
+        self.scalar = compile_predicate(formula) if predicate else None
 
     def evaluate(self, sample: dict, time: float) -> None:
         """Compute the value on ``sample`` (raises TraceError for non-finite arithmetic)."""
+        if self.scalar is not None:  # Python floats, the offline floats (scalar_expr.py)
+            value = self.scalar(sample)
+            if value is not None:
+                self.out = [value]
+                return
         if self.batched:
             chunk = {k: sample[k][:, None] for k in self.names}
         else:
@@ -243,23 +255,19 @@ class _Connective(_Node):
 class _Window(_Node):
     """Bounded future ``G``/``F`` over any ``[a, b]``: a two-stack queue of min or max.
 
-    The queue holds the child values ``[q_lo, q_hi)``: its front stack the suffix
-    aggregates of the older part, its back list the newer values and their running
-    aggregate ``total``; ``incoming`` the child values ``[q_hi, child_done)``.
+    The queue (:class:`_Queue`) holds the child values ``[q_lo, q_hi)``; ``incoming`` the
+    child values ``[q_hi, child_done)``.
     """
 
     def __init__(self, engine: Engine, kind: str, child, interval, ops: Ops) -> None:
         self.engine = engine
         self.child = child
         self.c_lo, self.c_hi = _common.window_constants(interval)
-        self.op = ops.min if kind == "min" else ops.max
+        self.queue = _Queue(ops.min if kind == "min" else ops.max)
         self.identity = INF if kind == "min" else -INF
         self.batched = ops.batched
         self.q_lo = self.q_hi = self.child_done = 0
         self.incoming: deque = deque()
-        self.front: list = []
-        self.back: list = []
-        self.total = None
 
     def need(self) -> int:
         return min(self.done, self.q_lo)
@@ -276,9 +284,9 @@ class _Window(_Node):
         last = INF if closed else times[-1]  # closed: every window is complete
         if i >= n or not last > times[i - base] + c_hi:  # no sample past the next window yet
             return []
-        c_lo, op, child_done = self.c_lo, self.op, self.child_done
-        q_lo, q_hi, total = self.q_lo, self.q_hi, self.total
-        incoming, front, back = self.incoming, self.front, self.back
+        c_lo, child_done = self.c_lo, self.child_done
+        q_lo, q_hi = self.q_lo, self.q_hi
+        incoming, queue = self.incoming, self.queue
         out = []
         while i < n:
             at = times[i - base]
@@ -286,9 +294,7 @@ class _Window(_Node):
             if not last > bound:
                 break
             while q_hi < child_done and times[q_hi - base] <= bound:  # j <= hi_i enters
-                value = incoming.popleft()
-                back.append(value)
-                total = value if total is None else op(total, value)
+                queue.push(incoming.popleft())
                 q_hi += 1
             if not closed and q_hi == child_done and (q_hi == n or not times[q_hi - base] > bound):
                 break  # the window's last value is not final yet
@@ -296,24 +302,14 @@ class _Window(_Node):
             if lower < at:
                 lower = at
             while q_lo < q_hi and times[q_lo - base] < lower:  # j < lo_i leaves
-                if not front:
-                    acc = None
-                    for value in reversed(back):
-                        acc = value if acc is None else op(value, acc)
-                        front.append(acc)
-                    back.clear()
-                    total = None
-                front.pop()
+                queue.pop()
                 q_lo += 1
-            if front:
-                value = front[-1] if total is None else op(front[-1], total)
-            elif total is not None:
-                value = total
-            else:
+            value = queue.aggregate()
+            if value is None:  # an empty window (a fresh array: values are never shared)
                 value = np.full(engine.rows, self.identity) if self.batched else self.identity
             out.append(value)
             i += 1
-        self.done, self.q_lo, self.q_hi, self.total = i, q_lo, q_hi, total
+        self.done, self.q_lo, self.q_hi = i, q_lo, q_hi
         return out
 
 
@@ -325,14 +321,15 @@ class _Until(_Node):
     ``(P1, Q1) o (P2, Q2) = (max(P1, min(Q1, P2)), min(Q1, Q2))``
     (:mod:`mtlfalsify.semantics.until`). The window of i is ``[i, hi_i]``: strict until is
     ``max(psi_i, RU(i + 1, hi_i))``, non-strict ``RU(i, hi_i)``, inclusive the same with
-    ``psi' = min(psi, phi)``.
+    ``psi' = min(psi, phi)``. The queue (:class:`_Queue` of compositions) holds the clamps
+    ``[q_lo, q_hi)``.
     """
 
     def __init__(self, engine: Engine, children, interval, ops: Ops, until: str) -> None:
         self.engine = engine
         self.children = children
         self.c_hi = _common.window_constants(interval)[1]
-        self.min, self.max = ops.min, ops.max
+        self.min, self.max = mn, mx = ops.min, ops.max
         self.strict = until == "strict"
         self.inclusive = until == "inclusive"
         self.q_lo = self.q_hi = self.child_done = 0
@@ -340,9 +337,11 @@ class _Until(_Node):
         self.psis: deque = deque()
         self.incoming: deque = deque()  # clamps (P, Q) of [q_hi, child_done)
         self.own: deque = deque()  # strict: psi of [done, child_done)
-        self.front: list = []
-        self.back: list = []
-        self.total = None
+
+        def compose(first: tuple, second: tuple) -> tuple:
+            return mx(first[0], mn(first[1], second[0])), mn(first[1], second[1])
+
+        self.queue = _Queue(compose)
 
     def need(self) -> int:
         return min(self.done, self.q_lo)
@@ -374,8 +373,8 @@ class _Until(_Node):
         if i >= n or not last > times[i - base] + c_hi:
             return []
         child_done, strict = self.child_done, self.strict
-        q_lo, q_hi, total = self.q_lo, self.q_hi, self.total
-        incoming, front, back, own = self.incoming, self.front, self.back, self.own
+        q_lo, q_hi = self.q_lo, self.q_hi
+        incoming, own, queue = self.incoming, self.own, self.queue
         out = []
         while i < n:
             at = times[i - base]
@@ -383,46 +382,29 @@ class _Until(_Node):
             if not last > bound:
                 break
             while q_hi < child_done and times[q_hi - base] <= bound:
-                clamp = incoming.popleft()
-                back.append(clamp)
-                if total is None:
-                    total = clamp
-                else:  # total o clamp
-                    total = (mx(total[0], mn(total[1], clamp[0])), mn(total[1], clamp[1]))
+                queue.push(incoming.popleft())
                 q_hi += 1
             if not closed and q_hi == child_done and (q_hi == n or not times[q_hi - base] > bound):
                 break
             first = i + 1 if strict else i
             while q_lo < first:  # (q_lo < q_hi: the window holds i)
-                if not front:
-                    acc = None
-                    for clamp in reversed(back):
-                        if acc is None:
-                            acc = clamp
-                        else:  # clamp o acc
-                            acc = (mx(clamp[0], mn(clamp[1], acc[0])), mn(clamp[1], acc[1]))
-                        front.append(acc)
-                    back.clear()
-                    total = None
-                front.pop()
+                queue.pop()
                 q_lo += 1
-            if front:
-                head = front[-1]
-                value = head[0] if total is None else mx(head[0], mn(head[1], total[0]))
-            else:
-                value = -INF if total is None else total[0]
+            total = queue.aggregate()
+            value = -INF if total is None else total[0]
             out.append(mx(value, own.popleft()) if strict else value)
             i += 1
-        self.done, self.q_lo, self.q_hi, self.total = i, q_lo, q_hi, total
+        self.done, self.q_lo, self.q_hi = i, q_lo, q_hi
         return out
 
 
 class _Queue:
-    """A sliding window of min or max: push at the back, pop at the front (two stacks).
+    """A sliding window of an associative operation: push at the back, pop at the front.
 
-    ``aggregate()`` is the op over the held values, or None when empty: the front stack
-    holds the suffix aggregates of the older values, the back list the newer ones and their
-    running aggregate (as :class:`_Window` does inline).
+    Two stacks: the front holds the suffix aggregates of the older values, the back list
+    the newer ones and their running aggregate, so each value costs O(1) amortised ``op``
+    calls; ``aggregate()`` is ``op`` over the held values in order, or None when empty.
+    ``op`` is min or max (``G``, ``F``, ``H``, ``O``) or the clamp composition (``U``).
     """
 
     def __init__(self, op) -> None:
