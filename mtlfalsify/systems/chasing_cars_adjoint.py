@@ -13,8 +13,8 @@ step length, and, where a guard fired inside a step, the crossing fraction
 Mode switches. Gradients are those of the recorded *mode sequence*: which guard fires at
 which step is a discrete choice with no derivative, so a change of input that would make a
 guard fire at another step is invisible to the gradient (the robustness jumps there). The
-gradient falsifier's restarts are what explore other mode sequences; inside one sequence the
-gradient is exact (tested against finite differences).
+gradient falsifier's restarts, and the large steps of its line search, are what explore other
+mode sequences; inside one sequence the gradient is exact (tested against finite differences).
 """
 
 from __future__ import annotations
