@@ -14,6 +14,10 @@ For every run folder ``<system>_<label>/seed_<k>`` under ``--runs`` (runs traine
 3. held-out families: ``python -m studies.heldout --runs RUNS`` (run separately);
 4. reward and safe-distance violations: as 2.
 
+Each run is measured in the world it was trained in (``env.standstill``); ``--both-worlds``
+also measures it in the other one (``frarl falsify/evaluate --standstill``: results beside the
+run's own, suffixed ``_<standstill>``), one row per (run, world) with a ``standstill`` column.
+
 It writes ``per_seed.csv`` and ``tables.md`` under ``--out``; ``--ablation A,B`` adds the exact
 one-sided Mann-Whitney test (:func:`studies.tables.exact_mwu_p`) that label A is below label B,
 per system and quantity (repeat it for several pairs). Falsification results are cached in
@@ -54,27 +58,58 @@ def run_folders(root: Path) -> list[Path]:
     return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
 
 
-def falsify_spaces(run: Path, depth_budget: int) -> None:
-    """Falsify ``run``'s policy in every space (cached: a finished folder is not redone)."""
-    from frarl.training.post import falsify_run
+def trained_world(run: Path) -> str:
+    """The standstill model ``run`` was trained in (``reverse`` without a config)."""
+    config = run / "config.yaml"
+    if not config.is_file():
+        return "reverse"
+    from frarl.training.config import load_config
 
+    return load_config(config).env.standstill
+
+
+def worlds(run: Path, both: bool) -> list[str]:
+    """The standstill models to measure ``run`` in: its own first, then the other if ``both``."""
+    own = trained_world(run)
+    return [own, *(["hold" if own == "reverse" else "reverse"] if both else [])]
+
+
+def suffix(run: Path, world: str) -> str:
+    """The file-name suffix of ``world``'s results in ``run`` ("" for its own world)."""
+    return "" if world == trained_world(run) else f"_{world}"
+
+
+def measure(run: Path, depth_budget: int, world: str) -> None:
+    """Falsify ``run``'s policy in every space and evaluate it, in ``world`` (cached)."""
+    from frarl.training.post import evaluate_run, falsify_run
+
+    tail = suffix(run, world)
     for space in SPACES:
-        folder = run / f"falsification_{space}"
+        folder = run / f"falsification_{space}{tail}"
         if not (folder / "summary.json").is_file():
-            falsify_run(run, runs=3, budget=1000, space=space, folder=folder, force=True)
-        depth = run / f"falsification_depth_{space}.json"
+            falsify_run(
+                run, runs=3, budget=1000, space=space, folder=folder, force=True, standstill=world
+            )
+        depth = run / f"falsification_depth_{space}{tail}.json"
         if depth_budget and not depth.is_file():
-            atomic_write_text(depth, json.dumps(deepest(run, space, depth_budget), indent=2))
+            result = deepest(run, space, depth_budget, world)
+            atomic_write_text(depth, json.dumps(result, indent=2))
+    for name in SETS:
+        if tail and not (run / "evaluation" / f"{name}{tail}.json").is_file():
+            evaluate_run(run, name, standstill=world)
 
 
-def deepest(run: Path, space: str, budget: int) -> dict:
-    """One cross-entropy run (seed 0) spending all ``budget`` simulations: the lowest robustness."""
-    from frarl.training.envs import closed_loop_system, search_space, spec_for
+def deepest(run: Path, space: str, budget: int, world: str | None = None) -> dict:
+    """One cross-entropy run (seed 0) spending all ``budget`` simulations: the lowest robustness.
+
+    In the standstill model ``world`` (default: the run's own).
+    """
+    from frarl.training.envs import closed_loop_system, search_space, spec_for, world_params
     from frarl.training.post import load_run_policy
     from mtlfalsify.falsify.run import falsify
 
-    cfg, model = load_run_policy(run)
-    system = closed_loop_system(model, cfg.system)
+    cfg, model = load_run_policy(run, world)
+    system = closed_loop_system(model, cfg.system, world_params(cfg.env))
     result = falsify(
         system,
         spec_for(cfg),
@@ -85,6 +120,7 @@ def deepest(run: Path, space: str, budget: int) -> dict:
     )
     return {
         "space": space,
+        "standstill": cfg.env.standstill,
         "budget": budget,
         "robustness": result.robustness,
         "simulations": result.simulations,
@@ -95,27 +131,37 @@ def _json(path: Path) -> dict:
     return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
 
 
-def per_seed(runs: list[Path]) -> pd.DataFrame:
-    """One row per run: the four targets' numbers (NaN where not measured)."""
+def per_seed(runs: list[Path], both: bool = False) -> pd.DataFrame:
+    """One row per run and world measured: the four targets' numbers (NaN where not measured).
+
+    ``standstill`` is the world of the row's numbers, ``trained`` the run's own.
+    """
     rows = []
     for run in runs:
         system, label = run.parent.name.split("_", 1)
-        row: dict = {"system": system, "label": label, "seed": int(run.name.split("_")[1])}
-        for name in SETS:
-            m = _json(run / "evaluation" / f"{name}.json")
-            for key in ("collision_rate", "reverse_rate", "mean_reward"):
-                row[f"{name}_{key}"] = m.get(key)
-            row[f"{name}_violations"] = m.get("mean_safe_distance_violations")
-        for space in SPACES:
-            s = _json(run / f"falsification_{space}" / "summary.json")
-            if not s and space == "train":  # the committed study's frarl falsify output
-                s = _json(run / "falsification" / "summary.json")
-            row[f"falsified_{space}"] = s.get("n_falsified")
-            row[f"robustness_1000_{space}"] = s.get("min_robustness")
-            row[f"robustness_5000_{space}"] = _json(run / f"falsification_depth_{space}.json").get(
-                "robustness"
-            )
-        rows.append(row)
+        for world in worlds(run, both):
+            tail = suffix(run, world)
+            row: dict = {
+                "system": system,
+                "label": label,
+                "seed": int(run.name.split("_")[1]),
+                "standstill": world,
+                "trained": trained_world(run),
+            }
+            for name in SETS:
+                m = _json(run / "evaluation" / f"{name}{tail}.json")
+                for key in ("collision_rate", "reverse_rate", "mean_reward"):
+                    row[f"{name}_{key}"] = m.get(key)
+                row[f"{name}_violations"] = m.get("mean_safe_distance_violations")
+            for space in SPACES:
+                s = _json(run / f"falsification_{space}{tail}" / "summary.json")
+                if not s and space == "train" and not tail:  # the committed study's output
+                    s = _json(run / "falsification" / "summary.json")
+                row[f"falsified_{space}"] = s.get("n_falsified")
+                row[f"robustness_1000_{space}"] = s.get("min_robustness")
+                depth = _json(run / f"falsification_depth_{space}{tail}.json")
+                row[f"robustness_5000_{space}"] = depth.get("robustness")
+            rows.append(row)
     frame = pd.DataFrame(rows)
     frame["failure_rate"] = sum(  # collision + reverse, mean of the test and random sets
         frame[f"{s}_collision_rate"] + frame[f"{s}_reverse_rate"] for s in SETS
@@ -130,17 +176,17 @@ def per_seed(runs: list[Path]) -> pd.DataFrame:
 
 
 def with_heldout(frame: pd.DataFrame, files: list[Path]) -> pd.DataFrame:
-    """Add ``heldout_<family>``: each run's failure rate there (reverse model, no shield).
+    """Add ``heldout_<family>``: each run's failure rate there (in the row's world, no shield).
 
     ``files`` are ``per_run.csv`` of :mod:`studies.heldout`, whose ``method`` is the label.
     """
     rows = pd.concat([pd.read_csv(f) for f in files])
-    rows = rows[(rows.standstill == "reverse") & ~rows.shield.astype(bool)]
-    wide = rows.pivot_table(
-        index=["system", "method", "seed"], columns="scenarios", values="failure_rate"
-    ).add_prefix("heldout_")
-    wide.index = wide.index.set_names(["system", "label", "seed"])
-    return frame.merge(wide.reset_index(), on=["system", "label", "seed"], how="left")
+    rows = rows[~rows.shield.astype(bool)]
+    keys = ["system", "method", "seed", "standstill"]
+    wide = rows.pivot_table(index=keys, columns="scenarios", values="failure_rate")
+    wide = wide.add_prefix("heldout_")
+    wide.index = wide.index.set_names(["system", "label", "seed", "standstill"])
+    return frame.merge(wide.reset_index(), on=["system", "label", "seed", "standstill"], how="left")
 
 
 def _pct(value: float) -> str:
@@ -154,12 +200,13 @@ def _num(value: float) -> str:
 def targets_markdown(frame: pd.DataFrame) -> str:
     """Per system and label: seeds, falsified runs, robustness, failures, reward (means)."""
     lines = [
-        "| system | label | seeds | falsified train (of 3/seed) | falsified rich | "
+        "| system | label | standstill | seeds | falsified train (of 3/seed) | falsified rich | "
         "min rob. 1000 train / rich | rob. 5000 train / rich | test coll. / rev. | "
         "random coll. / rev. | reward test / random | violations test |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (system, label), g in frame.groupby(["system", "label"], sort=False):
+    keys = ["system", "label", "standstill"]
+    for (system, label, world), g in frame.groupby(keys, sort=False):
 
         def total(col: str, g: pd.DataFrame = g) -> str:
             values = g[col].dropna()
@@ -169,7 +216,7 @@ def targets_markdown(frame: pd.DataFrame) -> str:
             return _num(g[col].min())
 
         lines.append(
-            f"| {system.upper()} | {label} | {len(g)} | {total('falsified_train')} | "
+            f"| {system.upper()} | {label} | {world} | {len(g)} | {total('falsified_train')} | "
             f"{total('falsified_rich')} | {low('robustness_1000_train')} / "
             f"{low('robustness_1000_rich')} | {low('robustness_5000_train')} / "
             f"{low('robustness_5000_rich')} | {_pct(g.test_collision_rate.mean())} / "
@@ -181,13 +228,16 @@ def targets_markdown(frame: pd.DataFrame) -> str:
 
 
 def ablation_markdown(frame: pd.DataFrame, better: str, worse: str) -> str:
-    """Exact one-sided Mann-Whitney p that ``better``'s seeds are below ``worse``'s."""
+    """Exact one-sided Mann-Whitney p that ``better``'s seeds are below ``worse``'s.
+
+    Per system and world: both labels' rows measured in the same standstill model.
+    """
     lines = [
-        f"| system | quantity | {better} (mean) | {worse} (mean) | seeds | "
+        f"| system | standstill | quantity | {better} (mean) | {worse} (mean) | seeds | "
         f"p ({better} < {worse}) |",
-        "|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
-    for system, g in frame.groupby("system", sort=False):
+    for (system, world), g in frame.groupby(["system", "standstill"], sort=False):
         a, b = g[g.label == better], g[g.label == worse]
         if a.empty or b.empty:
             continue
@@ -198,7 +248,7 @@ def ablation_markdown(frame: pd.DataFrame, better: str, worse: str) -> str:
                 continue
             p = exact_mwu_p(x, y)
             lines.append(
-                f"| {system.upper()} | {q} | {x.mean():.4g} | {y.mean():.4g} | "
+                f"| {system.upper()} | {world} | {q} | {x.mean():.4g} | {y.mean():.4g} | "
                 f"{len(x)} vs {len(y)} | {_num(p)} |"
             )
     return "\n".join(lines) + "\n"
@@ -242,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--curves", action="store_true", help="also the learning curves")
     parser.add_argument(
+        "--both-worlds", action="store_true", help="also measure in the other standstill model"
+    )
+    parser.add_argument(
         "--heldout", type=Path, nargs="*", default=[], help="studies.heldout per_run.csv files"
     )
     args = parser.parse_args(argv)
@@ -256,9 +309,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no run folders under {args.runs}")
     for i, run in enumerate(runs, 1):
         if not args.no_falsify:
-            falsify_spaces(run, args.depth_budget)
+            for world in worlds(run, args.both_worlds):
+                measure(run, args.depth_budget, world)
             print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
-    frame = per_seed(runs)
+    frame = per_seed(runs, args.both_worlds)
     if args.heldout:
         frame = with_heldout(frame, args.heldout)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -274,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     rerun = f"python -m studies.frarl_plus --runs {' '.join(map(str, args.runs))} --out {args.out}"
     rerun += f" --depth-budget {args.depth_budget}" if args.depth_budget else ""
     rerun += f" --labels {args.labels}" if args.labels else ""
+    rerun += " --both-worlds" if args.both_worlds else ""
     rerun += "".join(f" --ablation {pair}" for pair in args.ablation)
     rerun += f" --heldout {' '.join(map(str, args.heldout))}" if args.heldout else ""
     print(f"rerun: {rerun}{' --no-falsify' if args.no_falsify else ''}")

@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     wanted = {m for m in args.methods.split(",") if m}
     runs = [
-        r for r in run_folders(args.runs) if not wanted or r.parent.name.split("_")[1] in wanted
+        r for r in run_folders(args.runs) if not wanted or r.parent.name.split("_", 1)[1] in wanted
     ]
     if not runs:
         parser.error(f"no run folders under {args.runs}")

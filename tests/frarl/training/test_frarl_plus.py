@@ -1,8 +1,10 @@
 """Issue 12's FRARL+ ingredients: search spaces, replay, pool robustness, log-std schedule."""
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -187,9 +189,33 @@ def test_study_tables_count_broken_runs_and_test_the_ablation(tmp_path):
     frame = per_seed(run_folders(tmp_path))
     assert frame.groupby("label").failure_rate.max().to_dict() == {"base": 0.03, "plus": 0.0}
     text = targets_markdown(frame)
-    assert "| BA | plus | 3 | 0/9 | 0/9 | 0.2 / 0.2 |" in text
-    assert "| BA | base | 3 | 9/9 | 9/9 | -0.1 / -0.1 |" in text
+    assert "| BA | plus | reverse | 3 | 0/9 | 0/9 | 0.2 / 0.2 |" in text
+    assert "| BA | base | reverse | 3 | 9/9 | 9/9 | -0.1 / -0.1 |" in text
     # 3 vs 3 fully separated: the exact one-sided p is 1 / C(6, 3) = 0.05
-    assert "| BA | failure_rate | 0 | 0.02 | 3 vs 3 | 0.05 |" in ablation_markdown(
+    assert "| BA | reverse | failure_rate | 0 | 0.02 | 3 vs 3 | 0.05 |" in ablation_markdown(
         frame, "plus", "base"
     )
+
+
+def test_both_worlds_gives_a_row_per_standstill_model_from_its_own_files(tmp_path):
+    from studies.frarl_plus import per_seed, run_folders, suffix, worlds
+
+    run = tmp_path / "ba_hold" / "seed_0"
+    _fake_run(run, 0.0, 0)  # the run's own world: hold (its config), no failures
+    (run / "config.yaml").write_text("method: frarl\nenv:\n  standstill: hold\n")
+    for name in ("test", "random"):  # the other world's files, as frarl evaluate writes them
+        metrics = {"collision_rate": 0.0, "reverse_rate": 0.25, "mean_reward": -0.25,
+                   "mean_safe_distance_violations": 0.0}  # fmt: skip
+        (run / "evaluation" / f"{name}_reverse.json").write_text(json.dumps(metrics))
+    (run / "falsification_train_reverse").mkdir()
+    summary = {"n_falsified": 3, "min_robustness": -0.5}
+    (run / "falsification_train_reverse" / "summary.json").write_text(json.dumps(summary))
+    assert worlds(run, both=True) == ["hold", "reverse"]
+    assert (suffix(run, "hold"), suffix(run, "reverse")) == ("", "_reverse")
+    frame = per_seed(run_folders(tmp_path), both=True).set_index("standstill")
+    assert frame.trained.tolist() == ["hold", "hold"]
+    assert frame.failure_rate.to_dict() == {"hold": 0.0, "reverse": 0.25}
+    assert frame.falsified_train.to_dict() == {"hold": 0, "reverse": 3}
+    assert frame.loc["reverse", "robustness_1000_train"] == -0.5
+    assert pd.isna(frame.loc["reverse", "falsified_rich"])  # not measured there
+    assert len(per_seed(run_folders(tmp_path))) == 1  # own world only by default
