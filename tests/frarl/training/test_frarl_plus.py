@@ -59,6 +59,9 @@ def test_shipped_frarl_plus_configs_load():
     for name in ("ba", "acc"):
         cfg = load_config(f"configs/{name}_frarl_plus.yaml")
         assert (cfg.system, cfg.falsification.spaces) == (name, ("train", "rich"))
+        hold = load_config(f"configs/{name}_frarl_plus_hold.yaml")
+        assert (hold.env.standstill, hold.falsification.certify_rounds) == ("hold", 4)
+        assert hold.falsification.spaces == ("train", "rich")
         assert initial_model_path(cfg.__class__(**{**cfg.__dict__, "seed": 3})).parts[-2] == (
             "seed_3"
         )
