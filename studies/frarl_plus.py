@@ -16,7 +16,8 @@ For every run folder ``<system>_<label>/seed_<k>`` under ``--runs`` (runs traine
 
 Each run is measured in the world it was trained in (``env.standstill``); ``--both-worlds``
 also measures it in the other one (``frarl falsify/evaluate --standstill``: results beside the
-run's own, suffixed ``_<standstill>``), one row per (run, world) with a ``standstill`` column.
+run's own, suffixed ``_<standstill>``; the full-budget run only in the run's own world), one
+row per (run, world) with a ``standstill`` column.
 
 It writes ``per_seed.csv`` and ``tables.md`` under ``--out``; ``--ablation A,B`` adds the exact
 one-sided Mann-Whitney test (:func:`studies.tables.exact_mwu_p`) that label A is below label B,
@@ -309,8 +310,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no run folders under {args.runs}")
     for i, run in enumerate(runs, 1):
         if not args.no_falsify:
-            for world in worlds(run, args.both_worlds):
-                measure(run, args.depth_budget, world)
+            for world in worlds(run, args.both_worlds):  # the full-budget run: own world only
+                depth = args.depth_budget if world == trained_world(run) else 0
+                measure(run, depth, world)
             print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
     frame = per_seed(runs, args.both_worlds)
     if args.heldout:
