@@ -9,8 +9,11 @@
     same seconds, read off its per-round history).
 (b) Chasing cars CC1/CC2/CC5 (instance 1: pchip inputs) against zlscheck's mean simulations
     (8.8, 4.7, 2.0): ``gradient`` on :class:`~mtlfalsify.systems.chasing_cars_adjoint.
-    DifferentiableChasingCars` and ``cross-entropy`` in the same run, ``--cc-runs`` seeds each;
-    a run that does not falsify within its budget counts as its budget in the mean.
+    DifferentiableChasingCars` with Adam (lr 0.1; exact, and log-sum-exp gradients with tau 0.3
+    and patience 4) and with the projection-arc line search (``line_search`` 4, ``patience`` 1;
+    every arc point counts), and ``cross-entropy``, in the
+    same run, ``--cc-runs`` seeds each; a run that does not falsify within its budget counts as
+    its budget in the mean. The options are the same for the three specs.
 (c) The FRARL safety spec ``G (!(gap <= 0) & !(v_ego < 0))`` on a (1024, 500) batch, forward +
     backward on CPU: ours (exact and logsumexp, float32 and float64) against stljax 1.1.3 in
     its own interpreter (``.peers/stljax/bin/python``), median of ``--repeats``.
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shlex
 import statistics
@@ -165,9 +169,21 @@ def part_b(args: argparse.Namespace) -> dict:
     for name, reference in ZLSCHECK.items():
         spec = load(ROOT / "specs" / "arch" / f"{name}.mtl")
         row = {"zlscheck_mean_simulations": reference}
-        for method, budget, options in (
-            ("gradient", args.cc_gradient_budget, {"learning_rate": 0.1}),
-            ("cross-entropy", args.cc_ce_budget, {}),
+        for key, method, budget, options in (
+            ("gradient", "gradient", args.cc_gradient_budget, {"learning_rate": 0.1}),
+            (
+                "gradient-line-search",
+                "gradient",
+                args.cc_gradient_budget,
+                {"line_search": 4, "patience": 1},
+            ),
+            (
+                "gradient-logsumexp",
+                "gradient",
+                args.cc_gradient_budget,
+                {"learning_rate": 0.1, "gradient": "logsumexp", "temperature": 0.3, "patience": 4},
+            ),
+            ("cross-entropy", "cross-entropy", args.cc_ce_budget, {}),
         ):
             runs = [
                 falsify(
@@ -176,7 +192,8 @@ def part_b(args: argparse.Namespace) -> dict:
                 for seed in range(args.cc_runs)
             ]
             counts = [r.simulations_to_falsification or budget for r in runs]
-            row[method] = {
+            row[key] = {
+                "options": options,
                 "falsified": sum(r.falsified for r in runs),
                 "runs": len(runs),
                 "mean_simulations": statistics.mean(counts),
@@ -185,6 +202,14 @@ def part_b(args: argparse.Namespace) -> dict:
             }
         out[name] = row
         print(name, json.dumps(row), flush=True)
+    methods = [k for k in next(iter(out.values())) if k != "zlscheck_mean_simulations"]
+    print("spec | zlscheck | " + " | ".join(methods))
+    for name, row in out.items():
+        cells = [
+            f"{row[m]['mean_simulations']:.1f} ({row[m]['falsified']}/{row[m]['runs']})"
+            for m in methods
+        ]
+        print(f"{name} | {row['zlscheck_mean_simulations']} | " + " | ".join(cells))
     return out
 
 
@@ -270,6 +295,7 @@ def main() -> None:
         args.cc_runs = 2
     parts = set(args.parts.split(","))
     result = {
+        "load_average_at_start": os.getloadavg(),
         "machine": platform.platform(),
         "python": platform.python_version(),
         "argv": sys.argv[1:],
