@@ -1,0 +1,210 @@
+"""Arithmetic atoms on one sample of Python floats: each predicate compiled once to Python code.
+
+The per-sample fast path (:mod:`mtlfalsify.online.fast`) evaluates a predicate such as
+``gap >= (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta`` at every sample of one
+stream. The offline evaluator (:func:`~mtlfalsify.semantics._common.evaluate_expr`) is
+built for arrays: called on one sample it spends microseconds per node on numpy calls and
+error states. :func:`compile_predicate` writes the predicate once as the body of one Python
+function over floats, so a sample costs a few float operations.
+
+Same floats as offline, operation by operation (``numpy`` float64 is IEEE double, like
+Python's float):
+
+- ``+ - *``, ``/``, unary minus and ``abs`` are the same IEEE operations;
+- ``sqrt`` is correctly rounded in both (:func:`math.sqrt`);
+- ``min``/``max`` pick as :func:`numpy.minimum`/:func:`numpy.maximum` do on a tie (the
+  second operand: it decides the sign of a zero);
+- ``^`` with an exponent that reads no signal is numpy's scalar-exponent rule: ``2`` is
+  ``b * b``, ``0.5`` is ``sqrt(b)``, ``-1`` is ``1 / b``, anything else ``pow``; ``exp`` and
+  ``pow`` are :func:`math.exp`/:func:`math.pow` only where they agree with numpy on this
+  machine (:func:`libm_agrees`), otherwise such an atom is not compiled;
+- sub-expressions that read no signal are folded by the offline evaluator itself.
+
+Errors: with finite signals and finite numbers, the offline engine rejects a sample iff
+some operation's value there is not finite (an operation with a non-finite operand has a
+non-finite value unless it is one of the masking operations, whose operands offline
+checks; the roots are checked too). The compiled function checks exactly those values and
+returns None where one is not finite or Python raises (``1 / 0``, an overflowing ``pow``,
+``sqrt`` of a negative): the caller then takes the offline evaluator, which raises the
+located :class:`~mtlfalsify.errors.TraceError` (or, should it not, gives the value).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from mtlfalsify.errors import TraceError
+from mtlfalsify.semantics import _common
+from mtlfalsify.syntax import ast
+
+#: A compiled predicate: the sample's signals (Python floats) -> robustness, or None.
+ScalarPredicate = Callable[[Mapping[str, float]], "float | None"]
+
+_NAMESPACE = {"_sqrt": math.sqrt, "_exp": math.exp, "_pow": math.pow, "_INF": math.inf}
+_INFIX = {"+": "+", "-": "-", "*": "*", "/": "/"}
+
+
+@functools.cache
+def libm_agrees() -> bool:
+    """Whether :func:`math.exp` and :func:`math.pow` give numpy's floats on this machine.
+
+    numpy may use its own vectorised ``exp``/``power`` (on some CPUs) where Python calls the
+    C library; compared once on a fixed sample of 20,000 arguments each.
+    """
+    rng = np.random.default_rng(13)
+    x = rng.uniform(-745.0, 709.0, 20_000)
+    base = np.abs(rng.standard_normal(20_000)) * rng.choice([1e-3, 1.0, 1e3], 20_000)
+    exponent = rng.uniform(-4.0, 4.0, 20_000)
+    same_exp = np.array_equal(np.exp(x), [math.exp(v) for v in x.tolist()])
+    pairs = zip(base.tolist(), exponent.tolist(), strict=True)
+    same_pow = np.array_equal(np.power(base, exponent), [math.pow(b, e) for b, e in pairs])
+    return bool(same_exp and same_pow)
+
+
+def compile_predicate(node: ast.Predicate) -> ScalarPredicate | None:
+    """Compile ``left op right`` into ``signals -> robustness`` over Python floats.
+
+    The robustness is offline's :func:`~mtlfalsify.semantics._common.predicate_robustness`
+    (paper eq. (4)) of the operands evaluated as :func:`~mtlfalsify.semantics._common.\
+evaluate_expr` would, bit for bit. The function returns None for a sample the offline
+    evaluator rejects (see the module docstring).
+
+    Returns:
+        The compiled function, or None when the predicate is not worth or not safe to
+        compile: no arithmetic or no signal, a non-finite number, a sub-expression without
+        signals whose value is not finite, or ``exp``/``pow`` where :func:`libm_agrees` is
+        False.
+    """
+    if all(isinstance(e, (ast.Signal, ast.Num)) for e in (node.left, node.right)):
+        return None  # the plain predicates have their own path
+    if not ast.signals_of(node):
+        return None
+    writer = _Writer()
+    try:
+        left = writer.root(node.left)
+        right = writer.root(node.right)
+    except _NotCompiled:
+        return None
+    if node.op in ("<", "<="):
+        result = f"{right} - {left}"
+    elif node.op in (">", ">="):
+        folded_zero = not ast.signals_of(node.right) and writer.folded[node.right] == 0.0
+        result = left if folded_zero else f"{left} - {right}"  # as predicate_robustness
+    else:
+        result = f"-abs({left} - {right})"
+    body = "\n".join(f"        {line}" for line in writer.lines)
+    source = (
+        "def robustness(sample):\n"
+        "    try:\n"
+        f"{body}\n"
+        "    except (ArithmeticError, ValueError):\n"
+        "        return None\n"
+        f"    return {result}\n"
+    )
+    namespace = dict(_NAMESPACE)
+    exec(compile(source, f"<predicate {_common.format_expr(node.left)}>", "exec"), namespace)
+    return namespace["robustness"]
+
+
+class _NotCompiled(Exception):
+    """The predicate is outside what :func:`compile_predicate` reproduces exactly."""
+
+
+class _Writer:
+    """Writes one assignment per distinct operation; returns the Python text of a value."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.text: dict[ast.Expr, str] = {}
+        self.folded: dict[ast.Expr, float] = {}
+
+    def root(self, expr: ast.Expr) -> str:
+        """The text of ``expr``'s value, checked finite (offline checks both operands)."""
+        text = self.value(expr)
+        self.check(expr, text)
+        return text
+
+    def check(self, expr: ast.Expr, text: str) -> None:
+        """Give up on the sample where an operation's value ``text`` is not finite."""
+        if isinstance(expr, (ast.Neg, ast.BinOp, ast.Call)) and expr not in self.folded:
+            self.lines.append(f"if not -_INF < {text} < _INF: return None")
+
+    def value(self, expr: ast.Expr) -> str:
+        """The text of ``expr``'s value: a literal, or the local variable holding it."""
+        if expr in self.text:
+            return self.text[expr]
+        if isinstance(expr, ast.Num) and not math.isfinite(expr.value):
+            raise _NotCompiled
+        if not ast.signals_of(expr):
+            text = self.fold(expr)
+        elif isinstance(expr, ast.Signal):
+            text = self.assign(f"sample[{expr.name!r}]")
+        else:
+            text = self.assign(self.operation(expr))
+        self.text[expr] = text
+        return text
+
+    def fold(self, expr: ast.Expr) -> str:
+        """The value of a signal-free sub-expression, as offline computes it, as a literal."""
+        try:
+            value = float(_common.evaluate_expr(expr, {}, np.empty(0)))
+        except TraceError:
+            raise _NotCompiled from None
+        self.folded[expr] = value
+        return f"({value!r})"
+
+    def assign(self, text: str) -> str:
+        """Store ``text``'s value in a new local variable and return its name."""
+        name = f"v{len(self.lines)}"
+        self.lines.append(f"{name} = {text}")
+        return name
+
+    def operation(self, expr: ast.Neg | ast.BinOp | ast.Call) -> str:
+        """The Python text of one operation on its operands' values."""
+        if isinstance(expr, ast.Neg):
+            return f"-{self.value(expr.operand)}"
+        if isinstance(expr, ast.BinOp):
+            left, right = self.value(expr.left), self.value(expr.right)
+            if expr.op in _INFIX:
+                if expr.op == "/":
+                    self.check(expr.left, left)  # 1 / inf is finite: offline checks operands
+                    self.check(expr.right, right)
+                return f"{left} {_INFIX[expr.op]} {right}"
+            return self.power(expr, left, right)
+        args = [self.value(a) for a in expr.args]
+        if expr.func == "abs":
+            return f"abs({args[0]})"
+        if expr.func == "sqrt":
+            return f"_sqrt({args[0]})"
+        for arg, text in zip(expr.args, args, strict=True):  # exp, min, max mask non-finite
+            self.check(arg, text)
+        if expr.func == "exp":
+            return f"_exp({self.libm(args[0])})"
+        comparison = "<" if expr.func == "min" else ">"
+        first, second = args
+        return f"{first} if {first} {comparison} {second} else {second}"
+
+    def power(self, expr: ast.BinOp, base: str, exponent: str) -> str:
+        """``base ^ exponent`` as ``numpy.power`` computes it (see the module docstring)."""
+        self.check(expr.left, base)
+        self.check(expr.right, exponent)
+        if expr.right in self.folded:
+            constant = self.folded[expr.right]
+            if constant == 2.0:
+                return f"{base} * {base}"
+            if constant == 0.5:
+                return f"_sqrt({base})"
+            if constant == -1.0:
+                return f"1.0 / {base}"
+        return f"_pow({self.libm(base)}, {exponent})"
+
+    @staticmethod
+    def libm(text: str) -> str:
+        """``text``, where :func:`libm_agrees`; otherwise the atom is not compiled."""
+        if not libm_agrees():
+            raise _NotCompiled
+        return text

@@ -1,0 +1,218 @@
+"""Compiled arithmetic atoms (mtlfalsify.online.scalar_expr) give the offline floats exactly.
+
+The oracle is the offline engine: on a random predicate over random arithmetic (every
+operation and function of the language, the numbers numpy special-cases as exponents, zeros
+of both signs, values that overflow), the compiled function's value at each sample equals
+``robustness_signal`` bit for bit (sign of zero included), and it returns None exactly at
+the samples the offline engine rejects. Through the monitor, per-sample updates equal the
+offline signal and raise the chunk path's located error, leaving the monitor unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mtlfalsify import Trace, parse
+from mtlfalsify.errors import TraceError
+from mtlfalsify.online import OnlineMonitor, fast, scalar_expr
+from mtlfalsify.semantics.robustness import compile_formula
+from mtlfalsify.syntax import ast
+
+SIGNALS = ("x", "y")
+NUMBERS = (0.0, -0.0, 1.0, -1.0, 2.0, 0.5, 3.0, -2.5, 1e300)
+VALUES = st.one_of(
+    st.sampled_from([0.0, -0.0, 1.0, -1.0, 2.0, 0.5, -3.0, 1e200, -1e200, 800.0, 1e-200]),
+    st.floats(-50, 50, allow_nan=False, allow_infinity=False),
+)
+SAFE_DISTANCE = """
+const a_max = 10
+const delta = 0.3
+let s_safe = (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta
+spec safe_distance = G[0, 2] (gap >= s_safe)
+"""
+
+
+def _expressions() -> st.SearchStrategy[ast.Expr]:
+    leaves = st.one_of(
+        st.sampled_from(SIGNALS).map(ast.Signal),
+        st.sampled_from(NUMBERS).map(ast.Num),
+    )
+
+    def extend(inner: st.SearchStrategy[ast.Expr]) -> st.SearchStrategy[ast.Expr]:
+        return st.one_of(
+            inner.map(ast.Neg),
+            st.builds(ast.BinOp, st.sampled_from(ast.ARITH_OPS), inner, inner),
+            st.builds(
+                lambda f, e: ast.Call(f, (e,)), st.sampled_from(["abs", "sqrt", "exp"]), inner
+            ),
+            st.builds(
+                lambda f, a, b: ast.Call(f, (a, b)), st.sampled_from(["min", "max"]), inner, inner
+            ),
+        )
+
+    return st.recursive(leaves, extend, max_leaves=4)
+
+
+PREDICATES = st.builds(
+    ast.Predicate, st.sampled_from(ast.COMPARISONS), _expressions(), _expressions()
+)
+
+
+@st.composite
+def _traces(draw: st.DrawFn) -> Trace:
+    n = draw(st.integers(1, 12))
+    columns = {name: draw(st.lists(VALUES, min_size=n, max_size=n)) for name in SIGNALS}
+    return Trace(np.arange(n, dtype=np.float64), columns)
+
+
+def _offline(predicate: ast.Predicate, trace: Trace) -> np.ndarray | None:
+    """The offline robustness signal, or None where the engine rejects the trace."""
+    try:
+        return compile_formula(predicate).robustness_signal(trace)
+    except TraceError:
+        return None
+
+
+def _bits(values) -> np.ndarray:
+    return np.asarray(values, dtype=np.float64).view(np.int64)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(predicate=PREDICATES, trace=_traces())
+def test_compiled_predicate_equals_offline_bit_for_bit(predicate, trace):
+    compiled = scalar_expr.compile_predicate(predicate)
+    if compiled is None:
+        return
+    samples = [{k: float(trace[k][i]) for k in SIGNALS} for i in range(len(trace))]
+    actual = [compiled(sample) for sample in samples]
+    whole = _offline(predicate, trace)
+    if whole is not None:  # the whole trace at once: the offline arrays, long operands
+        np.testing.assert_array_equal(_bits(actual), _bits(whole), err_msg=str(predicate))
+        return
+    for i, value in enumerate(actual):  # some sample is rejected: which, one at a time
+        one = Trace(trace.times[i : i + 1], {k: trace[k][i : i + 1] for k in SIGNALS})
+        single = _offline(predicate, one)
+        if single is None:
+            assert value is None, (predicate, i)
+        else:
+            assert value is not None, (predicate, i)
+            assert _bits([value])[0] == _bits(single)[0], (predicate, i)
+
+
+def _predicate(text: str) -> ast.Predicate:
+    formula = parse(text).formula
+    assert isinstance(formula, ast.Predicate)
+    return formula
+
+
+@pytest.mark.parametrize(
+    ("text", "sample", "expected"),
+    [
+        ("x*x - 2*y > 0.5", {"x": 3.0, "y": 1.0}, 9.0 - 2.0 - 0.5),
+        ("x^2 <= y", {"x": 3.0, "y": 10.0}, 1.0),
+        ("abs(x) / 4 == min(y, 2)", {"x": -8.0, "y": 5.0}, -0.0),
+        ("sqrt(x) + exp(y) >= 0", {"x": 16.0, "y": 0.0}, 5.0),
+        ("(x + 1) ^ 0.5 < y", {"x": 3.0, "y": 1.0}, -1.0),
+    ],
+)
+def test_hand_computed_values(text, sample, expected):
+    compiled = scalar_expr.compile_predicate(_predicate(text))
+    assert compiled is not None
+    assert compiled(sample) == expected
+
+
+@pytest.mark.parametrize("exponent", ["2", "0.5", "-1", "3", "y"])
+def test_powers_on_many_values_as_numpy_computes_them(exponent):
+    # numpy computes b^2, b^0.5, b^-1 with a scalar exponent as b*b, sqrt(b), 1/b, which
+    # differ from pow(b, e) in the last bit for about 1 value in 1,000
+    predicate = _predicate(f"(x + 1) ^ {exponent} > 0")
+    compiled = scalar_expr.compile_predicate(predicate)
+    assert compiled is not None
+    rng = np.random.default_rng(7)
+    x = np.abs(rng.standard_normal(5000)) * rng.choice([1e-3, 1.0, 1e3], 5000)
+    y = np.full(5000, 2.0)  # a signal exponent of 2 is pow(b, 2), not b*b
+    actual = [compiled({"x": a, "y": b}) for a, b in zip(x.tolist(), y.tolist(), strict=True)]
+    expected = compile_formula(predicate).robustness_signal(
+        Trace(np.arange(5000.0), {"x": x, "y": y})
+    )
+    np.testing.assert_array_equal(_bits(actual), _bits(expected))
+
+
+def test_the_sign_of_a_zero_is_offlines():
+    # offline returns ``left`` itself for ``left > 0`` (and for a -0 threshold, which
+    # compares equal to 0): -0 - (-0) would be +0
+    for threshold in (0.0, -0.0):
+        predicate = ast.Predicate(">", ast.Neg(ast.Signal("x")), ast.Num(threshold))
+        compiled = scalar_expr.compile_predicate(predicate)
+        expected = compile_formula(predicate).robustness_signal(Trace([0.0], {"x": [0.0]}))
+        assert _bits([compiled({"x": 0.0})])[0] == _bits(expected)[0]
+
+
+@pytest.mark.parametrize(
+    ("text", "sample"),
+    [
+        ("1 / x > 0", {"x": 0.0}),  # division by zero: Python raises, offline rejects
+        ("sqrt(x) > 0", {"x": -1.0}),
+        ("exp(x) > 0", {"x": 1000.0}),  # overflow
+        ("exp(-exp(x)) > 0", {"x": 1000.0}),  # exp(-inf) = 0, but offline checks the operand
+        ("x * x > 0", {"x": 1e200}),  # inf, no Python exception
+        ("x ^ y > 0", {"x": -8.0, "y": 0.5}),
+    ],
+)
+def test_rejected_samples_give_none(text, sample):
+    predicate = _predicate(text)
+    compiled = scalar_expr.compile_predicate(predicate)
+    assert compiled is not None
+    assert compiled(sample) is None
+    trace = Trace([0.0], {k: [v] for k, v in sample.items()})
+    assert _offline(predicate, trace) is None
+
+
+def test_predicates_it_leaves_to_the_offline_evaluator(monkeypatch):
+    assert scalar_expr.compile_predicate(_predicate("x > 1")) is None  # plain
+    assert scalar_expr.compile_predicate(_predicate("2 * 3 > 1")) is None  # no signal
+    never_finite = ast.BinOp("/", ast.Num(1.0), ast.Num(0.0))  # (a parsed spec rejects it)
+    assert scalar_expr.compile_predicate(ast.Predicate(">", ast.Signal("x"), never_finite)) is None
+    monkeypatch.setattr(scalar_expr, "libm_agrees", lambda: False)
+    assert scalar_expr.compile_predicate(_predicate("exp(x) > 1")) is None
+    assert scalar_expr.compile_predicate(_predicate("x ^ 3 > 1")) is None
+    assert scalar_expr.compile_predicate(_predicate("x ^ 2 > 1")) is not None  # b * b
+
+
+def test_the_fast_path_compiles_arithmetic_atoms():
+    formula = parse(SAFE_DISTANCE).formula
+    engine = fast.build(formula, 1, "strict", batched=False)
+    assert engine is not None
+    assert [atom.scalar is not None for atom in engine.atoms] == [True]
+
+
+def test_safe_distance_per_sample_equals_offline_and_errors_are_the_chunk_paths():
+    spec = parse(SAFE_DISTANCE)
+    rng = np.random.default_rng(3)
+    n = 60
+    columns = {name: rng.uniform(0.0, 30.0, n) for name in ("gap", "v_ego", "v_lead")}
+    trace = Trace(np.arange(n) * 0.04, columns)
+    monitor = spec.online()
+    out = [
+        monitor.update(float(t), **{k: float(v[i]) for k, v in columns.items()})
+        for i, t in enumerate(trace.times)
+    ]
+    out.append(monitor.finish())
+    actual = np.concatenate([v.robustness for v in out])
+    np.testing.assert_array_equal(_bits(actual), _bits(spec.robustness_signal(trace)))
+
+    zero = parse("spec s = G[0, 1] (x >= 1 / (y - 1))")
+    per_sample, chunked = zero.online(), zero.online()
+    per_sample.update(0.0, x=1.0, y=3.0)
+    chunked.update_many(np.array([0.0]), {"x": np.array([1.0]), "y": np.array([3.0])})
+    with pytest.raises(TraceError) as raised:
+        per_sample.update(1.0, x=1.0, y=1.0)
+    with pytest.raises(TraceError) as expected:
+        chunked.update_many(np.array([1.0]), {"x": np.array([1.0]), "y": np.array([1.0])})
+    assert str(raised.value) == str(expected.value)
+    per_sample.update(1.0, x=2.0, y=2.0)  # unchanged: the same time is accepted again
+    assert isinstance(per_sample, OnlineMonitor)
+    np.testing.assert_array_equal(per_sample.finish().robustness, [0.5, 1.0])
