@@ -252,7 +252,7 @@ class GradientDescent(Falsifier):
             if rows.size == 0:
                 continue
             best = rows[int(np.argmin(rho[rows]))]
-            if rho[best] < self._best[chain]:
+            if rho[best] < self._best[chain] or self._best[chain] == math.inf:  # a (re)start
                 self._x[chain], self._best[chain] = points[best], rho[best]
                 self._grad[chain] = self._asked_grad[best]
                 self._alpha[chain] = min(1.0, 2.0 * told[best][1])
