@@ -49,7 +49,8 @@ STRICT, NON_STRICT, INCLUSIVE = range(3)
 KIND, CHILD_A, CHILD_B, DONE, ROW, Q_LO, Q_HI, HEAD, TAIL, AUX, SIG_A, SIG_B, FRONT, BACK, TOTAL = (
     range(15)
 )
-STATE_COLUMNS = 15
+WEDGE = 15  # a window node's row of ``wedges``
+STATE_COLUMNS = 16
 # the columns of a node's row in the float table ``params`` (row 0: the sample's signals)
 C_LO, C_HI, NUM_A, NUM_B, TOTAL_P, TOTAL_Q = range(6)
 # the stream's row 0 of ``state``: samples taken, whether the stream ended, mask, root id,
@@ -85,7 +86,6 @@ class CompiledEngine:
         self.state = np.zeros((1 + count, STATE_COLUMNS), np.int64)
         self.params = np.zeros((1 + count, max(6, len(signals))), np.float64)
         self._kinds = np.array([node["kind"] for node in nodes], np.int64)
-        self._wedges = np.full(count, -1, np.int64)  # each window node's row of wedges
         rows = 1  # (row 0 of the rings: the timestamps)
         for k, node in enumerate(nodes, start=1):
             row, children = self.state[k], node.get("children", ())
@@ -96,7 +96,7 @@ class CompiledEngine:
             self.params[k, C_LO], self.params[k, C_HI] = node.get("window", (0.0, 0.0))
             rows += 5 if node["kind"] == UNTIL else 1
         windows = np.flatnonzero(self._kinds == WINDOW)
-        self._wedges[windows] = np.arange(windows.size)
+        self.state[windows + 1, WEDGE] = np.arange(windows.size)
         self.state[0, ROOT] = count
         self.state[0, MASK] = INITIAL_CAPACITY - 1
         self._root_row = int(self.state[count, ROW])
@@ -121,12 +121,10 @@ class CompiledEngine:
         Returns:
             How many root values became final, the time and value of the first of them.
         """
-        result = step_kernel(self.rings, self.wedges, self.state, self.params, self._wedges, time)
+        result = step_kernel(self.rings, self.wedges, self.state, self.params, time)
         if result[0] < 0:  # a ring would overwrite a value still read: grow, then take it
             self._grow()
-            result = step_kernel(
-                self.rings, self.wedges, self.state, self.params, self._wedges, time
-            )
+            result = step_kernel(self.rings, self.wedges, self.state, self.params, time)
         self.done += result[0]
         return result
 
@@ -137,9 +135,7 @@ class CompiledEngine:
             The times and values of the root values that became final.
         """
         while True:
-            count = chunk_kernel(
-                self.rings, self.wedges, self.state, self.params, self._wedges, times, values
-            )
+            count = chunk_kernel(self.rings, self.wedges, self.state, self.params, times, values)
             if count >= 0:
                 break
             self._grow()
@@ -151,7 +147,7 @@ class CompiledEngine:
     def finish(self) -> list:
         """End the stream: the remaining root values, windows truncated at the end."""
         self.state[0, CLOSED] = 1
-        count = step_kernel(self.rings, self.wedges, self.state, self.params, self._wedges, 0.0)[0]
+        count = step_kernel(self.rings, self.wedges, self.state, self.params, 0.0)[0]
         self.done += count
         return self.values_between(self.done - count, self.done)
 
@@ -192,7 +188,11 @@ class CompiledEngine:
                 rings[r, :old_capacity] = self.rings[r]
         wedges = np.zeros((self.wedges.shape[0], capacity), np.int64)
         for k in np.flatnonzero(self._kinds == WINDOW):
-            row, head, tail = self._wedges[k], self.state[k + 1, HEAD], self.state[k + 1, TAIL]
+            row, head, tail = (
+                self.state[k + 1, WEDGE],
+                self.state[k + 1, HEAD],
+                self.state[k + 1, TAIL],
+            )
             positions = np.arange(head, tail)
             wedges[row, positions & mask] = self.wedges[row, positions & old_mask]
         self.rings, self.wedges = rings, wedges
@@ -398,7 +398,7 @@ def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
 
 # (last: compiled at import, after the functions they inline)
 @njit(inline="always")
-def _advance(rings, wedges, state, params, wedge_of, times, values):  # pragma: no cover
+def _advance(rings, wedges, state, params, times, values):  # pragma: no cover
     """Take samples (or end the stream), then step every node once, as far as they allow.
 
     ``times`` and ``values`` (one row per signal) are the samples; with ``state[0, CLOSED]``
@@ -474,7 +474,7 @@ def _advance(rings, wedges, state, params, wedge_of, times, values):  # pragma: 
                     i += 1
             state[k, DONE] = i
         elif kind == WINDOW:
-            _window(rings, wedges, wedge_of[k - 1], state, params, k, n, mask, closed, last)
+            _window(rings, wedges, state[k, WEDGE], state, params, k, n, mask, closed, last)
         else:
             _until(rings, state, params, k, n, mask, closed, last)
     return state[count, DONE] - root_before
@@ -482,17 +482,17 @@ def _advance(rings, wedges, state, params, wedge_of, times, values):  # pragma: 
 
 @njit(
     "Tuple((int64, float64, float64))"
-    "(float64[:, ::1], int64[:, ::1], int64[:, ::1], float64[:, ::1], int64[::1], float64)",
+    "(float64[:, ::1], int64[:, ::1], int64[:, ::1], float64[:, ::1], float64)",
     cache=True,
 )
-def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cover - compiled
+def step_kernel(rings, wedges, state, params, time):  # pragma: no cover - compiled
     """:func:`_advance` on one sample, its signals in ``params[0]``.
 
     Returns the count of new root values (or -1), and the time and value of the first.
     """
     times = np.empty(1)
     times[0] = time
-    new = _advance(rings, wedges, state, params, wedge_of, times, params[:1].T)
+    new = _advance(rings, wedges, state, params, times, params[:1].T)
     if new <= 0:
         return new, 0.0, 0.0
     root = state[0, ROOT]
@@ -503,12 +503,11 @@ def step_kernel(rings, wedges, state, params, wedge_of, time):  # pragma: no cov
 @njit(
     types.int64(
         *[types.float64[:, ::1], types.int64[:, ::1], types.int64[:, ::1], types.float64[:, ::1]],
-        types.int64[::1],
         types.Array(types.float64, 1, "A", readonly=True),  # (the caller's times, as given)
         types.float64[:, :],
     ),
     cache=True,
 )
-def chunk_kernel(rings, wedges, state, params, wedge_of, times, values):  # pragma: no cover
+def chunk_kernel(rings, wedges, state, params, times, values):  # pragma: no cover
     """:func:`_advance` on a chunk (``values``: one row per signal)."""
-    return _advance(rings, wedges, state, params, wedge_of, times, values)
+    return _advance(rings, wedges, state, params, times, values)

@@ -49,7 +49,7 @@ SYNC_BLOCK_BATCH = 512
 STATUSES = ("violated", "satisfied", "open")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Verdicts:
     """Final robustness values: ``robustness[..., k]`` is the value at ``times[k]``.
 
@@ -284,8 +284,7 @@ class OnlineMonitor:
                 times[0] = fast.time_at(first)
                 values[0] = out[0]
                 self._delivered = first + 1
-                verdicts = _new(Verdicts)
-                verdicts.__dict__.update(times=times, robustness=values)
+                verdicts = _verdicts(times, values)
             else:
                 verdicts = self._fast_verdicts(out)
         return self._after_fast_step(verdicts)
@@ -317,7 +316,8 @@ class OnlineMonitor:
             if count == 1 and first >= self._delivered and first:  # the steady state
                 self._delivered = first + 1
                 verdicts = _new(_Single)
-                verdicts.__dict__.update(_time=at, _value=value)
+                _TIMES.__set__(verdicts, at)  # (floats until read: see _Single)
+                _ROBUSTNESS.__set__(verdicts, value)
             else:
                 verdicts = self._fast_verdicts(fast.values_between(first, fast.done))
         if len(self._kept_times) >= self._kept_limit:
@@ -755,16 +755,21 @@ def _verdicts(times: FloatArray, robustness: FloatArray) -> Verdicts:
     The per-sample path builds one per verdict.
     """
     verdicts = _new(Verdicts)
-    verdicts.__dict__.update(times=times, robustness=robustness)
+    _TIMES.__set__(verdicts, times)
+    _ROBUSTNESS.__set__(verdicts, robustness)
     return verdicts
 
 
 class _Single(Verdicts):
     """One verdict whose ``times`` and ``robustness`` arrays are built when first read.
 
-    The per-sample path returns one of these per final verdict; most callers read the
-    robustness only, so the time array is usually never made.
+    The per-sample path returns one of these per final verdict: the two slots of
+    :class:`Verdicts` hold the time and the value as floats until read (then the ``(1,)``
+    array, kept). No ``__dict__``: one small object per verdict for the garbage collector,
+    which a caller keeping every verdict otherwise pays for in full collections.
     """
+
+    __slots__ = ()
 
     def __len__(self) -> int:
         return 1
@@ -775,19 +780,27 @@ class _Single(Verdicts):
     @property
     def times(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        return self._array("_times", self._time)
+        return _as_array(self, _TIMES)
 
     @property
     def robustness(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        return self._array("_robustness", self._value)
+        return _as_array(self, _ROBUSTNESS)
 
-    def _array(self, key: str, value: float) -> FloatArray:
-        cached = self.__dict__.get(key)
-        if cached is None:
-            cached = self.__dict__[key] = np.empty(1)
-            cached[0] = value
-        return cached
+
+#: The slots of :class:`Verdicts` (set directly: it is frozen).
+_TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness
+
+
+def _as_array(verdicts: _Single, slot) -> FloatArray:
+    """The ``(1,)`` array of a :class:`_Single` slot, made from its float on first read."""
+    value = slot.__get__(verdicts, Verdicts)
+    if value.__class__ is float:
+        array = np.empty(1)
+        array[0] = value
+        slot.__set__(verdicts, array)
+        return array
+    return value
 
 
 def _joined(first: Verdicts, second: Verdicts) -> Verdicts:
