@@ -164,12 +164,12 @@ class _Atom(_Node):
         self.out: list | tuple = ()
         self.done = 0
         self.names = sorted(ast.signals_of(formula))
-        predicate = isinstance(formula, ast.Predicate) and not batched
-        self.scalar = compile_predicate(formula) if predicate else None
+        predicate = isinstance(formula, ast.Predicate)
+        self.scalar = compile_predicate(formula, batched) if predicate else None
 
     def evaluate(self, sample: dict, time: float) -> None:
         """Compute the value on ``sample`` (raises TraceError for non-finite arithmetic)."""
-        if self.scalar is not None:  # Python floats, the offline floats (scalar_expr.py)
+        if self.scalar is not None:  # compiled arithmetic, the offline floats (scalar_expr.py)
             value = self.scalar(sample)
             if value is not None:
                 self.out = [value]

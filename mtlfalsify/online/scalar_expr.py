@@ -1,32 +1,35 @@
-"""Arithmetic atoms on one sample of Python floats: each predicate compiled once to Python code.
+"""Arithmetic atoms on one sample: each predicate compiled once to the body of one function.
 
 The per-sample fast path (:mod:`mtlfalsify.online.fast`) evaluates a predicate such as
-``gap >= (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta`` at every sample of one
-stream. The offline evaluator (:func:`~mtlfalsify.semantics._common.evaluate_expr`) is
-built for arrays: called on one sample it spends microseconds per node on numpy calls and
-error states. :func:`compile_predicate` writes the predicate once as the body of one Python
-function over floats, so a sample costs a few float operations.
+``gap >= (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta`` at every sample. The offline
+evaluator (:func:`~mtlfalsify.semantics._common.evaluate_expr`) is built for whole traces:
+called on one sample it spends microseconds per node on generic machinery (error states,
+shape checks, caches keyed by node). :func:`compile_predicate` writes the predicate once as
+straight-line Python code: over Python floats for one stream, over the ``(B,)`` arrays of B
+streams in lockstep (``batched``), so a sample costs its float or ufunc operations.
 
-Same floats as offline, operation by operation (``numpy`` float64 is IEEE double, like
-Python's float):
+Same floats as offline, operation by operation:
 
-- ``+ - *``, ``/``, unary minus and ``abs`` are the same IEEE operations;
-- ``sqrt`` is correctly rounded in both (:func:`math.sqrt`);
-- ``min``/``max`` pick as :func:`numpy.minimum`/:func:`numpy.maximum` do on a tie (the
-  second operand: it decides the sign of a zero);
-- ``^`` with an exponent that reads no signal is numpy's scalar-exponent rule: ``2`` is
-  ``b * b``, ``0.5`` is ``sqrt(b)``, ``-1`` is ``1 / b``, anything else ``pow``; ``exp`` and
-  ``pow`` are :func:`math.exp`/:func:`math.pow` only where they agree with numpy on this
-  machine (:func:`libm_agrees`), otherwise such an atom is not compiled;
+- batched, the code calls the ufuncs offline calls (:mod:`numpy` operators, ``np.sqrt``,
+  ``np.exp``, ``np.minimum``, ``np.maximum``, ``np.power``) on the same operand kinds (a
+  signal-free operand is a scalar, as offline), under one ``np.errstate``;
+- on floats (numpy float64 is IEEE double, like Python's float), ``+ - * /``, unary minus
+  and ``abs`` are the same IEEE operations; ``sqrt`` is correctly rounded in both
+  (:func:`math.sqrt`); ``min``/``max`` pick as ``np.minimum``/``np.maximum`` do on a tie
+  (the second operand: it decides the sign of a zero); ``^`` with a signal-free exponent
+  follows numpy's scalar-exponent rule (``2``: ``b * b``, ``0.5``: ``sqrt(b)``, ``-1``:
+  ``1 / b``, else ``pow``); ``exp`` and ``pow`` are :func:`math.exp`/:func:`math.pow` only
+  where they agree with numpy on this machine (:func:`libm_agrees`), else such an atom is
+  not compiled;
 - sub-expressions that read no signal are folded by the offline evaluator itself.
 
 Errors: with finite signals and finite numbers, the offline engine rejects a sample iff
 some operation's value there is not finite (an operation with a non-finite operand has a
-non-finite value unless it is one of the masking operations, whose operands offline
-checks; the roots are checked too). The compiled function checks exactly those values and
-returns None where one is not finite or Python raises (``1 / 0``, an overflowing ``pow``,
-``sqrt`` of a negative): the caller then takes the offline evaluator, which raises the
-located :class:`~mtlfalsify.errors.TraceError` (or, should it not, gives the value).
+non-finite value, except the masking operations ``/ ^ exp min max``, whose operands offline
+checks; both operands of the predicate are checked too). The compiled function checks
+exactly those values and returns None where one is not finite or Python raises (``1 / 0``,
+an overflowing ``pow``, ``sqrt`` of a negative): the caller then takes the offline
+evaluator, which raises the located :class:`~mtlfalsify.errors.TraceError`.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -41,11 +45,20 @@ from mtlfalsify.errors import TraceError
 from mtlfalsify.semantics import _common
 from mtlfalsify.syntax import ast
 
-#: A compiled predicate: the sample's signals (Python floats) -> robustness, or None.
-ScalarPredicate = Callable[[Mapping[str, float]], "float | None"]
+#: A compiled predicate: the sample's signals -> robustness (float or ``(B,)``), or None.
+CompiledPredicate = Callable[[Mapping[str, Any]], Any]
 
-_NAMESPACE = {"_sqrt": math.sqrt, "_exp": math.exp, "_pow": math.pow, "_INF": math.inf}
-_INFIX = {"+": "+", "-": "-", "*": "*", "/": "/"}
+_NAMESPACE = {
+    "_sqrt": math.sqrt,
+    "_exp": math.exp,
+    "_pow": math.pow,
+    "_INF": math.inf,
+    "_np": np,
+    "_isfinite": np.isfinite,
+    "_errstate": np.errstate,
+}
+_UFUNCS = {"sqrt": "_np.sqrt", "exp": "_np.exp", "min": "_np.minimum", "max": "_np.maximum"}
+_INFIX = ("+", "-", "*", "/")
 
 
 @functools.cache
@@ -65,25 +78,30 @@ def libm_agrees() -> bool:
     return bool(same_exp and same_pow)
 
 
-def compile_predicate(node: ast.Predicate) -> ScalarPredicate | None:
-    """Compile ``left op right`` into ``signals -> robustness`` over Python floats.
+def compile_predicate(node: ast.Predicate, batched: bool = False) -> CompiledPredicate | None:
+    """Compile ``left op right`` into ``signals -> robustness`` for one sample.
 
     The robustness is offline's :func:`~mtlfalsify.semantics._common.predicate_robustness`
-    (paper eq. (4)) of the operands evaluated as :func:`~mtlfalsify.semantics._common.\
-evaluate_expr` would, bit for bit. The function returns None for a sample the offline
-    evaluator rejects (see the module docstring).
+    (paper eq. (4)) of the operands evaluated as
+    :func:`~mtlfalsify.semantics._common.evaluate_expr` would, bit for bit. The function
+    returns None for a sample the offline evaluator rejects (see the module docstring).
+
+    Args:
+        node: The predicate.
+        batched: Signals are ``(B,)`` float64 arrays (B streams) instead of Python floats;
+            the robustness is then a new ``(B,)`` array.
 
     Returns:
         The compiled function, or None when the predicate is not worth or not safe to
         compile: no arithmetic or no signal, a non-finite number, a sub-expression without
-        signals whose value is not finite, or ``exp``/``pow`` where :func:`libm_agrees` is
-        False.
+        signals whose value is not finite, or (floats) ``exp``/``pow`` where
+        :func:`libm_agrees` is False.
     """
     if all(isinstance(e, (ast.Signal, ast.Num)) for e in (node.left, node.right)):
         return None  # the plain predicates have their own path
     if not ast.signals_of(node):
         return None
-    writer = _Writer()
+    writer = _Writer(batched)
     try:
         left = writer.root(node.left)
         right = writer.root(node.right)
@@ -94,17 +112,19 @@ evaluate_expr` would, bit for bit. The function returns None for a sample the of
     elif node.op in (">", ">="):
         folded_zero = not ast.signals_of(node.right) and writer.folded[node.right] == 0.0
         result = left if folded_zero else f"{left} - {right}"  # as predicate_robustness
+        if batched and isinstance(node.left, ast.Signal) and folded_zero:
+            result += ".copy()"  # (not the caller's array)
     else:
         result = f"-abs({left} - {right})"
-    body = "\n".join(f"        {line}" for line in writer.lines)
-    source = (
-        "def robustness(sample):\n"
-        "    try:\n"
-        f"{body}\n"
-        "    except (ArithmeticError, ValueError):\n"
-        "        return None\n"
-        f"    return {result}\n"
-    )
+    body = "\n".join(f"        {line}" for line in writer.lines + writer.finite_test())
+    if batched:
+        guard, caught = '    with _errstate(all="ignore"):\n', ""
+    else:
+        guard, caught = (
+            "    try:\n",
+            "    except (ArithmeticError, ValueError):\n        return None\n",
+        )
+    source = f"def robustness(sample):\n{guard}{body}\n{caught}    return {result}\n"
     namespace = dict(_NAMESPACE)
     exec(compile(source, f"<predicate {_common.format_expr(node.left)}>", "exec"), namespace)
     return namespace["robustness"]
@@ -117,10 +137,23 @@ class _NotCompiled(Exception):
 class _Writer:
     """Writes one assignment per distinct operation; returns the Python text of a value."""
 
-    def __init__(self) -> None:
+    def __init__(self, batched: bool) -> None:
+        self.batched = batched
         self.lines: list[str] = []
         self.text: dict[ast.Expr, str] = {}
         self.folded: dict[ast.Expr, float] = {}
+        self.checked: list[str] = []
+
+    def finite_test(self) -> list[str]:
+        """Batched: the line that gives up unless every checked value is finite.
+
+        One ufunc pass over their sum, which is not finite if one of them is not (a sum of
+        finite values that overflows gives up needlessly: the offline evaluator then gives
+        the value).
+        """
+        if not self.checked:
+            return []
+        return [f"if not _isfinite({' + '.join(dict.fromkeys(self.checked))}).all(): return None"]
 
     def root(self, expr: ast.Expr) -> str:
         """The text of ``expr``'s value, checked finite (offline checks both operands)."""
@@ -131,7 +164,10 @@ class _Writer:
     def check(self, expr: ast.Expr, text: str) -> None:
         """Give up on the sample where an operation's value ``text`` is not finite."""
         if isinstance(expr, (ast.Neg, ast.BinOp, ast.Call)) and expr not in self.folded:
-            self.lines.append(f"if not -_INF < {text} < _INF: return None")
+            if self.batched:  # one test at the end (see :meth:`finite_test`)
+                self.checked.append(text)
+            else:
+                self.lines.append(f"if not -_INF < {text} < _INF: return None")
 
     def value(self, expr: ast.Expr) -> str:
         """The text of ``expr``'s value: a literal, or the local variable holding it."""
@@ -169,19 +205,22 @@ class _Writer:
             return f"-{self.value(expr.operand)}"
         if isinstance(expr, ast.BinOp):
             left, right = self.value(expr.left), self.value(expr.right)
+            if expr.op in ("/", "^"):  # 1 / inf is finite: offline checks the operands
+                self.check(expr.left, left)
+                self.check(expr.right, right)
             if expr.op in _INFIX:
-                if expr.op == "/":
-                    self.check(expr.left, left)  # 1 / inf is finite: offline checks operands
-                    self.check(expr.right, right)
-                return f"{left} {_INFIX[expr.op]} {right}"
+                return f"{left} {expr.op} {right}"
             return self.power(expr, left, right)
         args = [self.value(a) for a in expr.args]
         if expr.func == "abs":
             return f"abs({args[0]})"
+        if expr.func != "sqrt":  # exp, min, max mask non-finite operands
+            for arg, text in zip(expr.args, args, strict=True):
+                self.check(arg, text)
+        if self.batched:
+            return f"{_UFUNCS[expr.func]}({', '.join(args)})"
         if expr.func == "sqrt":
             return f"_sqrt({args[0]})"
-        for arg, text in zip(expr.args, args, strict=True):  # exp, min, max mask non-finite
-            self.check(arg, text)
         if expr.func == "exp":
             return f"_exp({self.libm(args[0])})"
         comparison = "<" if expr.func == "min" else ">"
@@ -190,8 +229,8 @@ class _Writer:
 
     def power(self, expr: ast.BinOp, base: str, exponent: str) -> str:
         """``base ^ exponent`` as ``numpy.power`` computes it (see the module docstring)."""
-        self.check(expr.left, base)
-        self.check(expr.right, exponent)
+        if self.batched:
+            return f"_np.power({base}, {exponent})"
         if expr.right in self.folded:
             constant = self.folded[expr.right]
             if constant == 2.0:

@@ -76,6 +76,12 @@ def _offline(predicate: ast.Predicate, trace: Trace) -> np.ndarray | None:
         return None
 
 
+def _numbers(expr) -> set[float]:
+    if isinstance(expr, ast.Num):
+        return {expr.value}
+    return set().union(*(_numbers(child) for child in ast.children(expr)))
+
+
 def _bits(values) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).view(np.int64)
 
@@ -89,6 +95,16 @@ def test_compiled_predicate_equals_offline_bit_for_bit(predicate, trace):
     samples = [{k: float(trace[k][i]) for k in SIGNALS} for i in range(len(trace))]
     actual = [compiled(sample) for sample in samples]
     whole = _offline(predicate, trace)
+    # batched: the n samples as n streams in lockstep; None (the offline evaluator decides)
+    # wherever offline rejects a sample, and also where a sum of large values overflows
+    batched = scalar_expr.compile_predicate(predicate, batched=True)
+    lockstep = batched({k: trace[k].copy() for k in SIGNALS})
+    if lockstep is not None:
+        assert whole is not None, predicate
+        np.testing.assert_array_equal(_bits(lockstep), _bits(whole), err_msg=str(predicate))
+    else:
+        large = max(np.abs(trace[k]).max() for k in SIGNALS) > 1e100
+        assert whole is None or large or 1e300 in _numbers(predicate), predicate
     if whole is not None:  # the whole trace at once: the offline arrays, long operands
         np.testing.assert_array_equal(_bits(actual), _bits(whole), err_msg=str(predicate))
         return
@@ -216,3 +232,31 @@ def test_safe_distance_per_sample_equals_offline_and_errors_are_the_chunk_paths(
     per_sample.update(1.0, x=2.0, y=2.0)  # unchanged: the same time is accepted again
     assert isinstance(per_sample, OnlineMonitor)
     np.testing.assert_array_equal(per_sample.finish().robustness, [0.5, 1.0])
+
+
+def test_lockstep_streams_equal_offline_and_errors_are_the_chunk_paths():
+    spec = parse(SAFE_DISTANCE)
+    rng = np.random.default_rng(5)
+    columns = {name: rng.uniform(0.0, 30.0, (3, 40)) for name in ("gap", "v_ego", "v_lead")}
+    trace = Trace(np.arange(40) * 0.04, columns)
+    engine = fast.build(spec.formula, 3, "strict", batched=True)
+    assert [atom.scalar is not None for atom in engine.atoms] == [True]
+    monitor = spec.online(batch=3)
+    out = [
+        monitor.update(float(t), **{k: v[:, i].copy() for k, v in columns.items()})
+        for i, t in enumerate(trace.times)
+    ]
+    out.append(monitor.finish())
+    actual = np.concatenate([v.robustness for v in out], axis=-1)
+    np.testing.assert_array_equal(_bits(actual), _bits(spec.robustness_signal(trace)))
+
+    zero = parse("spec s = G[0, 1] (x >= 1 / (y - 1))")
+    per_sample, chunked = zero.online(batch=2), zero.online(batch=2)
+    good, bad = {"x": np.array([1.0, 1.0]), "y": np.array([3.0, 2.0])}, np.array([2.0, 1.0])
+    per_sample.update(0.0, **good)
+    chunked.update_many(np.array([0.0]), {k: v[:, None] for k, v in good.items()})
+    with pytest.raises(TraceError) as raised:
+        per_sample.update(1.0, x=good["x"], y=bad)
+    with pytest.raises(TraceError) as expected:
+        chunked.update_many(np.array([1.0]), {"x": good["x"][:, None], "y": bad[:, None]})
+    assert str(raised.value) == str(expected.value)
