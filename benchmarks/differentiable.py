@@ -1,12 +1,14 @@
 """Differentiable robustness benchmark: the gradient falsifier and the torch monitor.
 
-(a) On committed FRARL/PPO policies (``results/study/runs/<run>/seed_<k>/model.zip``, loaded by
-    :func:`frarl.training.post.load_run_policy`), per policy and seed: simulations to the first
-    violation of the safety spec for ``gradient`` (1 chain; a forward + backward pass and its
-    numpy re-check count as one simulation) and ``cross-entropy`` (the runs' config); then, at
-    equal wall time, the best robustness each reaches without stopping (gradient with
-    ``--chains`` parallel chains for ``--depth-budget`` rounds, cross-entropy's best within the
-    same seconds, read off its per-round history).
+(a) On the committed FRARL/PPO policies (every ``results/study/runs/{ba,acc}_{frarl,ppo}/seed_*``
+    unless ``--policies``; loaded by :func:`frarl.training.post.load_run_policy`, closed loop
+    differentiated by the numba adjoint of :mod:`frarl.envs.adjoint`), per policy and falsifier
+    seed: simulations and wall time to the first violation of the safety spec for ``gradient``
+    (1 chain, ``--gradient-options``; a forward + backward pass and its numpy re-check count as
+    one simulation) and ``cross-entropy`` (50 per round, ``--ce-budget``); then, at equal wall
+    time, the best robustness each reaches without stopping (gradient with ``--chains``
+    parallel chains for ``--depth-budget`` rounds, cross-entropy's best within the same
+    seconds, read off its per-round history).
 (b) Chasing cars CC1/CC2/CC5 (instance 1: pchip inputs) against zlscheck's mean simulations
     (8.8, 4.7, 2.0): ``gradient`` on :class:`~mtlfalsify.systems.chasing_cars_adjoint.
     DifferentiableChasingCars` with Adam (lr 0.1; exact, and log-sum-exp gradients with tau 0.3
@@ -17,12 +19,15 @@
 (c) The FRARL safety spec ``G (!(gap <= 0) & !(v_ego < 0))`` on a (1024, 500) batch, forward +
     backward on CPU: ours (exact and logsumexp, float32 and float64) against stljax 1.1.3 in
     its own interpreter (``.peers/stljax/bin/python``), median of ``--repeats``.
+(d) FRARL's adversary: one training round of :func:`frarl.counterexamples.
+    collect_counterexamples` per committed policy (every ``--round-stride``-th) with each
+    falsifier: verified counterexamples per second and their robustness (:func:`part_d`).
 
 The machine is shared with other work while these run: quote medians, compare within a run.
 
 Usage::
 
-    .venv/bin/python benchmarks/differentiable.py [--quick] [--out PATH] [--parts a,c]
+    .venv/bin/python benchmarks/differentiable.py [--quick] [--out PATH] [--parts a,b,c,d]
 """
 
 from __future__ import annotations
@@ -46,6 +51,16 @@ DEFAULT_OUT = ROOT / "benchmarks" / "results" / "differentiable.json"
 STLJAX_PYTHON = ROOT / ".peers" / "stljax" / "bin" / "python"
 ZLSCHECK = {"CC1": 8.8, "CC2": 4.7, "CC5": 2.0}
 SAFETY = "G (!(gap <= 0) & !(v_ego < 0))"
+#: The gradient falsifier's options for car following (a, d): Adam's first step of 1 moves
+#: every coordinate with a nonzero gradient across the box (a corner in the descent direction);
+#: logsumexp at temperature 3 mixes the gap and v_ego terms of eq. (9), whose exact min follows
+#: only v_ego while the ego merely stops; restart after 2 steps without improvement.
+CAR_FOLLOWING_OPTIONS = {
+    "learning_rate": 1.0,
+    "gradient": "logsumexp",
+    "temperature": 3.0,
+    "patience": 2,
+}
 
 STLJAX_WORKER = r"""
 import json, statistics, sys, time
@@ -74,22 +89,43 @@ print(json.dumps(out))
 """
 
 
-def part_a(args: argparse.Namespace) -> dict:
-    """Simulations to falsification and depth at equal wall time on committed policies."""
+def _policies(args: argparse.Namespace) -> list[str]:
+    """The policy folders of (a) and (d): ``--policies``, or every committed seed."""
+    if args.policies:
+        return args.policies
+    runs = ROOT / "results" / "study" / "runs"
+    return [
+        str(folder.relative_to(ROOT))
+        for run in ("ba_frarl", "acc_frarl", "ba_ppo", "acc_ppo")
+        for folder in sorted((runs / run).glob("seed_*"))
+        if (folder / "model.zip").exists()
+    ]
+
+
+def _problem(folder: str) -> tuple:
+    """A committed policy's falsification problem: config, closed loop, search space, spec."""
     from frarl.training.envs import closed_loop_system, search_space, spec_for
     from frarl.training.post import load_run_policy
+
+    cfg, model = load_run_policy(ROOT / folder)
+    system = closed_loop_system(model, cfg.system)
+    if getattr(system, "mlp", None) is None:
+        raise SystemExit(f"{folder}: the policy has no adjoint (frarl.envs.adjoint.read_mlp)")
+    return cfg, system, search_space(cfg.falsification), spec_for(cfg)
+
+
+def part_a(args: argparse.Namespace) -> dict:
+    """Simulations to falsification and depth at equal wall time on committed policies."""
     from mtlfalsify.falsify import falsify
 
     rows = []
-    for folder in args.policies:
-        cfg, model = load_run_policy(ROOT / folder)
-        system = closed_loop_system(model, cfg.system)
-        space, spec = search_space(cfg.falsification), spec_for(cfg)
+    for folder in _policies(args):
+        _, system, space, spec = _problem(folder)
         for seed in range(args.seeds):
             row = {"policy": folder, "seed": seed}
             for method, options, budget in (
-                ("gradient", {}, args.gradient_budget),
-                ("cross-entropy", {}, cfg.falsification.budget),
+                ("gradient", args.gradient_options, args.gradient_budget),
+                ("cross-entropy", {}, args.ce_budget),
             ):
                 r = falsify(
                     system, spec, space, method=method, budget=budget, seed=seed, options=options
@@ -107,7 +143,7 @@ def part_a(args: argparse.Namespace) -> dict:
                 method="gradient",
                 seed=seed,
                 budget=args.chains * args.depth_budget,
-                options={"chains": args.chains},
+                options={**args.gradient_options, "chains": args.chains},
                 stop_on_falsification=False,
             )
             ce = falsify(
@@ -119,42 +155,127 @@ def part_a(args: argparse.Namespace) -> dict:
                 budget=args.ce_depth_budget,
                 stop_on_falsification=False,
             )
-            within = [h.best_robustness for h in ce.history if h.elapsed <= deep.wall_time]
+            within = [h for h in ce.history if h.elapsed <= deep.wall_time]
             row["equal_time"] = {
                 "wall_s": deep.wall_time,
                 "gradient_robustness": deep.robustness,
                 "gradient_simulations": deep.simulations,
-                "cross_entropy_robustness": min(within) if within else None,
-                "cross_entropy_simulations": max(
-                    (h.simulations for h in ce.history if h.elapsed <= deep.wall_time), default=0
-                ),
+                "cross_entropy_robustness": min((h.best_robustness for h in within), default=None),
+                "cross_entropy_simulations": max((h.simulations for h in within), default=0),
             }
             rows.append(row)
             print(json.dumps(row), flush=True)
-    return {"rows": rows, "summary": _summary_a(rows)}
+    return {"rows": rows, "summary": _summary_a(rows, args.gradient_budget)}
 
 
-def _summary_a(rows: list[dict]) -> dict:
+def _summary_a(rows: list[dict], gradient_budget: int) -> dict:
     def sims(method: str) -> list[int]:
         return [r[method]["simulations_to_falsification"] for r in rows if r[method]["falsified"]]
+
+    def median(values: list) -> float | None:
+        return statistics.median(values) if values else None
 
     deeper = [
         r["equal_time"]["gradient_robustness"] <= r["equal_time"]["cross_entropy_robustness"]
         for r in rows
         if r["equal_time"]["cross_entropy_robustness"] is not None
     ]
+    # runs the gradient did not falsify count as its budget (a lower bound on their cost)
+    charged = [r["gradient"]["simulations_to_falsification"] or gradient_budget for r in rows]
     return {
         "runs": len(rows),
         "gradient_falsified": len(sims("gradient")),
         "cross_entropy_falsified": len(sims("cross-entropy")),
-        "gradient_median_simulations": statistics.median(sims("gradient"))
-        if sims("gradient")
-        else None,
-        "cross_entropy_median_simulations": (
-            statistics.median(sims("cross-entropy")) if sims("cross-entropy") else None
-        ),
+        "gradient_median_simulations": median(sims("gradient")),
+        "gradient_mean_simulations_charged": statistics.mean(charged) if charged else None,
+        "cross_entropy_median_simulations": median(sims("cross-entropy")),
+        "gradient_within_20": sum(1 for n in sims("gradient") if n <= 20),
         "gradient_at_least_as_deep": f"{sum(deeper)}/{len(deeper)}",
+        "gradient_median_wall_s": median([r["gradient"]["wall_s"] for r in rows]),
+        "cross_entropy_median_wall_s": median([r["cross-entropy"]["wall_s"] for r in rows]),
     }
+
+
+def part_d(args: argparse.Namespace) -> dict:
+    """FRARL's adversary: one training round (collect_counterexamples) per falsifier.
+
+    The round of :class:`frarl.FrarlCallback` (``n_scenarios`` counterexamples, ``max_runs``
+    runs) on each committed policy with cross-entropy at the runs' own budget and with the
+    gradient (``--round-chains`` chains) at ``--gradient-budget``: verified counterexamples per
+    second and their depth.
+    """
+    from frarl.counterexamples import collect_counterexamples
+
+    rows = []
+    for folder in _policies(args)[:: args.round_stride]:
+        cfg, system, space, spec = _problem(folder)
+        f = cfg.falsification
+        row = {"policy": folder}
+        for method, budget, options in (
+            ("cross-entropy", f.budget, {}),
+            (
+                "gradient",
+                args.gradient_budget,
+                {**args.gradient_options, "chains": args.round_chains},
+            ),
+        ):
+            _, rho, cost = collect_counterexamples(
+                system, spec, space, n=f.n_scenarios, method=method, budget=budget,
+                max_runs=f.max_runs, seed=0, options=options,
+            )  # fmt: skip
+            row[method] = {
+                **cost,
+                "per_second": cost["verified"] / cost["wall_time_s"],
+                "mean_robustness": float(np.mean(rho)) if rho.size else None,
+                "min_robustness": float(np.min(rho)) if rho.size else None,
+            }
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return {"rows": rows}
+
+
+def car_following_tables(result: dict) -> str:
+    """Markdown tables of parts (a) and (d) of a result (what docs/differentiable.md quotes)."""
+
+    def rho(value: float | None) -> str:
+        return "-" if value is None else f"{value:.3f}"
+
+    def first(entry: dict) -> str:
+        sims = entry["simulations_to_falsification"] if entry["falsified"] else "not found"
+        return f"{sims} ({rho(entry['robustness'])}, {entry['wall_s']:.1f} s)"
+
+    lines = []
+    if "a" in result:
+        lines += [
+            "| policy | seed | gradient: sims to violation (rho, s) | cross-entropy: sims "
+            "(rho, s) | equal time, s | gradient best rho (sims) | CE best rho (sims) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in result["a"]["rows"]:
+            e = r["equal_time"]
+            lines.append(
+                f"| {r['policy'].removeprefix('results/study/runs/')} | {r['seed']} "
+                f"| {first(r['gradient'])} | {first(r['cross-entropy'])} | {e['wall_s']:.1f} "
+                f"| {rho(e['gradient_robustness'])} ({e['gradient_simulations']}) "
+                f"| {rho(e['cross_entropy_robustness'])} ({e['cross_entropy_simulations']}) |"
+            )
+    if "d" in result:
+        lines += [
+            "",
+            "| policy | falsifier | runs | simulations | verified | s | per s "
+            "| mean rho | min rho |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in result["d"]["rows"]:
+            for method in ("cross-entropy", "gradient"):
+                c = r[method]
+                lines.append(
+                    f"| {r['policy'].removeprefix('results/study/runs/')} | {method} "
+                    f"| {c['runs']} | {c['simulations']} | {c['verified']} "
+                    f"| {c['wall_time_s']:.1f} | {c['per_second']:.2f} "
+                    f"| {rho(c['mean_robustness'])} | {rho(c['min_robustness'])} |"
+                )
+    return "\n".join(lines)
 
 
 def part_b(args: argparse.Namespace) -> dict:
@@ -269,20 +390,20 @@ def main() -> None:
     parser.add_argument("--parts", default="a,b,c")
     parser.add_argument("--quick", action="store_true", help="one policy, one seed, small batch")
     parser.add_argument(
-        "--policies",
-        nargs="*",
-        default=[
-            "results/study/runs/ba_frarl/seed_0",
-            "results/study/runs/acc_frarl/seed_0",
-            "results/study/runs/ba_ppo/seed_0",
-            "results/study/runs/acc_ppo/seed_0",
-        ],
+        "--policies", nargs="*", help="run folders (default: every committed FRARL/PPO seed)"
     )
-    parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--gradient-budget", type=int, default=40)
-    parser.add_argument("--chains", type=int, default=8)
-    parser.add_argument("--depth-budget", type=int, default=6, help="gradient rounds (a)")
+    parser.add_argument("--seeds", type=int, default=1, help="falsifier seeds per policy (a)")
+    parser.add_argument("--gradient-budget", type=int, default=20)
+    parser.add_argument(
+        "--gradient-options", type=json.loads, default=CAR_FOLLOWING_OPTIONS, help="JSON"
+    )
+    parser.add_argument("--round-chains", type=int, default=8, help="(d): gradient chains")
+    parser.add_argument("--ce-budget", type=int, default=1000, help="(a) to the first violation")
+    parser.add_argument("--chains", type=int, default=16)
+    parser.add_argument("--depth-budget", type=int, default=8, help="gradient rounds (a)")
     parser.add_argument("--ce-depth-budget", type=int, default=2000)
+    parser.add_argument("--round-stride", type=int, default=1, help="(d): every k-th policy")
+    parser.add_argument("--tables-from", type=Path, help="print (a)/(d) tables of a JSON; no run")
     parser.add_argument("--cc-runs", type=int, default=10)
     parser.add_argument("--cc-gradient-budget", type=int, default=100)
     parser.add_argument("--cc-ce-budget", type=int, default=1000)
@@ -290,8 +411,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
+    if args.tables_from is not None:
+        print(car_following_tables(json.loads(args.tables_from.read_text())))
+        return
     if args.quick:
-        args.policies, args.seeds, args.batch, args.repeats = args.policies[:1], 1, 128, 2
+        args.policies, args.seeds, args.batch, args.repeats = _policies(args)[:1], 1, 128, 2
         args.cc_runs = 2
     parts = set(args.parts.split(","))
     result = {
@@ -306,6 +430,8 @@ def main() -> None:
         result["b"] = part_b(args)
     if "c" in parts:
         result["c"] = part_c(args)
+    if "d" in parts:
+        result["d"] = part_d(args)
     from mtlfalsify.atomic import atomic_write_text
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -315,6 +441,7 @@ def main() -> None:
             {k: v.get("summary", v) for k, v in result.items() if isinstance(v, dict)}, indent=2
         )
     )
+    print(car_following_tables(result))
     print("rerun:", shlex.join([".venv/bin/python", "benchmarks/differentiable.py", *sys.argv[1:]]))
 
 
