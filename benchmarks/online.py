@@ -15,11 +15,14 @@ discrete-time online monitor (``update`` after ``pastify``; a shorter stream whe
 slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs;
 every run of ours is checked to equal the offline ``robustness_signal`` exactly. Then a
 memory-flatness check: a 10^7-sample stream in chunks of 10^4 per formula, resident memory
-(RSS) sampled along the way.
+(RSS) sampled along the way. Then two formulas with arithmetic atoms (``x*x - 2*y > 0.5``
+and the car-following safe distance with its lets and consts, under ``G[0,1000]``): ours
+per sample, in chunks and in lockstep, and rtamt where it has the formula's arithmetic.
 
 Usage::
 
     .venv/bin/python benchmarks/online.py [--out PATH] [--repeats N] [--memory-samples N]
+        [--formulas G,IMP,U] [--arithmetic ARITH,SAFE]
 """
 
 from __future__ import annotations
@@ -151,6 +154,128 @@ def check(outputs: list, expected: np.ndarray, name: str) -> None:
         raise AssertionError(f"{name}: online verdicts differ from the offline signal")
 
 
+#: Formulas whose atoms are arithmetic (lets and consts included): ours and rtamt (mstlo's
+#: predicates compare a signal with a number; it has no arithmetic).
+ARITHMETIC = {
+    "ARITH": "G[0,1000] (x*x - 2*y > 0.5)",
+    "SAFE": (
+        "const a_max = 10\nconst delta = 0.3\n"
+        "let s_safe = (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta\n"
+        "spec safe_distance = G[0,1000] (gap >= s_safe)"
+    ),
+}
+RTAMT_ARITHMETIC = {"ARITH": "always[0,1000]((x*x - 2*y) > 0.5)"}
+
+
+def arithmetic(name: str, repeats: int) -> dict:
+    """Our per-sample, chunked and lockstep rates on an arithmetic formula; rtamt's update."""
+    spec = parse(ARITHMETIC[name])
+    rng = np.random.default_rng(5)
+    names = sorted(spec.signals)
+    low, high = (0.0, 30.0) if name == "SAFE" else (-1.5, 1.5)
+    columns = {k: rng.uniform(low, high, SAMPLES) for k in names}
+    times = np.arange(SAMPLES, dtype=np.float64)
+    expected = spec.robustness_signal(Trace(times, columns))
+    samples = [{k: float(columns[k][i]) for k in names} for i in range(SAMPLES)]
+
+    def per_sample():
+        monitor = spec.online()
+        out = [
+            monitor.update(t, **sample) for t, sample in zip(times.tolist(), samples, strict=True)
+        ]
+        out.append(monitor.finish())
+        check(out, expected, name)
+
+    def chunked():
+        monitor = spec.online()
+        out = [
+            monitor.update_many(
+                times[i : i + CHUNK], {k: v[i : i + CHUNK] for k, v in columns.items()}
+            )
+            for i in range(0, SAMPLES, CHUNK)
+        ]
+        out.append(monitor.finish())
+        check(out, expected, name)
+
+    batch = {k: rng.uniform(low, high, (LOCKSTEP_SAMPLES, STREAMS)) for k in names}  # (t, B)
+    batch_expected = spec.robustness_signal(
+        Trace(times[:LOCKSTEP_SAMPLES], {k: np.ascontiguousarray(v.T) for k, v in batch.items()})
+    )
+
+    def lockstep():
+        monitor = spec.online(batch=STREAMS)
+        out = [
+            monitor.update(float(t), **{k: v[t] for k, v in batch.items()})
+            for t in range(LOCKSTEP_SAMPLES)
+        ]
+        out.append(monitor.finish())
+        rho = np.concatenate([o.robustness for o in out], axis=1)
+        if not np.array_equal(rho, batch_expected):
+            raise AssertionError(f"{name}: lockstep verdicts differ from the offline signal")
+
+    rates, wall = {}, {}
+    for key, run, count in (
+        ("update", per_sample, SAMPLES),
+        ("update_many_1000", chunked, SAMPLES),
+        ("lockstep_1024", lockstep, STREAMS * LOCKSTEP_SAMPLES),
+    ):
+        rates[key] = count / timed(run, repeats)
+        wall[key] = count / WALL[-1]
+    row = {
+        "formula": name,
+        "text": ARITHMETIC[name],
+        "ours": {"delay": spec.online().delay, "rates": rates, "wall_rates": wall},
+    }
+    if name in RTAMT_ARITHMETIC:
+        row["rtamt"] = rtamt_arithmetic(RTAMT_ARITHMETIC[name], columns, repeats)
+    return row
+
+
+def rtamt_arithmetic(text: str, columns: dict, repeats: int) -> dict:
+    """The rtamt discrete-time online ``update`` on an arithmetic formula (3,000 samples)."""
+    import rtamt
+
+    samples = 3000
+    rows = [[(k, float(v[i])) for k, v in columns.items()] for i in range(samples)]
+
+    def run():
+        spec = rtamt.StlDiscreteTimeSpecification()
+        for k in columns:
+            spec.declare_var(k, "float")
+        spec.spec = text
+        spec.parse()
+        spec.pastify()
+        for t, row in enumerate(rows):
+            spec.update(t, row)
+
+    rate = samples / timed(run, max(1, repeats // 2))
+    return {
+        "samples": samples,
+        "rates": {"update": rate},
+        "wall_rates": {"update": samples / WALL[-1]},
+    }
+
+
+def arithmetic_table(rows: list[dict], key: str = "rates") -> str:
+    """Markdown table of the arithmetic formulas (``key``: which clock)."""
+    lines = [
+        "| formula | delay | ours update | ours chunks of 1000 | ours 1024 lockstep "
+        "| rtamt update | update / rtamt |",
+        "|---" * 7 + "|",
+    ]
+    for row in rows:
+        rates = row["ours"][key]
+        peer = row.get("rtamt", {}).get(key, {}).get("update")
+        ratio = f"{rates['update'] / peer:.1f}x" if peer else "-"
+        text = row["text"].splitlines()[-1]
+        lines.append(
+            f"| `{text}` | {row['ours']['delay']:g} | {_rate(rates['update'])} | "
+            f"{_rate(rates['update_many_1000'])} | {_rate(rates['lockstep_1024'])} | "
+            f"{_rate(peer)} | {ratio} |"
+        )
+    return "\n".join(lines)
+
+
 def mstlo(name: str, x: np.ndarray, repeats: int) -> dict:
     try:
         import mstlo_python
@@ -245,6 +370,9 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--formulas", default=",".join(FORMULAS), help="comma-separated")
     parser.add_argument(
+        "--arithmetic", default=",".join(ARITHMETIC), help="arithmetic formulas ('' for none)"
+    )
+    parser.add_argument(
         "--clock", choices=("cpu", "wall"), default="cpu", help="time rates by (default: cpu)"
     )
     args = parser.parse_args(argv)
@@ -275,6 +403,14 @@ def main(argv=None) -> int:
     print(table(rows))
     print("\nthe same runs by wall-clock time (median)")
     print(table(rows, key="wall_rates"))
+    arithmetic_rows = [
+        arithmetic(name, args.repeats) for name in args.arithmetic.split(",") if name
+    ]
+    if arithmetic_rows:
+        print(f"\narithmetic atoms, by {args.clock} time (median of {args.repeats})")
+        print(arithmetic_table(arithmetic_rows))
+        print("\nthe same runs by wall-clock time (median)")
+        print(arithmetic_table(arithmetic_rows, key="wall_rates"))
     payload = {
         "schema_version": 1,
         "command": command,
@@ -290,6 +426,7 @@ def main(argv=None) -> int:
         "clock": args.clock,
         "wall_seconds_of_each_timing": WALL,
         "rows": rows,
+        "arithmetic_rows": arithmetic_rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(payload, indent=1) + "\n", overwrite=True)
