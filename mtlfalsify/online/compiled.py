@@ -141,6 +141,10 @@ class CompiledEngine:
             self._grow()
         first = self.done
         self.done += count
+        at = first & self._mask()
+        if at + count <= self.rings.shape[1]:  # (one run of the rings: copies of slices)
+            rows = self.rings[[0, self._root_row], at : at + count]
+            return rows[0], rows[1]
         at = np.arange(first, first + count) & self._mask()
         return self.rings[0, at], self.rings[self._root_row, at]
 

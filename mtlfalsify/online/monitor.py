@@ -159,8 +159,12 @@ class OnlineMonitor:
         self._offset = 0
         self._kept_base = 0
         self._kept_limit = self._sync_block
-        self._kept_times: list[float] = []  # samples the fast path took, for the chunk engine
-        self._kept: dict[str, list] = {name: [] for name in self.signals}  # their signals
+        # the samples the fast path took, for the chunk engine: a head of arrays (chunks the
+        # compiled engine took) followed by a tail of lists (single samples)
+        self._kept_head_times = np.empty(0)
+        self._kept_head: dict[str, FloatArray] = {name: np.empty(0) for name in self.signals}
+        self._kept_times: list[float] = []
+        self._kept: dict[str, list] = {name: [] for name in self.signals}
         self._fast_last = -math.inf
         self._staged = 0
         self._stage_times = np.empty(block)
@@ -356,11 +360,20 @@ class OnlineMonitor:
         """Lazy mode: drop the kept samples before the first pending one (amortised O(1))."""
         drop = self._delivered - self._kept_base
         if drop > 0:
-            del self._kept_times[:drop]
-            for values in self._kept.values():
-                del values[:drop]
+            head = min(drop, self._kept_head_times.size)
+            if head:
+                self._kept_head_times = self._kept_head_times[head:]
+                for name, values in self._kept_head.items():
+                    self._kept_head[name] = values[head:]
+            if drop > head:
+                del self._kept_times[: drop - head]
+                for values in self._kept.values():
+                    del values[: drop - head]
             self._kept_base += drop
         self._kept_limit = len(self._kept_times) + self._sync_block
+
+    def _kept_count(self) -> int:
+        return self._kept_head_times.size + len(self._kept_times)
 
     def _sync(self) -> None:
         """Feed the samples the fast path kept to the chunk engine, as one chunk."""
@@ -370,6 +383,11 @@ class OnlineMonitor:
             chunk = {name: np.array(values) for name, values in kept.items()}
         else:
             chunk = {name: np.stack(values, axis=1) for name, values in kept.items()}
+        if self._kept_head_times.size:  # (one stream only: the compiled engine's chunks)
+            times = np.concatenate([self._kept_head_times, times])
+            chunk = {name: np.concatenate([self._kept_head[name], chunk[name]]) for name in kept}
+            self._kept_head_times = np.empty(0)
+            self._kept_head = {name: np.empty(0) for name in kept}
         self._kept_times.clear()
         for values in kept.values():
             values.clear()
@@ -431,7 +449,7 @@ class OnlineMonitor:
         if self._lazy:  # start the chunk engine at the first kept sample
             self._lazy = False
             self._offset = self._kept_base
-        if self._kept_times:
+        if self._kept_count():
             self._sync()
         count, self._staged = self._staged, 0
         if not count:
@@ -491,15 +509,21 @@ class OnlineMonitor:
         verdicts = _verdicts(out_times[skip:], out_values[skip:])
         start = 0
         if self._lazy:  # keep the samples from the first one not returned
-            arrived = self._kept_base + len(self._kept_times)
+            arrived = self._kept_base + self._kept_count()
             self._forget_kept()  # (the kept samples are then [_kept_base, arrived), or none)
             start = max(0, self._kept_base - arrived)
-        self._kept_times.extend(times[start:].tolist())
+        # head, tail, chunk -> the head (copies: the caller may reuse its arrays)
+        self._kept_head_times = np.concatenate(
+            [self._kept_head_times, self._kept_times, times[start:]]
+        )
         for name, kept in self._kept.items():
-            kept.extend(chunk[name][start:].tolist())
+            head = self._kept_head[name]
+            self._kept_head[name] = np.concatenate([head, kept, chunk[name][start:]])
+            kept.clear()
+        self._kept_times.clear()
         if self._lazy:
-            self._kept_limit = len(self._kept_times) + self._sync_block
-        elif len(self._kept_times) >= self._kept_limit:
+            self._kept_limit = self._sync_block
+        elif self._kept_count() >= self._kept_limit:
             self._flush()
         return self._deliver(verdicts)
 
@@ -582,16 +606,16 @@ class OnlineMonitor:
     @property
     def last_time(self) -> float:
         """The time of the latest sample taken (``-inf`` before the first)."""
-        if self._kept_times:
-            return self._kept_times[-1]
-        return float(self._stage_times[self._staged - 1]) if self._staged else self._last_time
+        if self._staged:
+            return float(self._stage_times[self._staged - 1])
+        return max(self._fast_last, self._last_time)  # (the fast path's, or the chunk engine's)
 
     @property
     def samples(self) -> int:
         """How many samples have arrived."""
         if self._lazy:
-            return self._kept_base + len(self._kept_times)
-        return self._offset + self._stream.n + self._staged + len(self._kept_times)
+            return self._kept_base + self._kept_count()
+        return self._offset + self._stream.n + self._staged + self._kept_count()
 
     # ------------------------------------------------------------------ internals
 

@@ -9,6 +9,7 @@ import pytest
 
 import mtlfalsify
 from mtlfalsify import MtlError, Trace, TraceError, parse
+from mtlfalsify.online import monitor as monitor_module
 from mtlfalsify.online.monitor import Verdicts
 
 
@@ -269,3 +270,18 @@ def test_a_per_sample_verdict_reads_as_verdicts():
     np.testing.assert_array_equal(one.times, [1.0])
     np.testing.assert_array_equal(one.robustness, [1.0])
     assert repr(one) == "Verdicts(times=array([1.]), robustness=array([1.]))"
+
+
+@pytest.mark.parametrize("text", ["G[0, 2] (x > 0)", "x > 0", "H[0, 2] (x > 0)"])
+def test_samples_and_last_time_count_every_path(text, monkeypatch):
+    """Per-sample, chunked, then queried: kept samples forgotten or synced, counts hold."""
+    monkeypatch.setattr(monitor_module, "SYNC_BLOCK", 3)
+    monitor = parse(text).online()
+    for i in range(10):
+        monitor.update(float(i), x=1.0)
+    monitor.update_many(np.arange(10.0, 20.0), {"x": np.ones(10)})
+    monitor.update(20.0, x=1.0)
+    assert (monitor.samples, monitor.last_time) == (21, 20.0)
+    monitor.interval()
+    monitor.update_many(np.arange(21.0, 25.0), {"x": np.ones(4)})
+    assert (monitor.samples, monitor.last_time) == (25, 24.0)
