@@ -21,7 +21,9 @@ Same floats as offline, operation by operation:
   ``1 / b``, else ``pow``); ``exp`` and ``pow`` are :func:`math.exp`/:func:`math.pow` only
   where they agree with numpy on this machine (:func:`libm_agrees`), else such an atom is
   not compiled;
-- sub-expressions that read no signal are folded by the offline evaluator itself.
+- sub-expressions that read no signal are folded by the offline evaluator itself, with its
+  node cache filled in its order (equal nodes share one value there, and ``0.0`` equals
+  ``-0.0``, so even the sign of a folded zero is offline's).
 
 Errors: with finite signals and finite numbers, the offline engine rejects a sample iff
 some operation's value there is not finite (an operation with a non-finite operand has a
@@ -143,6 +145,10 @@ class _Writer:
         self.text: dict[ast.Expr, str] = {}
         self.folded: dict[ast.Expr, float] = {}
         self.checked: list[str] = []
+        # offline's cache of node values, filled in offline's order: nodes are keyed by
+        # structural equality, under which Num(0.0) == Num(-0.0), so the sign of a zero
+        # can come from an earlier, equal node (the memo ``text`` does the same)
+        self.cache: dict = {}
 
     def finite_test(self) -> list[str]:
         """Batched: the line that gives up unless every checked value is finite.
@@ -187,7 +193,7 @@ class _Writer:
     def fold(self, expr: ast.Expr) -> str:
         """The value of a signal-free sub-expression, as offline computes it, as a literal."""
         try:
-            value = float(_common.evaluate_expr(expr, {}, np.empty(0)))
+            value = float(_common.evaluate_expr(expr, {}, np.empty(0), self.cache))
         except TraceError:
             raise _NotCompiled from None
         self.folded[expr] = value

@@ -96,7 +96,8 @@ def test_compiled_predicate_equals_offline_bit_for_bit(predicate, trace):
     actual = [compiled(sample) for sample in samples]
     whole = _offline(predicate, trace)
     # batched: the n samples as n streams in lockstep; None (the offline evaluator decides)
-    # wherever offline rejects a sample, and also where a sum of large values overflows
+    # wherever offline rejects a sample, and also where a sum of huge values overflows (its
+    # finiteness test sums the checked values)
     batched = scalar_expr.compile_predicate(predicate, batched=True)
     lockstep = batched({k: trace[k].copy() for k in SIGNALS})
     if lockstep is not None:
@@ -104,7 +105,8 @@ def test_compiled_predicate_equals_offline_bit_for_bit(predicate, trace):
         np.testing.assert_array_equal(_bits(lockstep), _bits(whole), err_msg=str(predicate))
     else:
         large = max(np.abs(trace[k]).max() for k in SIGNALS) > 1e100
-        assert whole is None or large or 1e300 in _numbers(predicate), predicate
+        huge = large or 1e300 in _numbers(predicate) or "'exp'" in repr(predicate)
+        assert whole is None or huge, predicate
     if whole is not None:  # the whole trace at once: the offline arrays, long operands
         np.testing.assert_array_equal(_bits(actual), _bits(whole), err_msg=str(predicate))
         return
@@ -155,6 +157,18 @@ def test_powers_on_many_values_as_numpy_computes_them(exponent):
         Trace(np.arange(5000.0), {"x": x, "y": y})
     )
     np.testing.assert_array_equal(_bits(actual), _bits(expected))
+
+
+def test_equal_nodes_share_a_value_as_offline():
+    # Num(0.0) == Num(-0.0) structurally: offline's node cache gives the later -0.0 the
+    # earlier 0.0's value, so -(-0.0) is -0.0 here and the robustness 0 - (x + 0) is -0.0
+    predicate = ast.Predicate(
+        "<", ast.BinOp("+", ast.Signal("x"), ast.Num(0.0)), ast.Neg(ast.Num(-0.0))
+    )
+    expected = compile_formula(predicate).robustness_signal(Trace([0.0], {"x": [0.0]}))
+    for batched, sample in ((False, {"x": 0.0}), (True, {"x": np.array([0.0])})):
+        compiled = scalar_expr.compile_predicate(predicate, batched)
+        assert _bits(compiled(sample)).ravel()[0] == _bits(expected)[0]
 
 
 def test_the_sign_of_a_zero_is_offlines():
