@@ -485,26 +485,6 @@ def _advance(rings, wedges, state, params, times, values):  # pragma: no cover
 
 
 @njit(
-    "Tuple((int64, float64, float64))"
-    "(float64[:, ::1], int64[:, ::1], int64[:, ::1], float64[:, ::1], float64)",
-    cache=True,
-)
-def step_kernel(rings, wedges, state, params, time):  # pragma: no cover - compiled
-    """:func:`_advance` on one sample, its signals in ``params[0]``.
-
-    Returns the count of new root values (or -1), and the time and value of the first.
-    """
-    times = np.empty(1)
-    times[0] = time
-    new = _advance(rings, wedges, state, params, times, params[:1].T)
-    if new <= 0:
-        return new, 0.0, 0.0
-    root = state[0, ROOT]
-    first = (state[root, DONE] - new) & state[0, MASK]
-    return new, rings[0, first], rings[state[root, ROW], first]
-
-
-@njit(
     types.int64(
         *[types.float64[:, ::1], types.int64[:, ::1], types.int64[:, ::1], types.float64[:, ::1]],
         types.Array(types.float64, 1, "A", readonly=True),  # (the caller's times, as given)
@@ -515,3 +495,23 @@ def step_kernel(rings, wedges, state, params, time):  # pragma: no cover - compi
 def chunk_kernel(rings, wedges, state, params, times, values):  # pragma: no cover
     """:func:`_advance` on a chunk (``values``: one row per signal)."""
     return _advance(rings, wedges, state, params, times, values)
+
+
+@njit(
+    "Tuple((int64, float64, float64))"
+    "(float64[:, ::1], int64[:, ::1], int64[:, ::1], float64[:, ::1], float64)",
+    cache=True,
+)
+def step_kernel(rings, wedges, state, params, time):  # pragma: no cover - compiled
+    """:func:`chunk_kernel` on one sample, its signals in ``params[0]`` (compiled once).
+
+    Returns the count of new root values (or -1), and the time and value of the first.
+    """
+    times = np.empty(1)
+    times[0] = time
+    new = chunk_kernel(rings, wedges, state, params, times, params[:1].T)
+    if new <= 0:
+        return new, 0.0, 0.0
+    root = state[0, ROOT]
+    first = (state[root, DONE] - new) & state[0, MASK]
+    return new, rings[0, first], rings[state[root, ROW], first]
