@@ -15,14 +15,14 @@ discrete-time online monitor (``update`` after ``pastify``; a shorter stream whe
 slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs;
 every run of ours is checked to equal the offline ``robustness_signal`` exactly. Then a
 memory-flatness check: a 10^7-sample stream in chunks of 10^4 per formula, resident memory
-(RSS) sampled along the way. Then two formulas with arithmetic atoms (``x*x - 2*y > 0.5``
-and the car-following safe distance with its lets and consts, under ``G[0,1000]``): ours
-per sample, in chunks and in lockstep, and rtamt where it has the formula's arithmetic.
+(RSS) sampled along the way. Then formulas with arithmetic atoms (``x*x - 2*y > 0.5`` in the
+three formulas' shapes, and the car-following safe distance with its lets and consts under
+``G[0,1000]``): ours per sample, in chunks and in lockstep, and rtamt on the first.
 
 Usage::
 
     .venv/bin/python benchmarks/online.py [--out PATH] [--repeats N] [--memory-samples N]
-        [--formulas G,IMP,U] [--arithmetic ARITH,SAFE]
+        [--formulas G,IMP,U] [--arithmetic ARITH,ARITH_IMP,ARITH_U,SAFE]
 """
 
 from __future__ import annotations
@@ -158,6 +158,8 @@ def check(outputs: list, expected: np.ndarray, name: str) -> None:
 #: predicates compare a signal with a number; it has no arithmetic).
 ARITHMETIC = {
     "ARITH": "G[0,1000] (x*x - 2*y > 0.5)",
+    "ARITH_IMP": "G[0,1000] (x*x - 2*y > 0.5 -> F[0,100] (abs(x) / 2 < y))",
+    "ARITH_U": "(x*x - 2*y < 0.5) U[0,1000] (x + y < -1.5)",
     "SAFE": (
         "const a_max = 10\nconst delta = 0.3\n"
         "let s_safe = (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta\n"
