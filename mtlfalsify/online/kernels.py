@@ -8,7 +8,8 @@ and select floats only (min, max, the same float64 sums as the vectorised code),
 results are bit for bit those of the numpy code they replace. Each kernel has one signature
 (2-D arrays of any layout), so it compiles once, at the first import of this module, and
 numba caches the machine code on disk; the monitor imports this module only when the chunk
-engine first runs, so the per-sample path and the CLI start do not load numba.
+engine first runs (the compiled one-stream engine has its own,
+:mod:`mtlfalsify.online.compiled_kernels`).
 """
 
 from __future__ import annotations
