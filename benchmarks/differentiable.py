@@ -121,12 +121,12 @@ def part_a(args: argparse.Namespace) -> dict:
     rows = []
     for folder in _policies(args):
         _, system, space, spec = _problem(folder)
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             row = {"policy": folder, "seed": seed}
             for method, options, budget in (
                 ("gradient", args.gradient_options, args.gradient_budget),
                 ("cross-entropy", {}, args.ce_budget),
-            ):
+            )[: 1 if args.gradient_only else 2]:
                 r = falsify(
                     system, spec, space, method=method, budget=budget, seed=seed, options=options
                 )
@@ -136,6 +136,10 @@ def part_a(args: argparse.Namespace) -> dict:
                     "robustness": r.robustness,
                     "wall_s": r.wall_time,
                 }
+            if args.gradient_only:
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+                continue
             deep = falsify(
                 system,
                 spec,
@@ -165,7 +169,23 @@ def part_a(args: argparse.Namespace) -> dict:
             }
             rows.append(row)
             print(json.dumps(row), flush=True)
+    if args.gradient_only:
+        return {"rows": rows, "summary": _summary_gradient(rows, args.gradient_budget)}
     return {"rows": rows, "summary": _summary_a(rows, args.gradient_budget)}
+
+
+def _summary_gradient(rows: list[dict], budget: int) -> dict:
+    """The gradient's simulations to the first violation (``--gradient-only`` runs)."""
+    counts = [r["gradient"]["simulations_to_falsification"] for r in rows]
+    found = [n for n in counts if n is not None]
+    return {
+        "runs": len(rows),
+        "gradient_falsified": len(found),
+        "gradient_within_20": sum(1 for n in found if n <= 20),
+        "gradient_median_simulations": statistics.median(found) if found else None,
+        "gradient_max_simulations": max(found, default=None),
+        "gradient_mean_simulations_charged": statistics.mean(n or budget for n in counts),
+    }
 
 
 def _summary_a(rows: list[dict], gradient_budget: int) -> dict:
@@ -245,13 +265,18 @@ def car_following_tables(result: dict) -> str:
         return f"{sims} ({rho(entry['robustness'])}, {entry['wall_s']:.1f} s)"
 
     lines = []
-    if "a" in result:
+    if "a" in result and all("equal_time" not in r for r in result["a"]["rows"]):
+        lines += ["| policy | seed | gradient: sims to violation (rho, s) |", "|---|---|---|"]
+    elif "a" in result:
         lines += [
             "| policy | seed | gradient: sims to violation (rho, s) | cross-entropy: sims "
             "(rho, s) | equal time, s | gradient best rho (sims) | CE best rho (sims) |",
             "|---|---|---|---|---|---|---|",
         ]
         for r in result["a"]["rows"]:
+            if "equal_time" not in r:  # --gradient-only
+                lines.append(f"| {r['policy']} | {r['seed']} | {first(r['gradient'])} |")
+                continue
             e = r["equal_time"]
             lines.append(
                 f"| {r['policy'].removeprefix('results/study/runs/')} | {r['seed']} "
@@ -393,6 +418,10 @@ def main() -> None:
         "--policies", nargs="*", help="run folders (default: every committed FRARL/PPO seed)"
     )
     parser.add_argument("--seeds", type=int, default=1, help="falsifier seeds per policy (a)")
+    parser.add_argument("--first-seed", type=int, default=0, help="(a): seeds from this one")
+    parser.add_argument(
+        "--gradient-only", action="store_true", help="(a): only the gradient's first violation"
+    )
     parser.add_argument("--gradient-budget", type=int, default=20)
     parser.add_argument(
         "--gradient-options", type=json.loads, default=CAR_FOLLOWING_OPTIONS, help="JSON"
