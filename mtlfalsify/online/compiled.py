@@ -106,6 +106,7 @@ class CompiledEngine:
 
         self._step_kernel = compiled_kernels.step_kernel
         self._chunk_kernel = compiled_kernels.chunk_kernel
+        self.valid_chunk = compiled_kernels.valid_chunk  # (times, last, values) -> bool
         self.named_slots = tuple(enumerate(signals))
 
     # ----------------------------------------------------------------- the monitor's view

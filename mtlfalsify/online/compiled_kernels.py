@@ -299,3 +299,30 @@ def step_kernel(rings, wedges, state, params, time):  # pragma: no cover - compi
     root = state[0, ROOT]
     first = (state[root, DONE] - new) & state[0, MASK]
     return new, rings[0, first], rings[state[root, ROW], first]
+
+
+@njit(
+    types.boolean(
+        types.Array(types.float64, 1, "A", readonly=True), types.float64, types.float64[:, :]
+    ),
+    cache=True,
+)
+def valid_chunk(times, last, values):  # pragma: no cover - compiled
+    """Whether a chunk passes the monitor's validation, in one pass.
+
+    Times finite and strictly increasing after ``last``, every value finite; where this says
+    no, the monitor's numpy validation names the first problem.
+    """
+    previous = last
+    for c in range(times.size):
+        if not times[c] > previous:  # (NaN, -inf, out of order)
+            return False
+        previous = times[c]
+    if not previous < INF:
+        return False
+    for r in range(values.shape[0]):
+        for c in range(values.shape[1]):
+            value = values[r, c]
+            if value - value != 0.0:  # NaN or an infinity
+                return False
+    return True

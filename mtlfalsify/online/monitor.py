@@ -495,12 +495,24 @@ class OnlineMonitor:
         The chunk is validated as the chunk engine would (nothing taken on error) and kept
         for it, as the per-sample path keeps its samples (lazily: only those not returned).
         """
-        chunk = self._validate(times, signals, self._fast_last)
+        fast = self._fast
+        chunk = {}
+        for name in fast.signals:  # the common case in one compiled pass (fast.valid_chunk)
+            try:
+                values = np.asarray(signals[name], np.float64)
+            except (KeyError, TypeError, ValueError):
+                break
+            if values.shape != times.shape:
+                break
+            chunk[name] = values
+        stacked = np.stack(list(chunk.values())) if len(chunk) == len(fast.signals) else None
+        if stacked is None or not fast.valid_chunk(times, self._fast_last, stacked):
+            chunk = self._validate(times, signals, self._fast_last)  # (raises, located)
+            stacked = np.stack([chunk[name] for name in fast.signals])
         if not times.size:
             return self._deliver(self._empty)
-        fast = self._fast
         before = fast.done
-        out_times, out_values = fast.take_many(times, np.stack([chunk[n] for n in fast.signals]))
+        out_times, out_values = fast.take_many(times, stacked)
         self._fast_last = float(times[-1])
         skip = max(0, self._delivered - before)  # (the chunk engine returned those)
         if before == 0 and out_times.size:

@@ -285,3 +285,25 @@ def test_samples_and_last_time_count_every_path(text, monkeypatch):
     monitor.interval()
     monitor.update_many(np.arange(21.0, 25.0), {"x": np.ones(4)})
     assert (monitor.samples, monitor.last_time) == (25, 24.0)
+
+
+@pytest.mark.parametrize(
+    ("times", "x", "message"),
+    [
+        ([2.0, 3.0], [1.0, np.nan], "not finite"),
+        ([2.0, np.inf], [1.0, 1.0], "not finite"),
+        ([1.0, 3.0], [1.0, 1.0], "not after the previous"),
+        ([2.0, 3.0], ["a", 1.0], "not a number"),
+        ([2.0, 3.0], None, "lacks signal 'x'"),
+    ],
+)
+def test_compiled_chunk_validation_is_the_chunk_engines(times, x, message):
+    """A bad chunk on the compiled engine: the located error, nothing taken."""
+    spec = parse("G[0, 1] (x > 0)")
+    monitor = spec.online()
+    first = monitor.update_many([0.0, 1.0], {"x": [1.0, 2.0]})
+    with pytest.raises(TraceError, match=message):
+        monitor.update_many(times, {} if x is None else {"x": x})
+    assert monitor.samples == 2
+    outputs = [first, monitor.update_many([2.0, 3.0], {"x": [3.0, 4.0]}), monitor.finish()]
+    _offline_equals(spec, outputs, [0.0, 1.0, 2.0, 3.0], np.array([1.0, 2.0, 3.0, 4.0]))
