@@ -22,12 +22,15 @@
 (d) FRARL's adversary: one training round of :func:`frarl.counterexamples.
     collect_counterexamples` per committed policy (every ``--round-stride``-th) with each
     falsifier: verified counterexamples per second and their robustness (:func:`part_d`).
+(e) FRARL's adversary during training: a short fine-tuning run of committed FRARL policies
+    with each falsifier as the adversary, its rounds read off ``falsification_log.csv``
+    (:func:`part_e`).
 
 The machine is shared with other work while these run: quote medians, compare within a run.
 
 Usage::
 
-    .venv/bin/python benchmarks/differentiable.py [--quick] [--out PATH] [--parts a,b,c,d]
+    .venv/bin/python benchmarks/differentiable.py [--quick] [--out PATH] [--parts a,b,c,d,e]
 """
 
 from __future__ import annotations
@@ -254,8 +257,72 @@ def part_d(args: argparse.Namespace) -> dict:
     return {"rows": rows}
 
 
+def part_e(args: argparse.Namespace) -> dict:
+    """FRARL fine-tuning with each adversary: the rounds of a short training run per falsifier.
+
+    From a committed FRARL policy (``init_model``), ``--tune-steps`` PPO steps with the run's
+    own config, a falsification round every 2 iterations from the start, evaluation and
+    intermediate checkpoints off; the same seed for both adversaries (same initial policy,
+    same scenario stream), so the rounds differ only by the falsifier and what it fed back.
+    """
+    import tempfile
+
+    import yaml
+
+    from frarl.training.config import config_from_dict
+    from frarl.training.trainer import train
+
+    rows = []
+    for folder in args.tune_policies:
+        base = yaml.safe_load((ROOT / folder / "config.yaml").read_text())
+        row = {"policy": folder}
+        for method, budget, options in (
+            ("cross-entropy", None, None),
+            (
+                "gradient",
+                args.gradient_budget,
+                {**args.gradient_options, "chains": args.round_chains},
+            ),
+        ):
+            data = json.loads(json.dumps(base))  # a deep copy
+            data.update(
+                init_model=str(ROOT / folder / "model.zip"),
+                total_steps=args.tune_steps,
+                warmup_steps=0,
+            )
+            data["evaluation"]["every_steps"] = 0
+            data["checkpoint"]["every_steps"] = 0
+            f = data["falsification"]
+            f.update(method=method, every_iterations=2, options=options)
+            if budget is not None:
+                f["budget"] = budget
+            cfg = config_from_dict(data, where=f"{folder}/config.yaml")
+            with tempfile.TemporaryDirectory() as tmp:
+                started = time.perf_counter()
+                run = train(cfg, Path(tmp) / "run", progress=False)
+                elapsed = time.perf_counter() - started
+                log = (run / "falsification_log.csv").read_text().splitlines()
+            header = log[0].split(",")
+            rounds = [
+                dict(zip(header, map(float, line.split(",")), strict=True)) for line in log[1:]
+            ]
+            seconds = sum(r["wall_time_s"] for r in rounds)
+            row[method] = {
+                "rounds": rounds,
+                "training_s": elapsed,
+                "falsification_s": seconds,
+                "verified": sum(r["verified"] for r in rounds),
+                "simulations": sum(r["simulations"] for r in rounds),
+                "per_second": sum(r["verified"] for r in rounds) / seconds,
+                "mean_round_min_robustness": statistics.mean(r["min_robustness"] for r in rounds),
+            }
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return {"rows": rows}
+
+
 def car_following_tables(result: dict) -> str:
-    """Markdown tables of parts (a) and (d) of a result (what docs/differentiable.md quotes)."""
+    """Markdown tables of parts (a), (d), (e) of a result (what docs/differentiable.md quotes)."""
 
     def rho(value: float | None) -> str:
         return "-" if value is None else f"{value:.3f}"
@@ -299,6 +366,22 @@ def car_following_tables(result: dict) -> str:
                     f"| {c['runs']} | {c['simulations']} | {c['verified']} "
                     f"| {c['wall_time_s']:.1f} | {c['per_second']:.2f} "
                     f"| {rho(c['mean_robustness'])} | {rho(c['min_robustness'])} |"
+                )
+    if "e" in result:
+        lines += [
+            "",
+            "| policy | adversary | rounds | simulations | verified | falsification s | per s "
+            "| mean of the rounds' min rho |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in result["e"]["rows"]:
+            for method in ("cross-entropy", "gradient"):
+                c = r[method]
+                lines.append(
+                    f"| {r['policy'].removeprefix('results/study/runs/')} | {method} "
+                    f"| {len(c['rounds'])} | {c['simulations']:.0f} | {c['verified']:.0f} "
+                    f"| {c['falsification_s']:.1f} | {c['per_second']:.2f} "
+                    f"| {rho(c['mean_round_min_robustness'])} |"
                 )
     return "\n".join(lines)
 
@@ -432,7 +515,16 @@ def main() -> None:
     parser.add_argument("--depth-budget", type=int, default=8, help="gradient rounds (a)")
     parser.add_argument("--ce-depth-budget", type=int, default=2000)
     parser.add_argument("--round-stride", type=int, default=1, help="(d): every k-th policy")
-    parser.add_argument("--tables-from", type=Path, help="print (a)/(d) tables of a JSON; no run")
+    parser.add_argument(
+        "--tune-policies",
+        nargs="*",
+        default=["results/study/runs/ba_frarl/seed_0", "results/study/runs/acc_frarl/seed_0"],
+        help="(e): FRARL runs to fine-tune",
+    )
+    parser.add_argument("--tune-steps", type=int, default=20480, help="(e): PPO steps per run")
+    parser.add_argument(
+        "--tables-from", type=Path, help="print (a)/(d)/(e) tables of a JSON; no run"
+    )
     parser.add_argument("--cc-runs", type=int, default=10)
     parser.add_argument("--cc-gradient-budget", type=int, default=100)
     parser.add_argument("--cc-ce-budget", type=int, default=1000)
@@ -461,6 +553,8 @@ def main() -> None:
         result["c"] = part_c(args)
     if "d" in parts:
         result["d"] = part_d(args)
+    if "e" in parts:
+        result["e"] = part_e(args)
     from mtlfalsify.atomic import atomic_write_text
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
