@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 
 from frarl.envs import adjoint  # noqa: E402
 from frarl.envs.closed_loop import default_search_space  # noqa: E402
-from frarl.envs.differentiable import DifferentiableClosedLoop  # noqa: E402
+from frarl.envs.differentiable import DifferentiableClosedLoop, closed_loop  # noqa: E402
 from frarl.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
 from frarl.training.envs import closed_loop_system, spec_for  # noqa: E402
 from frarl.training.post import load_run_policy  # noqa: E402
@@ -161,6 +161,8 @@ def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
     p = model.policy
     net = torch.nn.Sequential(*p.mlp_extractor.policy_net, torch.nn.Sigmoid())  # no adjoint
     assert adjoint.read_mlp(p.pi_features_extractor, net, p.action_net, -1.0, 1.0) is None
+    plain = closed_loop("ba", lambda o: np.zeros((len(o), 1), np.float32), WORLDS["reverse"])
+    assert not isinstance(plain, DifferentiableClosedLoop)  # a policy without its actor-critic
 
 
 def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
