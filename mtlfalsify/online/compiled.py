@@ -5,9 +5,20 @@ stream of Python floats this module runs the same node rules compiled
 (:mod:`mtlfalsify.online.compiled_kernels`, imported only when a formula compiles), so a
 sample costs one call and not a few microseconds per node, and a chunk of
 :meth:`~mtlfalsify.online.OnlineMonitor.update_many` costs one call with one tight pass per
-node. The fragment: predicates over signals and numbers, the connectives, bounded future
-``G``/``F`` over any ``[a, b]`` and bounded ``U`` over ``[0, b]`` (every until variant);
-other formulas keep the Python nodes and the chunk engine (:func:`build` returns None).
+node. The fragment: predicates over signals and numbers, predicates with arithmetic that
+:func:`~mtlfalsify.online.scalar_expr.compile_predicate` compiles, ``true``/``false`` and
+signal-free predicates, the connectives, future ``G``/``F`` over any interval (bounded or
+not: an unbounded one is final at :meth:`~CompiledEngine.finish`) and bounded ``U`` over
+``[0, b]`` (every until variant); other formulas (past operators, set atoms, ``S``, other
+until windows) keep the Python nodes and the chunk engine (:func:`build` returns None).
+
+An arithmetic atom is a plain node reading a *derived slot*: a slot after the signals'
+in ``params[0]`` (per sample) or a row after theirs in a chunk's values, which the monitor
+fills before the kernel runs -- per sample with the atom's compiled function (None: a
+sample offline rejects, which the monitor hands to the chunk path for the located error
+before anything is taken), per chunk with the offline atom evaluation
+(:meth:`mtlfalsify.online.nodes.Atom.evaluate`). A signal-free atom is a plain node of its
+constant value (computed once by the offline atom).
 
 The rules and their float operations are exactly those of :mod:`mtlfalsify.online.fast`
 (windows decided by the offline comparisons ``t_i + c_lo <= t_j <= t_i + c_hi``, values
@@ -27,7 +38,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from mtlfalsify.online.nodes import is_plain
+from mtlfalsify.errors import TraceError
+from mtlfalsify.online.fast import _Atom
+from mtlfalsify.online.nodes import Atom, is_plain
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics.robustness import _FLIPPED
 from mtlfalsify.syntax import ast
@@ -61,9 +74,10 @@ class CompiledEngine:
     """The compiled per-sample engine of one formula over one stream.
 
     It offers what the monitor reads of :class:`mtlfalsify.online.fast.Engine`: ``atoms``
-    (none: every atom is plain), ``sample`` (the latest sample's signals), :meth:`step`,
-    :meth:`finish`, ``root.done``, :meth:`times_between`, :meth:`maybe_trim`;
-    and, for the monitor's float-only path and its chunks, :attr:`slots`, :meth:`take` and
+    (the arithmetic atoms, whose values :meth:`step` copies into their derived slots),
+    ``sample`` (the latest sample's signals), :meth:`step`, :meth:`finish`, ``root.done``,
+    :meth:`times_between`, :meth:`maybe_trim`; and, for the monitor's float-only path and its
+    chunks, :attr:`slots`, :attr:`derived`, :attr:`offline_atoms`, :meth:`take` and
     :meth:`take_many`.
 
     Attributes:
@@ -71,19 +85,25 @@ class CompiledEngine:
             (an until node has four more rows: its front and back stacks, P and Q parts).
         wedges: Int rings ``(rows, capacity)``: the wedge of window indices of each window node.
         state: Int table ``(1 + nodes, STATE_COLUMNS)``; params: float table.
+        derived: ``(slot, compiled function)`` of each arithmetic atom, for the monitor.
+        offline_atoms: The arithmetic atoms' chunk evaluators, in slot order.
     """
 
     compiled = True
 
-    def __init__(self, nodes: list[dict], signals: tuple[str, ...]) -> None:
+    def __init__(self, nodes: list[dict], signals: tuple[str, ...], atoms: list[_Atom]) -> None:
         self.signals = signals
-        self.atoms: list = []
+        self.atoms = atoms
+        first = len(signals)
+        self.derived = tuple((first + d, atom.scalar) for d, atom in enumerate(atoms))
+        self._atom_slots = tuple((first + d, atom) for d, atom in enumerate(atoms))
+        self.offline_atoms = [atom.slow for atom in atoms]
         self.sample: dict = {}
         self.root = self  # (``root.done``, as the Python engine's root node)
         self.done = 0
         count = len(nodes)
         self.state = np.zeros((1 + count, STATE_COLUMNS), np.int64)
-        self.params = np.zeros((1 + count, max(6, len(signals))), np.float64)
+        self.params = np.zeros((1 + count, max(6, first + len(atoms))), np.float64)
         self._kinds = np.array([node["kind"] for node in nodes], np.int64)
         rows = 1  # (row 0 of the rings: the timestamps)
         for k, node in enumerate(nodes, start=1):
@@ -101,7 +121,7 @@ class CompiledEngine:
         self._root_row = int(self.state[count, ROW])
         self.rings = np.zeros((rows, INITIAL_CAPACITY))
         self.wedges = np.zeros((max(windows.size, 1), INITIAL_CAPACITY), np.int64)
-        self.slots = self.params[0]  # the current sample's signals, in ``signals`` order
+        self.slots = self.params[0]  # the current sample's signals, then the derived slots
         from mtlfalsify.online import compiled_kernels  # (numba: only for a compiled formula)
 
         self._step_kernel = compiled_kernels.step_kernel
@@ -112,15 +132,21 @@ class CompiledEngine:
     # ----------------------------------------------------------------- the monitor's view
 
     def step(self, time: float) -> list:
-        """Take the sample at ``time`` (signals in :attr:`sample`); return the new root values."""
+        """Take the sample at ``time`` (signals in :attr:`sample`, :attr:`atoms` evaluated).
+
+        Returns:
+            The new root values.
+        """
         sample, slots = self.sample, self.slots
         for j, name in self.named_slots:
             slots[j] = sample[name]
+        for j, atom in self._atom_slots:
+            slots[j] = atom.out[0]
         count = self.take(time)[0]
         return self.values_between(self.done - count, self.done)
 
     def take(self, time: float) -> tuple[int, float, float]:
-        """Take the sample at ``time`` whose signals are in :attr:`slots` already.
+        """Take the sample at ``time`` whose signals and derived values are in :attr:`slots`.
 
         Returns:
             How many root values became final, the time and value of the first of them.
@@ -133,7 +159,12 @@ class CompiledEngine:
         return result
 
     def take_many(self, times: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Take a validated chunk (``values``: one row per signal, in :attr:`signals` order).
+        """Take a validated chunk.
+
+        Args:
+            times: The chunk's timestamps.
+            values: One row per signal, in :attr:`signals` order, then one per derived slot
+                (the values of :attr:`offline_atoms` on the chunk).
 
         Returns:
             The times and values of the root values that became final.
@@ -153,6 +184,10 @@ class CompiledEngine:
             return rows[0], rows[1]
         at = np.arange(first, first + count) & self._mask()
         return self.rings[0, at], self.rings[self._root_row, at]
+
+    def taken(self) -> int:
+        """How many samples the engine has taken (the absolute index of the next one)."""
+        return int(self.state[0, N])
 
     def finish(self) -> list:
         """End the stream: the remaining root values, windows truncated at the end."""
@@ -210,10 +245,16 @@ class CompiledEngine:
 
 
 def build(formula: ast.Formula, until: str) -> CompiledEngine | None:
-    """The compiled engine of ``formula`` for one stream, or None outside the fragment."""
+    """The compiled engine of ``formula`` for one stream, or None outside the fragment.
+
+    (A formula that reads no signal keeps the Python nodes: a chunk of it has no rows.)
+    """
     signals = tuple(sorted(ast.signals_of(formula)))
+    if not signals:
+        return None
     index = {name: j for j, name in enumerate(signals)}
     nodes: list[dict] = []
+    atoms: list[_Atom] = []
     variant = {"strict": STRICT, "non-strict": NON_STRICT, "inclusive": INCLUSIVE}[until]
     connectives = {ast.And: AND, ast.Or: OR, ast.Implies: IMPLIES, ast.Iff: IFF}
 
@@ -223,6 +264,8 @@ def build(formula: ast.Formula, until: str) -> CompiledEngine | None:
             node = ast.Predicate(_FLIPPED[child.op], child.left, child.right, span=child.span)
         if isinstance(node, ast.Predicate) and is_plain(node) and ast.signals_of(node):
             made = _plain(node, index)
+        elif isinstance(node, (ast.Predicate, ast.Const)):
+            made = _derived(node, len(signals), atoms)
         elif isinstance(node, ast.Not):
             made = {"kind": NOT, "children": (make(node.child),)}
         elif type(node) in connectives:
@@ -230,7 +273,7 @@ def build(formula: ast.Formula, until: str) -> CompiledEngine | None:
                 "kind": connectives[type(node)],
                 "children": (make(node.left), make(node.right)),
             }
-        elif isinstance(node, (ast.Always, ast.Eventually)) and not math.isinf(node.interval.hi):
+        elif isinstance(node, (ast.Always, ast.Eventually)):
             made = {
                 "kind": WINDOW,
                 "aux": int(isinstance(node, ast.Always)),  # 1: min (G), 0: max (F)
@@ -257,7 +300,7 @@ def build(formula: ast.Formula, until: str) -> CompiledEngine | None:
         make(formula)
     except _Unsupported:
         return None
-    return CompiledEngine(nodes, signals)
+    return CompiledEngine(nodes, signals, atoms)
 
 
 def _plain(node: ast.Predicate, index: dict[str, int]) -> dict:
@@ -273,6 +316,32 @@ def _plain(node: ast.Predicate, index: dict[str, int]) -> dict:
     else:
         aux = MINUS_DISTANCE
     return {"kind": PLAIN, "aux": aux, "signals": sigs, "numbers": numbers}
+
+
+def _derived(node: ast.Predicate | ast.Const, first_slot: int, atoms: list[_Atom]) -> dict:
+    """An atom outside the plain form: a plain node of its derived slot, or of its constant.
+
+    Args:
+        node: The atom.
+        first_slot: The first derived slot (after the signals').
+        atoms: The arithmetic atoms so far; the new one is appended.
+
+    Raises:
+        _Unsupported: Arithmetic that :func:`~.scalar_expr.compile_predicate` does not
+            compile, or a constant that offline rejects.
+    """
+    offline = Atom(node, 1, _common.single_use([node]))
+    if not ast.signals_of(node):  # the same value at every sample, as offline broadcasts it
+        try:
+            value = float(offline.evaluate({}, np.zeros(1))[0, 0])
+        except TraceError:
+            raise _Unsupported from None
+        return {"kind": PLAIN, "aux": LEFT, "numbers": (value, 0.0)}
+    atom = _Atom(node, offline, batched=False)
+    if atom.scalar is None:
+        raise _Unsupported
+    atoms.append(atom)
+    return {"kind": PLAIN, "aux": LEFT, "signals": (first_slot + len(atoms) - 1, -1)}
 
 
 class _Unsupported(Exception):

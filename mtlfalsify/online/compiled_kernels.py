@@ -74,7 +74,11 @@ def _max(a, b):  # pragma: no cover - compiled
 
 @njit(inline="always")
 def _window(rings, wedges, wedge, state, params, k, n, mask, closed, last):  # pragma: no cover
-    """Bounded future ``G``/``F``: fast.py's ``_Window`` rule, with a monotone wedge."""
+    """Future ``G``/``F``: fast.py's ``_Window`` rule, with a monotone wedge.
+
+    Unbounded (``c_hi`` infinite), no sample is past a window before the end of the stream:
+    every value is final at the end, as offline truncates the windows there.
+    """
     own, child = state[k, ROW], state[state[k, CHILD_A], ROW]  # (rows, not views: no refcounts)
     child_done = state[state[k, CHILD_A], DONE]
     c_lo, c_hi = params[k, C_LO], params[k, C_HI]
@@ -84,7 +88,7 @@ def _window(rings, wedges, wedge, state, params, k, n, mask, closed, last):  # p
     while i < n:
         at = rings[0, i & mask]
         bound = at + c_hi
-        if not last > bound:  # no sample past the window yet
+        if not (closed or last > bound):  # no sample past the window yet
             break
         while q_hi < child_done and rings[0, q_hi & mask] <= bound:  # j <= hi_i enters
             value = rings[child, q_hi & mask]

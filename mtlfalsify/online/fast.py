@@ -25,9 +25,9 @@ The fragment: every atom, the connectives, bounded future ``G``/``F`` (any inter
 bounded future ``U`` over ``[0, b]``, and ``H``/``O`` (bounded or not). Other formulas
 (``S``, unbounded future operators, ``U`` over ``[a, b]`` with ``a > 0``) and the Boolean
 semantics take the chunk path (:func:`build` returns None). For one stream, formulas in
-the fragment of :mod:`mtlfalsify.online.compiled` (plain predicates, connectives, bounded
-future ``G``/``F``/``U``) run compiled instead; these nodes serve batches of streams and the
-rest (past operators, atoms with arithmetic or sets). The fast path emits the
+the fragment of :mod:`mtlfalsify.online.compiled` (plain, arithmetic and constant atoms,
+connectives, future ``G``/``F`` and bounded ``U``) run compiled instead; these nodes serve
+batches of streams and the rest (past operators, set atoms). The fast path emits the
 values that are final before the end of the stream; the monitor keeps its chunk engine in
 step (fed in blocks) for ``finish``, ``interval``, ``status`` and ``update_many``.
 """

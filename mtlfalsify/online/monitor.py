@@ -296,8 +296,10 @@ class OnlineMonitor:
     def _update_compiled(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
         """:meth:`_update_scalar` on the compiled engine (:mod:`mtlfalsify.online.compiled`).
 
-        Python floats only, written straight into the engine's signal slots; anything else
-        takes :meth:`_update_fast` (which validates, converts, or raises). A lone steady-state
+        Python floats only, written straight into the engine's signal slots, then the values
+        of its arithmetic atoms into their derived slots; anything else takes
+        :meth:`_update_fast` (which validates, converts, or raises), a sample an atom rejects
+        :meth:`_update_slow` (the located error, nothing taken). A lone steady-state
         verdict is a :class:`_Single`, whose arrays are built when read.
         """
         fast = self._fast
@@ -308,6 +310,11 @@ class OnlineMonitor:
             value = signals.get(name)
             if value.__class__ is not float or value - value != 0.0:
                 return self._update_fast(time, signals)
+            slots[j] = value
+        for j, compute in fast.derived:  # arithmetic atoms (None: offline rejects the sample)
+            value = compute(signals)
+            if value is None:
+                return self._update_slow(time, signals)
             slots[j] = value
         count, at, value = fast.take(time)
         for name, values in self._kept.items():
@@ -511,6 +518,9 @@ class OnlineMonitor:
             stacked = np.stack([chunk[name] for name in fast.signals])
         if not times.size:
             return self._deliver(self._empty)
+        if fast.offline_atoms:  # the derived rows, by the offline atoms (raises, located)
+            derived = self._evaluate_atoms(chunk, times, fast.offline_atoms, fast.taken())
+            stacked = np.concatenate([stacked, *derived])
         before = fast.done
         out_times, out_values = fast.take_many(times, stacked)
         self._fast_last = float(times[-1])
@@ -544,7 +554,7 @@ class OnlineMonitor:
         if times.ndim != 1:
             raise TraceError(f"times must be 1-D, got shape {times.shape}")
         chunk = self._validate(times, signals)
-        atom_values = self._evaluate_atoms(chunk, times)
+        atom_values = self._evaluate_atoms(chunk, times, self._atoms, self._stream.n + self._offset)
         # ---- nothing above changed any state; commit the chunk
         stream = self._stream
         stream.times.append(times[None, :])
@@ -693,18 +703,25 @@ class OnlineMonitor:
             f"(time {before[i]!r}); timestamps must be strictly increasing"
         )
 
-    def _evaluate_atoms(self, chunk: dict[str, FloatArray], times: FloatArray) -> list:
+    def _evaluate_atoms(
+        self, chunk: dict[str, FloatArray], times: FloatArray, atoms: list[Atom], base: int
+    ) -> list:
+        """The values of ``atoms`` on a chunk whose first sample is absolute sample ``base``.
+
+        Raises:
+            TraceError: Non-finite arithmetic, at the absolute sample number.
+        """
         if not times.size:
-            return [None] * len(self._atoms)
+            return [None] * len(atoms)
         try:
             # one errstate for the chunk: a plain predicate's difference may overflow to inf
             # without a warning, as offline (per atom it would cost more than the arithmetic)
             with np.errstate(over="ignore"):
-                return [atom.evaluate(chunk, times) for atom in self._atoms]
+                return [atom.evaluate(chunk, times) for atom in atoms]
         except TraceError as exc:  # sample numbers are chunk-relative: make them absolute
             message = re.sub(
                 r"at sample (\d+)",
-                lambda m: f"at sample {int(m.group(1)) + self._stream.n + self._offset}",
+                lambda m: f"at sample {int(m.group(1)) + base}",
                 exc.message,
             )
             raise TraceError(f"spec '{self.name}': {message}") from None

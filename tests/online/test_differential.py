@@ -301,10 +301,18 @@ def test_compiled_rings_grow_for_a_dense_window(monkeypatch, chunk):
 
 
 @pytest.mark.parametrize(
-    "text", ["(x > 0) S (x < 1)", "G (x > 0)", "(x > 0) U[1, 3] (x < 1)", "F (x > 0)"]
+    ("text", "compiled_for_one_stream"),
+    [
+        ("(x > 0) S (x < 1)", False),
+        ("(x > 0) U[1, 3] (x < 1)", False),
+        ("G (x > 0)", True),  # unbounded G/F: the compiled engine, final at finish()
+        ("F (x > 0)", True),
+    ],
 )
-def test_formulas_outside_the_fragment_take_the_chunk_path(text):
-    assert parse(text).online()._fast is None
+def test_formulas_outside_the_fragment_take_the_chunk_path(text, compiled_for_one_stream):
+    assert parse(text).online(batch=2)._fast is None
+    engine = parse(text).online()._fast
+    assert isinstance(engine, compiled.CompiledEngine) if compiled_for_one_stream else not engine
 
 
 @pytest.mark.parametrize("until", UNTIL_VARIANTS)
