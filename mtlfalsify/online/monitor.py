@@ -490,7 +490,10 @@ class OnlineMonitor:
         """
         self._check_open()
         times = np.asarray(times, np.float64)
-        if self._fast is not None and self._fast.compiled and times.ndim == 1:
+        fast = self._fast
+        # (an unbounded future formula returns nothing before finish(): its samples stay
+        # kept, so its chunks take the chunk engine, linear where the kept head is copied)
+        if fast is not None and fast.compiled and times.ndim == 1 and self.delay < math.inf:
             return self._update_many_compiled(times, signals)
         self._flush()
         self._fast = None  # chunks go to the chunk engine from now on (it is in step)
