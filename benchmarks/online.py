@@ -17,12 +17,14 @@ every run of ours is checked to equal the offline ``robustness_signal`` exactly.
 memory-flatness check: a 10^7-sample stream in chunks of 10^4 per formula, resident memory
 (RSS) sampled along the way. Then formulas with arithmetic atoms (``x*x - 2*y > 0.5`` in the
 three formulas' shapes, and the car-following safe distance with its lets and consts under
-``G[0,1000]``): ours per sample, in chunks and in lockstep, and rtamt on the first.
+``G[0,1000]`` and, as specs/frarl/ba.mtl ships it, under an unbounded ``G`` whose verdicts
+are final at ``finish()``): ours per sample, in chunks and in lockstep, and rtamt on the
+first.
 
 Usage::
 
     .venv/bin/python benchmarks/online.py [--out PATH] [--repeats N] [--memory-samples N]
-        [--formulas G,IMP,U] [--arithmetic ARITH,ARITH_IMP,ARITH_U,SAFE]
+        [--formulas G,IMP,U] [--arithmetic ARITH,ARITH_IMP,ARITH_U,SAFE,SAFE_G]
 """
 
 from __future__ import annotations
@@ -165,6 +167,11 @@ ARITHMETIC = {
         "let s_safe = (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta\n"
         "spec safe_distance = G[0,1000] (gap >= s_safe)"
     ),
+    "SAFE_G": (  # (specs/frarl/ba.mtl's safe_distance)
+        "const a_max = 10\nconst delta = 0.3\n"
+        "let s_safe = (v_ego^2 - v_lead^2) / (2 * a_max) + v_ego * delta\n"
+        "spec safe_distance = G (gap >= s_safe)"
+    ),
 }
 RTAMT_ARITHMETIC = {"ARITH": "always[0,1000]((x*x - 2*y) > 0.5)"}
 
@@ -174,7 +181,7 @@ def arithmetic(name: str, repeats: int) -> dict:
     spec = parse(ARITHMETIC[name])
     rng = np.random.default_rng(5)
     names = sorted(spec.signals)
-    low, high = (0.0, 30.0) if name == "SAFE" else (-1.5, 1.5)
+    low, high = (0.0, 30.0) if name.startswith("SAFE") else (-1.5, 1.5)
     columns = {k: rng.uniform(low, high, SAMPLES) for k in names}
     times = np.arange(SAMPLES, dtype=np.float64)
     expected = spec.robustness_signal(Trace(times, columns))
