@@ -2,7 +2,7 @@
 
 :mod:`mtlfalsify.online.fast` steps one Python object per sub-formula per sample; for one
 stream of Python floats this module runs the same node rules compiled
-(:mod:`mtlfalsify.online.compiled_kernels`, imported only when a formula compiles), so a
+(:mod:`mtlfalsify.online.compiled_kernels`, imported at a compiled engine's first call), so a
 sample costs one call and not a few microseconds per node, and a chunk of
 :meth:`~mtlfalsify.online.OnlineMonitor.update_many` costs one call with one tight pass per
 node. The fragment: predicates over signals and numbers, predicates with arithmetic that
@@ -33,6 +33,7 @@ call would overwrite one of them, so memory is O(window + chunk), as for the chu
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -122,12 +123,24 @@ class CompiledEngine:
         self.rings = np.zeros((rows, INITIAL_CAPACITY))
         self.wedges = np.zeros((max(windows.size, 1), INITIAL_CAPACITY), np.int64)
         self.slots = self.params[0]  # the current sample's signals, then the derived slots
+        # the numba kernels load at the first call (a monitor whose chunks take the chunk
+        # engine, as an unbounded formula's do in the CLI, never loads numba)
+        self._step_kernel = functools.partial(self._load_kernels, "step_kernel")
+        self._chunk_kernel = functools.partial(self._load_kernels, "chunk_kernel")
+        self.valid_chunk = functools.partial(self._load_kernels, "valid_chunk")
+        self.named_slots = tuple(enumerate(signals))
+
+    def _load_kernels(self, name: str, *args):
+        """Put the numba kernels in place of their stand-ins, then make the call for ``name``.
+
+        ``valid_chunk(times, last, values) -> bool`` is the monitor's one-pass chunk check.
+        """
         from mtlfalsify.online import compiled_kernels  # (numba: only for a compiled formula)
 
         self._step_kernel = compiled_kernels.step_kernel
         self._chunk_kernel = compiled_kernels.chunk_kernel
-        self.valid_chunk = compiled_kernels.valid_chunk  # (times, last, values) -> bool
-        self.named_slots = tuple(enumerate(signals))
+        self.valid_chunk = compiled_kernels.valid_chunk
+        return getattr(compiled_kernels, name)(*args)
 
     # ----------------------------------------------------------------- the monitor's view
 

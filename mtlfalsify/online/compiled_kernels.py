@@ -3,8 +3,8 @@
 :func:`step_kernel` takes one sample, :func:`chunk_kernel` a chunk; both run
 :func:`_advance`, the node rules of :mod:`mtlfalsify.online.fast` over the rings described in
 :mod:`mtlfalsify.online.compiled` (whose constants name the table columns). Compiled once
-each, with fixed signatures, when this module is first imported -- only when a formula in
-the compiled fragment gets a one-stream monitor -- and cached on disk by numba.
+each, with fixed signatures, when this module is first imported -- only when a compiled
+one-stream engine first runs -- and cached on disk by numba.
 """
 
 from __future__ import annotations

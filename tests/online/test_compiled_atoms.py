@@ -12,6 +12,7 @@ error and leaves the monitor unchanged.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from pathlib import Path
@@ -210,3 +211,15 @@ def test_rejected_samples_leave_the_compiled_engine_on():
     out = [monitor.update(1.0, x=9.0), monitor.update_many([2.0, 3.0], {"x": [16.0, 0.0]})]
     out.append(monitor.finish())
     np.testing.assert_array_equal(np.concatenate([o.robustness for o in out]), [1.0, 2.0, -1, -1])
+
+
+def test_chunks_of_an_unbounded_formula_take_the_chunk_engine_without_numba():
+    """Nothing is final before finish(): chunks go to the chunk engine (linear in the
+    stream), and the compiled engine, never called, never loads its numba kernels."""
+    monitor = parse("G (x * x > 2)").online()
+    engine = monitor._fast
+    assert isinstance(engine._step_kernel, functools.partial)  # (the loading stand-in)
+    assert not len(monitor.update_many([0.0, 1.0], {"x": [1.0, 3.0]}))
+    assert monitor._fast is None
+    assert isinstance(engine._step_kernel, functools.partial)
+    np.testing.assert_array_equal(monitor.finish().robustness, [-1.0, 7.0])
