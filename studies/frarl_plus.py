@@ -255,6 +255,49 @@ def ablation_markdown(frame: pd.DataFrame, better: str, worse: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The columns of the one-line-per-cell ablation summary (``--summary``).
+SUMMARY_QUANTITIES = (
+    "falsified_train",
+    "falsified_rich",
+    "failure_rate",
+    "heldout_stop_and_go",
+    "heldout_brake_pulses",
+    "heldout_cut_in",
+)
+
+
+def ablation_summary_markdown(frame: pd.DataFrame, base: str, cells: list[str]) -> str:
+    """One row per (world, cell): each quantity's mean and the exact p that ``base`` is lower.
+
+    The compact form of :func:`ablation_markdown` for the results page; a quantity missing
+    on a side shows "-".
+    """
+    quantities = [q for q in SUMMARY_QUANTITIES if q in frame.columns]
+    lines = [
+        "| system | standstill | cell | seeds | " + " | ".join(quantities) + " |",
+        "|---|---|---|---|" + "---|" * len(quantities),
+    ]
+    for (system, world), g in frame.groupby(["system", "standstill"], sort=False):
+        a = g[g.label == base]
+        for cell in [base, *cells]:
+            b = g[g.label == cell]
+            if b.empty or b[quantities].isna().all().all():
+                continue
+            values = []
+            for q in quantities:
+                x, y = a[q].dropna().to_numpy(float), b[q].dropna().to_numpy(float)
+                if not len(y):
+                    values.append("-")
+                elif cell == base or not len(x):
+                    values.append(f"{y.mean():.3g}")
+                else:
+                    values.append(f"{y.mean():.3g} (p {exact_mwu_p(x, y):.2g})")
+            lines.append(
+                f"| {system.upper()} | {world} | {cell} | {len(b)} | " + " | ".join(values) + " |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def write_curves(runs: list[Path], out: Path) -> list[Path]:
     """Learning curves per system and set, one line per label (:mod:`frarl.reporting`)."""
     import dataclasses
@@ -293,6 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--curves", action="store_true", help="also the learning curves")
     parser.add_argument(
+        "--summary", default="", help="BASE,CELL,...: one line per cell, p that BASE is lower"
+    )
+    parser.add_argument(
         "--both-worlds", action="store_true", help="also measure in the other standstill model"
     )
     parser.add_argument(
@@ -323,6 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     for pair in args.ablation:
         better, worse = pair.split(",")
         text += "\n" + ablation_markdown(frame, better, worse)
+    if args.summary:
+        base, *cells = args.summary.split(",")
+        text += "\n" + ablation_summary_markdown(frame, base, cells)
     atomic_write_text(args.out / "tables.md", text, overwrite=True)
     if args.curves:
         write_curves(runs, args.out)
@@ -332,6 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     rerun += f" --labels {args.labels}" if args.labels else ""
     rerun += " --both-worlds" if args.both_worlds else ""
     rerun += "".join(f" --ablation {pair}" for pair in args.ablation)
+    rerun += f" --summary {args.summary}" if args.summary else ""
     rerun += f" --heldout {' '.join(map(str, args.heldout))}" if args.heldout else ""
     print(f"rerun: {rerun}{' --no-falsify' if args.no_falsify else ''}")
     return 0

@@ -222,3 +222,19 @@ def test_both_worlds_gives_a_row_per_standstill_model_from_its_own_files(tmp_pat
     assert frame.loc["reverse", "robustness_1000_train"] == -0.5
     assert pd.isna(frame.loc["reverse", "falsified_rich"])  # not measured there
     assert len(per_seed(run_folders(tmp_path))) == 1  # own world only by default
+
+
+def test_the_ablation_summary_has_a_line_per_cell_with_its_exact_p(tmp_path):
+    from studies.frarl_plus import ablation_summary_markdown, per_seed, run_folders
+
+    for seed in range(3):
+        _fake_run(tmp_path / "ba_plus" / f"seed_{seed}", 0.0, 0)
+        _fake_run(tmp_path / "ba_base" / f"seed_{seed}", 0.01 * (seed + 1), 3)
+    text = ablation_summary_markdown(per_seed(run_folders(tmp_path)), "plus", ["base", "none"])
+    lines = text.splitlines()
+    assert lines[2].startswith("| BA | reverse | plus | 3 | 0 | 0 | 0 |")
+    # 3 vs 3 fully separated: p = 1 / C(6, 3) = 0.05 for each quantity
+    assert lines[3].startswith(
+        "| BA | reverse | base | 3 | 3 (p 0.05) | 3 (p 0.05) | 0.02 (p 0.05) |"
+    )
+    assert len(lines) == 4  # a label without runs has no line
