@@ -153,14 +153,16 @@ class EpisodeMonitor:
 
 
 def is_state_formula(formula: ast.Formula | ast.Expr) -> bool:
-    """Whether ``formula`` has no temporal operator (its value at a sample is that sample's)."""
-    if isinstance(formula, TEMPORAL):
-        return False
-    return all(is_state_formula(child) for child in ast.children(formula))
+    """Whether ``formula`` has no temporal operator (its value at a sample is that sample's).
 
+    One bottom-up pass of :func:`mtlfalsify.syntax.ast.fold` (a shared ``let`` is visited once).
+    """
+    temporal = (*ast.UNARY_TEMPORAL, *ast.BINARY_TEMPORAL)
 
-#: The temporal operators of the AST (future and past).
-TEMPORAL = (ast.Always, ast.Eventually, ast.Until, ast.Historically, ast.Once, ast.Since)
+    def combine(node: ast.Formula | ast.Expr, below: list[bool]) -> bool:
+        return not isinstance(node, temporal) and all(below)
+
+    return ast.fold(formula, ast.children, combine)
 
 
 def _read(monitor: OnlineMonitor, sample: dict[str, Any]) -> dict[str, Any]:
