@@ -32,7 +32,7 @@ from frarl.envs.dynamics import (
 )
 from frarl.envs.monitoring import EpisodeMonitor
 from frarl.envs.render import HumanViewer, draw_frame
-from frarl.envs.rewards import check_system, step_reward
+from frarl.envs.rewards import action_rate_term, check_system, step_reward
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import Scenario, ScenarioSet, ScenarioSource
 from mtlfalsify.errors import ConfigError
@@ -98,7 +98,9 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (None | "ansi" | "rgb_array" | "human"), ``monitor_specs`` (put each shipped spec's
     current robustness, from online monitors, in ``info["robustness"]``:
     :mod:`frarl.envs.monitoring`), ``safe_distance_weight`` (w: add the dense term
-    ``w * (rho_t - rho_{t-1})`` of the safe-distance robustness to the reward; default 0).
+    ``w * (rho_t - rho_{t-1})`` of the safe-distance robustness to the reward; default 0),
+    ``action_rate_weight`` (w: add the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
+    :func:`~frarl.envs.rewards.action_rate_term`; default 0).
     ``reset(options={"scenario": Scenario |
     ScenarioSet})`` plays a given scenario; so does a mapping of what
     :func:`~frarl.envs.closed_loop.default_search_space` decodes (``gap_offset``,
@@ -123,6 +125,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         render_mode: str | None = None,
         monitor_specs: bool = False,
         safe_distance_weight: float = 0.0,
+        action_rate_weight: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             known = ", ".join(self.metadata["render_modes"])
@@ -139,6 +142,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._samples = 0
         # online monitors of the shipped specs (issue 13): info["robustness"], dense reward
         self.safe_distance_weight = float(safe_distance_weight)
+        self.action_rate_weight = float(action_rate_weight)
         wanted = monitor_specs or self.safe_distance_weight != 0.0
         self._monitor = EpisodeMonitor(self.system, 1, params.dt) if wanted else None
 
@@ -193,13 +197,17 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Apply the ego acceleration for dt; see the class docstring for rewards and ends."""
         accel = action_to_accel(np.asarray(action).reshape(-1)[:1], self.params.ego_accel_bounds)
-        outcome = Outcome(int(self._sim.step(accel)[0]))
-        self._store()
         sim = self._sim
+        a_before = sim.a_ego.copy()
+        outcome = Outcome(int(sim.step(accel)[0]))
+        self._store()
         terminated = outcome in TERMINAL
         reward = step_reward(
             self.system, np.array([terminated]), sim.gap, sim.s_safe, sim.v_ego, sim.v_lead
         )
+        if self.action_rate_weight:
+            bounds = self.params.ego_accel_bounds
+            reward = reward + action_rate_term(a_before, sim.a_ego, bounds, self.action_rate_weight)
         truncated = outcome in (Outcome.LANE_END, Outcome.TIME_LIMIT)
         reward = float(reward[0]) + self._monitor_step(terminated or truncated)
         if self.render_mode == "human":

@@ -67,6 +67,32 @@ def acc_reward(
     )
 
 
+def action_rate_term(
+    a_before: FloatArray,
+    a_after: FloatArray,
+    accel_bounds: tuple[float, float],
+    weight: float,
+) -> FloatArray:
+    """Smoothness term ``-w ((a_t - a_{t-1}) / (a_hi - a_lo))^2`` of the ego's acceleration.
+
+    Not in the paper (issue 12): the falsifier's counterexamples to FRARL are a mean action
+    that chatters between the bounds next to a stopped leader (``a_ego`` is an observation, so
+    the policy can lock into a limit cycle). The term costs at most ``w`` per step, for a full
+    swing ``a_lo -> a_hi``; one switch from coasting to full braking costs ``w / 4``. The
+    accelerations are the recorded (effective) ones, so a held ego at v = 0 pays nothing for
+    braking on. Evaluation, the falsifier and the paper's rewards (eqs. 13-14) never see it.
+
+    Args:
+        a_before: ``a_ego`` before the step, shape (B,), m/s^2.
+        a_after: ``a_ego`` after the step, shape (B,), m/s^2.
+        accel_bounds: The ego's acceleration range ``(a_lo, a_hi)``.
+        weight: w >= 0 (0: the term is exactly 0).
+    """
+    lo, hi = accel_bounds
+    change = (np.asarray(a_after, dtype=np.float64) - a_before) / (hi - lo)
+    return -float(weight) * change * change
+
+
 def step_reward(
     system: str,
     failed: NDArray[np.bool_],

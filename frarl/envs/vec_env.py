@@ -39,7 +39,7 @@ from frarl.envs.dynamics import (
     action_to_accel,
 )
 from frarl.envs.monitoring import DENSE_SPEC, EpisodeMonitor
-from frarl.envs.rewards import check_system, step_reward
+from frarl.envs.rewards import action_rate_term, check_system, step_reward
 from frarl.envs.rollout import Policy
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import MixtureSource, ScenarioSet, ScenarioSource
@@ -61,6 +61,8 @@ class CarFollowingVecEnv(VecEnv):
             the monitors go on from where they were.
         safe_distance_weight: w of the dense reward term ``w * (rho_t - rho_{t-1})`` of the
             safe-distance robustness (default 0: none).
+        action_rate_weight: w of the smoothness term
+            :func:`~frarl.envs.rewards.action_rate_term` (default 0: none).
     """
 
     def __init__(
@@ -72,8 +74,10 @@ class CarFollowingVecEnv(VecEnv):
         params: CarFollowingParams = DEFAULT_PARAMS,
         monitor_specs: bool = False,
         safe_distance_weight: float = 0.0,
+        action_rate_weight: float = 0.0,
     ) -> None:
         self.system = check_system(system)
+        self.action_rate_weight = float(action_rate_weight)
         self.params = params
         # online monitors of the shipped specs (issue 13), one set per env: envs restart apart
         self.safe_distance_weight = float(safe_distance_weight)
@@ -255,9 +259,15 @@ class CarFollowingVecEnv(VecEnv):
         """Step all envs, auto-resetting the finished ones (SB3 conventions, module docstring)."""
         sim = self._sim
         accel = action_to_accel(self._actions.reshape(self.num_envs), self.params.ego_accel_bounds)
+        a_before = sim.a_ego.copy()
         outcome = sim.step(accel)
         failed = np.isin(outcome, TERMINAL)
         rewards = step_reward(self.system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
+        if self.action_rate_weight:
+            bounds = self.params.ego_accel_bounds
+            rewards = rewards + action_rate_term(
+                a_before, sim.a_ego, bounds, self.action_rate_weight
+            )
         dones = outcome != Outcome.RUNNING
         obs = sim.observe()
         infos: list[dict[str, Any]] = [

@@ -46,6 +46,7 @@ def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> V
         seed=seed,
         params=world_params(cfg.env),
         safe_distance_weight=cfg.env.safe_distance_weight,
+        action_rate_weight=cfg.env.action_rate_weight,
     )
     return VecMonitor(env)
 

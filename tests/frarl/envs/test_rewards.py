@@ -5,7 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from frarl.envs.rewards import acc_reward, ba_reward, step_reward
+from frarl.envs.car_following import CarFollowingEnv
+from frarl.envs.dynamics import CarFollowingParams
+from frarl.envs.rewards import acc_reward, action_rate_term, ba_reward, step_reward
+from frarl.envs.vec_env import CarFollowingVecEnv
+from frarl.scenarios import random_scenarios
 from mtlfalsify.errors import UnknownNameError
 
 
@@ -58,3 +62,52 @@ def test_step_reward_dispatch_and_unknown_system():
     assert step_reward("acc", *args)[0] < 0.0
     with pytest.raises(UnknownNameError, match="did you mean 'acc'"):
         step_reward("acx", *args)
+
+
+def test_action_rate_term_hand_computed():
+    before, after = np.array([-10.0, 0.0, 3.0]), np.array([10.0, -10.0, 3.0])
+    # full swing: -w; coasting -> full braking: -w/4; no change: 0
+    term = action_rate_term(before, after, (-10.0, 10.0), 0.2)
+    np.testing.assert_allclose(term, [-0.2, -0.05, 0.0])
+    assert (action_rate_term(before, after, (-10.0, 10.0), 0.0) == 0.0).all()
+
+
+def _env_episode(weight, params, actions):
+    env = CarFollowingEnv("acc", random_scenarios(2, seed=3), params, action_rate_weight=weight)
+    env.reset(seed=1)
+    rewards = []
+    for action in actions:
+        _, reward, terminated, truncated, _ = env.step(action[None])
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(rewards), np.diff(env.episode_trace()["a_ego"])
+
+
+def _vec_episode(weight, params, actions):
+    venv = CarFollowingVecEnv(
+        2, "acc", random_scenarios(4, seed=3), seed=0, params=params, action_rate_weight=weight
+    )
+    a = [venv.reset()[:, 4] * 10.0]  # a_ego / 10 m/s^2 is the fifth feature
+    rewards = []
+    for action in actions:
+        _, reward, dones, _ = venv.step(np.array([[action], [-action]]))
+        if dones.any():  # the simulator now holds the next episode's start
+            break
+        rewards.append(reward)
+        a.append(venv.simulator.a_ego.copy())
+    return np.array(rewards, dtype=np.float64), np.diff(np.array(a), axis=0)
+
+
+@pytest.mark.parametrize("standstill", ["reverse", "hold"])
+@pytest.mark.parametrize("episode", [_env_episode, _vec_episode])
+def test_action_rate_term_is_added_for_the_recorded_acceleration_change(standstill, episode):
+    params = CarFollowingParams(standstill=standstill)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, 150).astype(np.float32)
+    plain, change = episode(0.0, params, actions)
+    smooth, _ = episode(0.3, params, actions)
+    assert plain.shape == smooth.shape
+    assert len(plain) > 10
+    atol = 1e-6 if episode is _vec_episode else 1e-12  # the VecEnv's rewards are float32
+    np.testing.assert_allclose(smooth - plain, -0.3 * (change / 20.0) ** 2, rtol=0, atol=atol)
+    assert (smooth < plain).any()
