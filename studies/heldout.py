@@ -41,8 +41,12 @@ QUANTITIES = ("collision_rate", "reverse_rate", "failure_rate", "mean_reward", "
 
 
 def run_folders(root: Path) -> list[Path]:
-    """Every ``<system>_<method>/seed_<k>`` run folder under ``root``, sorted."""
-    return sorted(p.parent for p in root.glob("*_*/seed_*/config.yaml"))
+    """Every finished ``<system>_<method>/seed_<k>`` run folder under ``root``, sorted.
+
+    Finished = it has its final ``model.zip``: a run still training (or stopped early) has
+    only checkpoints, and a cached cell of a checkpoint would stand for the final policy.
+    """
+    return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
 
 
 def evaluate_cells(

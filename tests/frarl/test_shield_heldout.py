@@ -82,3 +82,14 @@ def test_shield_leaves_safe_actions_alone():
     # inside the safe distance it brakes fully
     close = np.array([[2.0 / 50, 0.0, 20.0 / 30, 0.0, 0.0]], dtype=np.float32)
     assert shielded(full_throttle)(close)[0, 0] == -1.0
+
+
+def test_heldout_study_takes_only_finished_runs(tmp_path):
+    from studies.heldout import run_folders
+
+    for name, files in {"done": ("config.yaml", "model.zip"), "training": ("config.yaml",)}.items():
+        run = tmp_path / f"ba_{name}" / "seed_0"
+        run.mkdir(parents=True)
+        for file in files:
+            (run / file).write_text("x")
+    assert run_folders(tmp_path) == [tmp_path / "ba_done" / "seed_0"]
