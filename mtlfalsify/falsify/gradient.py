@@ -17,18 +17,21 @@ moves the steepest coordinate across the whole box and saturates every coordinat
 gradient is within a factor 2 of it). The chain moves to the best of them if it improves on
 ``x``, and the next arc starts at twice the accepted step (at most 1); otherwise the next arc
 continues the backtracking below the smallest step tried, and after ``patience`` arcs without
-improvement the chain restarts from a fresh uniform point. The gradient of every proposed point
-is taken (all are candidates to move to), so the arc costs ``n`` simulations like any other
-``n`` points. The robustness of a trajectory jumps where a mode switch moves between steps
-(chasing cars): the arc's large steps jump across such switches, the small ones stay inside
-the current mode sequence where the gradient is exact.
+improvement the chain restarts from a fresh uniform point. An arc's points are simulated (by
+:func:`falsify`'s loop) without a gradient; the point a chain moves to gets its gradient in
+:meth:`tell`, one forward + backward pass per chain that moved (``first_step`` sets the
+largest step of the first arc from a start: small for polishing cross-entropy-seeded starts,
+the default 1 for bang-bang candidates). The robustness of a trajectory jumps where a mode
+switch moves between steps (chasing cars): the arc's large steps jump across such switches,
+the small ones stay inside the current mode sequence where the gradient is exact.
 
-Counting. Each proposed point costs one forward + backward pass of the torch simulation (in
-:meth:`ask`, where the gradient is taken) and one numpy simulation by :func:`falsify`'s loop,
-which recomputes the robustness with the exact numpy engine: that is the value told back,
-stored and reported, so a result is ``falsified`` only if the numpy engine says
-``rho < 0``. The pair counts as **one simulation** (the numpy run re-checks the same
-trajectory). Warm-up points count one each.
+Counting. Each proposed point costs one numpy simulation by :func:`falsify`'s loop, which
+computes the robustness with the exact numpy engine: that is the value told back, stored and
+reported, so a result is ``falsified`` only if the numpy engine says ``rho < 0``. With Adam
+every proposed point also costs one forward + backward pass of the torch simulation (in
+:meth:`ask`); with the line search only the points a chain moves to do (in :meth:`tell`), at
+most one per point. A proposed point with its pass (if any) counts as **one simulation**
+(the numpy run re-checks the same trajectory). Warm-up points count one each.
 
 The falsifier needs the system and spec, which ask/tell falsifiers never see:
 :func:`~mtlfalsify.falsify.run.falsify` hands them over through :meth:`bind`. torch is
@@ -75,6 +78,7 @@ class GradientDescent(Falsifier):
             points of ``init_samples`` cross-entropy simulations).
         init_samples: Simulations of the cross-entropy warm-up.
         line_search: Points of the projection arc per step (module docstring); 0: Adam.
+        first_step: The largest step of a chain's first arc from a (re)start, in (0, 1].
         gradient: ``"exact"``, ``"logsumexp"`` or ``"gmsr"`` (:mod:`mtlfalsify.torch.smooth`).
         temperature: Temperature of ``logsumexp``.
         beta1: Adam's first-moment decay.
@@ -95,6 +99,7 @@ class GradientDescent(Falsifier):
         gradient: str = "exact",
         temperature: float = 0.1,
         line_search: int = 0,
+        first_step: float = 1.0,
         beta1: float = 0.9,
         beta2: float = 0.999,
         seed: Seed = 0,
@@ -108,6 +113,7 @@ class GradientDescent(Falsifier):
         self.gradient = gradient
         self.temperature = temperature
         self.line_search = line_search
+        self.first_step = first_step
         self.beta1 = beta1
         self.beta2 = beta2
         self._problem: tuple[Any, Any, Any] | None = None
@@ -153,6 +159,8 @@ class GradientDescent(Falsifier):
             raise ConfigError(f"patience must be a positive integer, got {self.patience!r}")
         if not (isinstance(self.line_search, int) and self.line_search >= 0):
             raise ConfigError(f"line_search must be an integer >= 0, got {self.line_search!r}")
+        if not (isinstance(self.first_step, (int, float)) and 0 < self.first_step <= 1):
+            raise ConfigError(f"first_step must be in (0, 1], got {self.first_step!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ConfigError(f"learning_rate must be positive, got {self.learning_rate!r}")
         warmup = self.init_samples if self.init == "cross-entropy" else 0
@@ -172,7 +180,6 @@ class GradientDescent(Falsifier):
         self._asked = 0
         self._alpha = np.ones(self.chains)  # line search: the next arc's largest step
         self._pending: list[tuple[int, float, FloatArray]] = []  # (chain, alpha, point)
-        self._asked_grad = np.zeros((0, self.dim))
 
     @property
     def batch_size(self) -> int:
@@ -197,13 +204,12 @@ class GradientDescent(Falsifier):
             )
         if self._x is None:
             self._x = self._initial_points()
-            if self.line_search:  # the starts are the first "arc" (alpha 0.5: next arc at 1)
-                self._pending = [(c, 0.5, self._x[c].copy()) for c in range(self.chains)]
-        if self.line_search:
+            if self.line_search:  # the starts are the first "arc" (next arc at first_step)
+                half = self.first_step / 2.0
+                self._pending = [(c, half, self._x[c].copy()) for c in range(self.chains)]
+        if self.line_search:  # the gradients of the points a chain moves to are taken in tell
             self._asked = min(n, len(self._pending))
-            points = np.array([p for _, _, p in self._pending[: self._asked]])
-            self._asked_grad = self._gradient(points)
-            return points
+            return np.array([p for _, _, p in self._pending[: self._asked]])
         self._asked = min(n, self.chains)
         points = self._x[: self._asked].copy()
         self._grad[: self._asked] = self._gradient(points)
@@ -239,7 +245,7 @@ class GradientDescent(Falsifier):
         self._m[chain] = self._v[chain] = 0.0
         self._steps[chain] = self._stall[chain] = 0
         self._best[chain] = math.inf
-        self._alpha[chain] = 1.0
+        self._alpha[chain] = self.first_step
 
     def _tell_arc(self, points: FloatArray, rho: FloatArray) -> None:
         """Move each chain to the best point of its arc if it improved, then plan the next arcs."""
@@ -247,6 +253,7 @@ class GradientDescent(Falsifier):
         told = self._pending[: len(rho)]
         self._pending = []
         owners = np.array([c for c, _, _ in told])
+        moved = []
         for chain in range(self.chains):
             rows = np.flatnonzero(owners == chain)
             if rows.size == 0:
@@ -254,18 +261,20 @@ class GradientDescent(Falsifier):
             best = rows[int(np.argmin(rho[rows]))]
             if rho[best] < self._best[chain] or self._best[chain] == math.inf:  # a (re)start
                 self._x[chain], self._best[chain] = points[best], rho[best]
-                self._grad[chain] = self._asked_grad[best]
+                moved.append(chain)
                 self._alpha[chain] = min(1.0, 2.0 * told[best][1])
                 self._stall[chain] = 0
             else:
                 self._alpha[chain] = min(told[r][1] for r in rows) / 2.0
                 self._stall[chain] += 1
+        if moved:  # one forward + backward pass per chain that moved
+            self._grad[moved] = self._gradient(self._x[moved])
         for chain in range(self.chains):
             grad = self._grad[chain]
             flat = not np.isfinite(grad).all() or np.abs(grad).max() == 0
             if self._stall[chain] >= self.patience or flat:
                 self._restart(chain)
-                self._pending.append((chain, 0.5, self._x[chain].copy()))
+                self._pending.append((chain, self.first_step / 2.0, self._x[chain].copy()))
                 continue
             direction = grad / np.abs(grad).max()
             for j in range(self.line_search):

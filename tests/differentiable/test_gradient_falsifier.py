@@ -191,3 +191,107 @@ def test_bad_line_search_is_a_config_error():
             budget=5,
             options={"line_search": -1},
         )
+
+
+def test_first_step_sets_the_first_arc_after_a_start():
+    # with first_step s the arc after the start is P(x - s 2^-j g / |g|_inf)
+    from mtlfalsify.falsify.gradient import GradientDescent
+    from mtlfalsify.torch import TorchMonitor
+
+    spec = parse("G (h < 0.9)")
+    falsifier = GradientDescent(line_search=3, first_step=0.25, seed=4)
+    falsifier.reset(SPACE.dim)
+    falsifier.bind(Tank(), spec, SPACE)
+    start = falsifier.ask(falsifier.batch_size)
+    falsifier.tell(start, spec.robustness(Tank().simulate(*SPACE.decode(start), SPACE.times)))
+    x = torch.tensor(start, requires_grad=True)
+    TorchMonitor(spec.formula).robustness(Tank().simulate_torch(*decode(SPACE, x), SPACE.times))[
+        0
+    ].backward()
+    direction = x.grad.numpy()[0] / np.abs(x.grad.numpy()).max()
+    expected = np.clip(start[0] - np.array([0.25, 0.125, 0.0625])[:, None] * direction, 0, 1)
+    np.testing.assert_array_equal(falsifier.ask(3), expected)
+
+
+class CountingTank(Tank):
+    """A Tank that records the batch size of every ``simulate_torch`` call."""
+
+    def __init__(self):
+        self.rows = []
+
+    def simulate_torch(self, x0, inputs, times):
+        self.rows.append(len(x0["k"]))
+        return super().simulate_torch(x0, inputs, times)
+
+
+def test_line_search_takes_one_gradient_per_chain_that_moved():
+    # an arc's points are simulated (numpy) only; the point a chain moves to gets its gradient
+    system = CountingTank()
+    options = {"line_search": 5, "chains": 3, "patience": 50}
+    result = falsify(
+        system, parse("G (h < 2.5)"), SPACE, method="gradient", budget=48, seed=3, options=options
+    )
+    assert result.simulations == 48  # 3 starts + 3 arcs of 5 per round
+    assert all(rows <= 3 for rows in system.rows)
+    assert sum(system.rows) < 48 / 2
+
+
+def test_cross_entropy_seeded_line_search_deepens_the_warmup():
+    # The depth setting of the benchmark (a): after 20 cross-entropy simulations the chains
+    # polish the best warm-up points; the result is deeper than the warm-up and than
+    # cross-entropy alone with the same budget (the tank is smooth: the gradient leads).
+    spec = parse("G (h < 0.5)")
+    options = {
+        "init": "cross-entropy",
+        "init_samples": 20,
+        "chains": 2,
+        "line_search": 4,
+        "first_step": 0.1,
+        "patience": 4,
+    }
+    deep = falsify(
+        Tank(), spec, SPACE, method="gradient", budget=60, seed=5, options=options,
+        stop_on_falsification=False,
+    )  # fmt: skip
+    ce = falsify(
+        Tank(), spec, SPACE, method="cross-entropy", budget=60, seed=5,
+        options={"samples": 10}, stop_on_falsification=False,
+    )  # fmt: skip
+    warmup = min(h.best_robustness for h in deep.history if h.simulations <= 20)
+    assert deep.robustness < warmup - 0.05
+    assert deep.robustness < ce.robustness
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(deep.point), SPACE.times))
+    assert float(rho[0]) == deep.robustness
+
+
+@settings(max_examples=6, deadline=None)
+@given(threshold=st.floats(0.2, 3.0), seed=st.integers(0, 100), first=st.floats(1e-3, 1.0))
+def test_seeded_line_search_is_exact_and_deterministic(threshold, seed, first):
+    spec = parse(f"G (h < {threshold})")
+    options = {
+        "init": "cross-entropy",
+        "init_samples": 5,
+        "chains": 2,
+        "line_search": 3,
+        "first_step": first,
+        "patience": 2,
+    }
+    runs = [
+        falsify(Tank(), spec, SPACE, method="gradient", budget=17, seed=seed, options=options)
+        for _ in range(2)
+    ]
+    result = runs[0]
+    assert result.falsified == (result.robustness < 0)
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(result.point), SPACE.times))
+    assert float(rho[0]) == result.robustness
+    np.testing.assert_array_equal(result.point, runs[1].point)
+    assert result.simulations_to_falsification == runs[1].simulations_to_falsification
+
+
+@pytest.mark.parametrize("first_step", [0.0, 1.5, -1.0])
+def test_bad_first_step_is_a_config_error(first_step):
+    with pytest.raises(ConfigError, match="first_step"):
+        falsify(
+            Tank(), parse("G (h < 0.9)"), SPACE, method="gradient", budget=5,
+            options={"line_search": 2, "first_step": first_step},
+        )  # fmt: skip
