@@ -6,16 +6,17 @@
     seed: simulations and wall time to the first violation of the safety spec for ``gradient``
     (1 chain, ``--gradient-options``; a forward + backward pass and its numpy re-check count as
     one simulation) and ``cross-entropy`` (50 per round, ``--ce-budget``); then, at equal wall
-    time, the best robustness each reaches without stopping (gradient with ``--chains``
-    parallel chains for ``--depth-budget`` rounds, cross-entropy's best within the same
-    seconds, read off its per-round history).
+    time, the best robustness each reaches without stopping (gradient with
+    ``--depth-options`` for ``--depth-budget`` simulations, cross-entropy's best within the
+    same seconds, read off its per-round history).
 (b) Chasing cars CC1/CC2/CC5 (instance 1: pchip inputs) against zlscheck's mean simulations
     (8.8, 4.7, 2.0): ``gradient`` on :class:`~mtlfalsify.systems.chasing_cars_adjoint.
     DifferentiableChasingCars` with Adam (lr 0.1; exact, and log-sum-exp gradients with tau 0.3
-    and patience 4) and with the projection-arc line search (``line_search`` 4, ``patience`` 1;
-    every arc point counts), and ``cross-entropy``, in the
-    same run, ``--cc-runs`` seeds each; a run that does not falsify within its budget counts as
-    its budget in the mean. The options are the same for the three specs.
+    and patience 4) and with the projection-arc line search (``line_search`` 1, ``patience`` 1:
+    one point per arc, from the bang-bang step down; every arc point counts), and
+    ``cross-entropy``, in the same run, ``--cc-runs`` seeds each (from ``--cc-first-seed``); a
+    run that does not falsify within its budget counts as its budget in the mean. The options
+    are the same for the three specs.
 (c) The FRARL safety spec ``G (!(gap <= 0) & !(v_ego < 0))`` on a (1024, 500) batch, forward +
     backward on CPU: ours (exact and logsumexp, float32 and float64) against stljax 1.1.3 in
     its own interpreter (``.peers/stljax/bin/python``), median of ``--repeats``.
@@ -63,6 +64,21 @@ CAR_FOLLOWING_OPTIONS = {
     "gradient": "logsumexp",
     "temperature": 3.0,
     "patience": 2,
+}
+#: The gradient falsifier's options for depth at equal wall time (a): cross-entropy-seeded
+#: starts (its first 300 simulations are cross-entropy's own), then 8 chains polish the best
+#: warm-up points with the projection-arc line search (24 points per arc, the first arc's
+#: largest step 0.1, gradients of eq. (9)'s exact robustness, one forward + backward pass per
+#: chain that moved): a collision's depth is its step's gap overshoot, a sawtooth in the
+#: inputs whose teeth (~1e-6 wide in the unit box) the arc's small steps descend.
+DEPTH_OPTIONS = {
+    "init": "cross-entropy",
+    "init_samples": 300,
+    "chains": 8,
+    "line_search": 24,
+    "first_step": 0.1,
+    "patience": 4,
+    "gradient": "exact",
 }
 
 STLJAX_WORKER = r"""
@@ -149,8 +165,8 @@ def part_a(args: argparse.Namespace) -> dict:
                 space,
                 method="gradient",
                 seed=seed,
-                budget=args.chains * args.depth_budget,
-                options={**args.gradient_options, "chains": args.chains},
+                budget=args.depth_budget,
+                options=args.depth_options,
                 stop_on_falsification=False,
             )
             ce = falsify(
@@ -163,10 +179,13 @@ def part_a(args: argparse.Namespace) -> dict:
                 stop_on_falsification=False,
             )
             within = [h for h in ce.history if h.elapsed <= deep.wall_time]
+            warmup = args.depth_options.get("init_samples", 0)
+            seeded = [h.best_robustness for h in deep.history if h.simulations <= warmup]
             row["equal_time"] = {
                 "wall_s": deep.wall_time,
                 "gradient_robustness": deep.robustness,
                 "gradient_simulations": deep.simulations,
+                "gradient_warmup_robustness": min(seeded, default=None),
                 "cross_entropy_robustness": min((h.best_robustness for h in within), default=None),
                 "cross_entropy_simulations": max((h.simulations for h in within), default=0),
             }
@@ -214,6 +233,12 @@ def _summary_a(rows: list[dict], gradient_budget: int) -> dict:
         "cross_entropy_median_simulations": median(sims("cross-entropy")),
         "gradient_within_20": sum(1 for n in sims("gradient") if n <= 20),
         "gradient_at_least_as_deep": f"{sum(deeper)}/{len(deeper)}",
+        "gradient_deeper_than_its_warmup": sum(
+            1
+            for r in rows
+            if (w := r["equal_time"].get("gradient_warmup_robustness")) is not None
+            and r["equal_time"]["gradient_robustness"] < w
+        ),
         "gradient_median_wall_s": median([r["gradient"]["wall_s"] for r in rows]),
         "cross_entropy_median_wall_s": median([r["cross-entropy"]["wall_s"] for r in rows]),
     }
@@ -337,8 +362,9 @@ def car_following_tables(result: dict) -> str:
     elif "a" in result:
         lines += [
             "| policy | seed | gradient: sims to violation (rho, s) | cross-entropy: sims "
-            "(rho, s) | equal time, s | gradient best rho (sims) | CE best rho (sims) |",
-            "|---|---|---|---|---|---|---|",
+            "(rho, s) | equal time, s | gradient best rho (sims) | its warm-up's rho "
+            "| CE best rho (sims) |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in result["a"]["rows"]:
             if "equal_time" not in r:  # --gradient-only
@@ -349,6 +375,7 @@ def car_following_tables(result: dict) -> str:
                 f"| {r['policy'].removeprefix('results/study/runs/')} | {r['seed']} "
                 f"| {first(r['gradient'])} | {first(r['cross-entropy'])} | {e['wall_s']:.1f} "
                 f"| {rho(e['gradient_robustness'])} ({e['gradient_simulations']}) "
+                f"| {rho(e.get('gradient_warmup_robustness'))} "
                 f"| {rho(e['cross_entropy_robustness'])} ({e['cross_entropy_simulations']}) |"
             )
     if "d" in result:
@@ -404,7 +431,7 @@ def part_b(args: argparse.Namespace) -> dict:
                 "gradient-line-search",
                 "gradient",
                 args.cc_gradient_budget,
-                {"line_search": 4, "patience": 1},
+                {"line_search": 1, "patience": 1},
             ),
             (
                 "gradient-logsumexp",
@@ -418,7 +445,7 @@ def part_b(args: argparse.Namespace) -> dict:
                 falsify(
                     system, spec, space, method=method, budget=budget, seed=seed, options=options
                 )
-                for seed in range(args.cc_runs)
+                for seed in range(args.cc_first_seed, args.cc_first_seed + args.cc_runs)
             ]
             counts = [r.simulations_to_falsification or budget for r in runs]
             row[key] = {
@@ -511,8 +538,12 @@ def main() -> None:
     )
     parser.add_argument("--round-chains", type=int, default=8, help="(d): gradient chains")
     parser.add_argument("--ce-budget", type=int, default=1000, help="(a) to the first violation")
-    parser.add_argument("--chains", type=int, default=16)
-    parser.add_argument("--depth-budget", type=int, default=8, help="gradient rounds (a)")
+    parser.add_argument(
+        "--depth-options", type=json.loads, default=DEPTH_OPTIONS, help="(a) equal time, JSON"
+    )
+    parser.add_argument(
+        "--depth-budget", type=int, default=300 + 8 * 24 * 3, help="(a): simulations, equal time"
+    )
     parser.add_argument("--ce-depth-budget", type=int, default=2000)
     parser.add_argument("--round-stride", type=int, default=1, help="(d): every k-th policy")
     parser.add_argument(
@@ -526,6 +557,7 @@ def main() -> None:
         "--tables-from", type=Path, help="print (a)/(d)/(e) tables of a JSON; no run"
     )
     parser.add_argument("--cc-runs", type=int, default=10)
+    parser.add_argument("--cc-first-seed", type=int, default=0, help="(b): seeds from this one")
     parser.add_argument("--cc-gradient-budget", type=int, default=100)
     parser.add_argument("--cc-ce-budget", type=int, default=1000)
     parser.add_argument("--batch", type=int, default=1024)
