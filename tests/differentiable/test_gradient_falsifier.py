@@ -295,3 +295,20 @@ def test_bad_first_step_is_a_config_error(first_step):
             Tank(), parse("G (h < 0.9)"), SPACE, method="gradient", budget=5,
             options={"line_search": 2, "first_step": first_step},
         )  # fmt: skip
+
+
+def test_cross_entropy_warmup_proposes_cross_entropys_own_points():
+    # docs/differentiable.md (a): the depth setting's first init_samples simulations are the
+    # registry's cross-entropy run with the same seed, point for point
+    spec = parse("G (h < 2.5)")
+    seeded, plain = [], []
+    options = {"init": "cross-entropy", "init_samples": 100, "chains": 2, "line_search": 2}
+    falsify(
+        Tank(), spec, SPACE, method="gradient", budget=110, seed=3, options=options,
+        stop_on_falsification=False, on_round=lambda r: seeded.append(r.points),
+    )  # fmt: skip
+    falsify(
+        Tank(), spec, SPACE, method="cross-entropy", budget=100, seed=3,
+        stop_on_falsification=False, on_round=lambda r: plain.append(r.points),
+    )  # fmt: skip
+    np.testing.assert_array_equal(np.concatenate(seeded)[:100], np.concatenate(plain))
