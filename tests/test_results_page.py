@@ -130,3 +130,33 @@ def test_mann_whitney_matches_brute_force_enumeration():
             mask[list(idx)] = True
             hits.append(u_below(pooled[mask], pooled[~mask]) >= observed - 1e-12)
         assert exact_mwu_p(x, y) == pytest.approx(np.mean(hits), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("run", "family"),
+    [
+        ("ba_frarl_plus_hold_smooth/seed_0", "stop_and_go"),
+        ("acc_frarl_plus_hold_smooth_certified/seed_1", "brake_pulses"),
+    ],
+)
+def test_committed_frarl_plus_smooth_reevaluates_to_its_heldout_cell(run, family):
+    """Issue 12's page: a committed FRARL+ smooth policy, re-run on a held-out family in the
+    holding-brake world, gives exactly the committed cell (a clean seed and a failing one)."""
+    from frarl.envs.dynamics import CarFollowingParams
+    from frarl.evaluation import evaluate
+    from frarl.scenarios.heldout import heldout_families
+    from frarl.training.post import load_run_policy
+
+    folder = ROOT / "results" / "frarl_plus_hold" / "runs" / run
+    system, method = folder.parent.name.split("_", 1)
+    cell_file = f"{system}_{method}_{folder.name}.json"
+    cells = json.loads(
+        (ROOT / "results" / "frarl_plus_hold" / "heldout" / "cells" / cell_file).read_text()
+    )["rows"]
+    (cell,) = [c for c in cells if c["scenarios"] == family and c["standstill"] == "hold"]
+    _, model = load_run_policy(folder)
+    scenarios = dict(heldout_families(cell["n_episodes"], seed=0))[family]
+    params = CarFollowingParams(standstill="hold")
+    m = evaluate(model, scenarios, system=system, specs=False, params=params)
+    assert m.failure_rate == cell["failure_rate"]
+    assert m.mean_reward == pytest.approx(cell["mean_reward"], rel=1e-9, abs=1e-12)
