@@ -80,4 +80,4 @@ evaluation:
 checkpoint:
   every_steps: 50000
   keep: 2
-init_model: results/frarl_plus_hold/runs/acc_frarl_plus_hold_smooth/seed_{seed}/model.zip
+init_model: results/frarl_plus_hold/runs/acc_frarl_plus_hold_smooth_phase2/seed_{seed}/model.zip
