@@ -136,7 +136,7 @@ def test_mann_whitney_matches_brute_force_enumeration():
     ("run", "family"),
     [
         ("ba_frarl_plus_hold_smooth/seed_0", "stop_and_go"),
-        ("acc_frarl_plus_hold_smooth_certified/seed_1", "brake_pulses"),
+        ("acc_frarl_plus_hold_smooth_phase2/seed_1", "brake_pulses"),
     ],
 )
 def test_committed_frarl_plus_smooth_reevaluates_to_its_heldout_cell(run, family):
