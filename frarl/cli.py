@@ -116,6 +116,11 @@ def _build_parser() -> argparse.ArgumentParser:
         choices=STANDSTILL_MODES,
         help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
     )
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help="the policy behind the safety shield (a baseline: evaluation/<set>_shield.json)",
+    )
 
     p = command("falsify", help="falsify a run's deterministic policy", parents=[common, parallel])
     p.add_argument("run", help="run folder")
@@ -134,6 +139,11 @@ def _build_parser() -> argparse.ArgumentParser:
         "--standstill",
         choices=STANDSTILL_MODES,
         help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
+    )
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help="the policy behind the safety shield (a baseline: RUN/falsification_shield)",
     )
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", help="output folder (default RUN/falsification)")
@@ -208,7 +218,9 @@ def _metrics_line(scenarios: str, m: dict) -> str:
 def _evaluate(args: argparse.Namespace) -> int:
     from frarl.training.post import evaluate_run
 
-    metrics = evaluate_run(args.run, args.scenarios, n=args.n, standstill=args.standstill)
+    metrics = evaluate_run(
+        args.run, args.scenarios, n=args.n, standstill=args.standstill, shield=args.shield
+    )
     print(
         json.dumps(metrics, indent=2, allow_nan=False)
         if args.json
@@ -234,6 +246,7 @@ def _falsify(args: argparse.Namespace) -> int:
         connect_timeout=args.connect_timeout,
         space=args.space,
         standstill=args.standstill,
+        shield=args.shield,
     )
     if args.json:
         print(json.dumps(summary, indent=2, allow_nan=False))

@@ -37,6 +37,8 @@ class FalsifyJob:
         seed: Falsifier seed.
         space: The named search space (:data:`frarl.training.envs.SPACES`; ``train``: the
             run config's).
+        shield: Falsify the policy behind the safety shield
+            (:func:`frarl.training.run_policy.run_policy`).
     """
 
     config: dict[str, Any]
@@ -45,6 +47,7 @@ class FalsifyJob:
     budget: int
     seed: int
     space: str = "train"
+    shield: bool = False
 
 
 def run_job(job: FalsifyJob) -> FalsificationResult:
@@ -52,7 +55,7 @@ def run_job(job: FalsifyJob) -> FalsificationResult:
 
     The system and spec are the run config's, as in training; the search space is the job's
     named one of the run config (:func:`frarl.training.run_policy.falsification_problem`, for
-    car-following and user-env runs alike).
+    car-following and user-env runs alike), the policy behind the shield if the job asks.
     """
     from frarl.training.run_policy import falsification_problem, load_policy
     from mtlfalsify.falsify.run import falsify
@@ -62,7 +65,7 @@ def run_job(job: FalsifyJob) -> FalsificationResult:
         path = Path(tmp) / "model.zip"  # SB3 loads from a path; a private scratch copy
         path.write_bytes(job.model)
         model = load_policy(path, cfg)
-    system, spec, space = falsification_problem(cfg, model, job.space)
+    system, spec, space = falsification_problem(cfg, model, job.space, job.shield)
     return falsify(
         system,
         spec,

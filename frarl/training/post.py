@@ -26,6 +26,7 @@ from frarl.training.run_policy import (
     falsification_problem,
     is_user_env,
     load_policy,
+    run_policy,
 )
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
@@ -72,7 +73,12 @@ def policy_file(run: RunFolder) -> Path:
 
 
 def evaluate_run(
-    out: str | Path, scenarios: str, *, n: int | None = None, standstill: str | None = None
+    out: str | Path,
+    scenarios: str,
+    *,
+    n: int | None = None,
+    standstill: str | None = None,
+    shield: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run's policy on ``test`` or ``random`` scenarios; return the metrics dict.
 
@@ -80,16 +86,22 @@ def evaluate_run(
     ``evaluation/<scenarios>.json``, so reports only ever show full-set numbers; ``n`` draws a
     fixed subset (``evaluation.seed``). ``standstill`` evaluates a car-following policy in the
     other standstill world (:func:`with_standstill`); unless it is the run's own, the full-set
-    metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead.
+    metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead. ``shield`` evaluates
+    the car-following policy behind the safety shield (a labelled baseline,
+    :func:`frarl.training.run_policy.run_policy`): the metrics record ``"shield": true`` and
+    are saved with ``_shield`` appended to the name (``evaluation/test_shield.json``,
+    ``evaluation/test_hold_shield.json``), never as the policy's own.
 
     A user-env run has one set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded
     draws from its search space (:func:`frarl.training.run_policy.evaluate_user_policy`);
     with ``n`` None the metrics of that set are saved as ``evaluation/test.json``, as above.
 
     Raises:
-        ConfigError: On a bad run folder, or ``random`` or no search space on a user-env run.
+        ConfigError: On a bad run folder, or ``random``, ``shield`` or no search space on a
+            user-env run.
     """
     cfg, model = load_run_policy(out, standstill)
+    policy = run_policy(cfg, model, shield)
     if is_user_env(cfg):
         if scenarios != "test":
             raise ConfigError(
@@ -102,13 +114,16 @@ def evaluate_run(
         return metrics
     data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
     params = world_params(cfg.env)
-    metrics = evaluate(model, data, system=cfg.system, name=scenarios, params=params).to_dict()
+    metrics = evaluate(policy, data, system=cfg.system, name=scenarios, params=params).to_dict()
     metrics["steps"] = int(model.num_timesteps)
     metrics["standstill"] = params.standstill
+    if shield:
+        metrics["shield"] = True
     if n is None:
         run = RunFolder(Path(out))
         own = standstill in (None, load_config(run.config).env.standstill)
-        write_json(run.evaluation(scenarios if own else f"{scenarios}_{standstill}"), metrics)
+        name = scenarios if own else f"{scenarios}_{standstill}"
+        write_json(run.evaluation(f"{name}_shield" if shield else name), metrics)
     return metrics
 
 
@@ -137,6 +152,7 @@ def falsify_run(
     connect_timeout: float = 10.0,
     space: str = "train",
     standstill: str | None = None,
+    shield: bool = False,
 ) -> dict[str, Any]:
     """Falsify a run's deterministic policy ``runs`` times; save every result and a summary.
 
@@ -150,7 +166,10 @@ def falsify_run(
     ``spec.mtl``: ``mtlfalsify check trace.csv spec.mtl`` confirms a counterexample) and
     ``<folder>/summary.json``; ``folder`` defaults to the run's ``falsification/``.
     ``standstill`` falsifies a car-following policy in the other standstill world
-    (:func:`with_standstill`; the summary records the one used).
+    (:func:`with_standstill`; the summary records the one used). ``shield`` falsifies the
+    car-following policy behind the safety shield (a labelled baseline,
+    :func:`frarl.training.run_policy.run_policy`): ``folder`` then defaults to the run's
+    ``falsification_shield/`` and the summary records ``"shield": true``.
 
     Returns:
         The summary: n_runs, n_falsified, min_robustness, simulations (total), wall time.
@@ -162,8 +181,8 @@ def falsify_run(
     to this process and are written here, equal the serial ones.
 
     Raises:
-        ConfigError: If ``runs`` < 1, ``space`` is unknown, or the output folder exists and
-            ``force`` is false.
+        ConfigError: If ``runs`` < 1, ``space`` is unknown, ``shield`` is asked for a
+            user-env run, or the output folder exists and ``force`` is false.
         WriteError: If the folder cannot be written (full disk, read-only), with the path.
     """
     if runs < 1:
@@ -173,10 +192,18 @@ def falsify_run(
     budget = f.budget if budget is None else budget
     method = method or f.method
     run = RunFolder(Path(out))
-    target = Path(folder) if folder is not None else run.falsification_dir
-    _, spec, _ = falsification_problem(cfg, model, space)  # a bad space fails before any work
+    default = run.root / "falsification_shield" if shield else run.falsification_dir
+    target = Path(folder) if folder is not None else default
+    # a bad space (or a shield on a user env) fails before any work
+    _, spec, _ = falsification_problem(cfg, model, space, shield)
     job = FalsifyJob(
-        config_to_dict(cfg), policy_file(run).read_bytes(), method, budget, 0, space=space
+        config_to_dict(cfg),
+        policy_file(run).read_bytes(),
+        method,
+        budget,
+        0,
+        space=space,
+        shield=shield,
     )
     jobs = [dataclasses.replace(job, seed=seed + i) for i in range(runs)]
     with staged_folder(target, force=force, ours=_falsification_entry) as staging:
@@ -193,6 +220,7 @@ def falsify_run(
             "spec": spec.name,
             "space": space,
             **({} if is_user_env(cfg) else {"standstill": cfg.env.standstill}),
+            **({"shield": True} if shield else {}),
             "n_runs": runs,
             "n_falsified": sum(r.falsified for r in results),
             "min_robustness": min(r.robustness for r in results),

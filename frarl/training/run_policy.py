@@ -90,22 +90,51 @@ def make_user_env(cfg: Any) -> Any:
     return lambda: gym.make(cfg.env.id, **kwargs)
 
 
-def falsification_problem(cfg: Any, model: Any, space: str = "train") -> tuple[Any, Spec, Any]:
-    """The closed loop (deterministic policy), spec and search space a run is falsified on.
+def run_policy(cfg: Any, model: Any, shield: bool = False) -> Any:
+    """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's, or behind the shield.
 
-    Car following: :func:`frarl.training.envs.closed_loop_system` and the named search space.
-    A user env: :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it
-    offers one, else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and
-    ``falsification.space`` (the only space, ``train``).
+    ``shield`` wraps a car-following run's deterministic policy in the safety shield of
+    :func:`frarl.shield.shielded`, with the run's world constants (:func:`world_params`): a
+    labelled baseline (issue 12), never FRARL's own numbers.
 
     Raises:
-        ConfigError: On an unknown space name, or a user-env run without spec or space.
+        ConfigError: If ``shield`` is asked for a user-env run (the shield reads the
+            car-following observation).
     """
+    if not shield:
+        return model
+    if is_user_env(cfg):
+        raise ConfigError(
+            f"--shield: a run on env.id {cfg.env.id} has no safety shield (it guards "
+            "car-following policies only)"
+        )
+    from frarl.shield import shielded
+    from frarl.training.envs import world_params
+
+    return shielded(model, params=world_params(cfg.env))
+
+
+def falsification_problem(
+    cfg: Any, model: Any, space: str = "train", shield: bool = False
+) -> tuple[Any, Spec, Any]:
+    """The closed loop (deterministic policy), spec and search space a run is falsified on.
+
+    Car following: :func:`frarl.training.envs.closed_loop_system` and the named search space;
+    ``shield``: the policy behind the safety shield (:func:`run_policy`). A user env:
+    :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers one,
+    else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and ``falsification.space``
+    (the only space, ``train``).
+
+    Raises:
+        ConfigError: On an unknown space name, a user-env run without spec or space, or
+            ``shield`` on a user-env run.
+    """
+    policy = run_policy(cfg, model, shield)
     if not is_user_env(cfg):
         from frarl.training.envs import closed_loop_system, search_space, spec_for, world_params
 
         return (
-            closed_loop_system(model, cfg.system, world_params(cfg.env)),
+            closed_loop_system(policy, cfg.system, world_params(cfg.env)),
             spec_for(cfg),
             search_space(cfg.falsification, space),
         )

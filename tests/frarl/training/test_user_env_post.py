@@ -93,6 +93,8 @@ def test_falsify_writes_a_counterexample_mtlfalsify_check_confirms(run, capsys, 
     [
         (["evaluate", "RUN", "--scenarios", "random"], "one evaluation set"),
         (["falsify", "RUN", "--space", "rich", "--runs", "1"], "only its config's search space"),
+        (["evaluate", "RUN", "--shield"], "--shield: a run on env.id frarl/Pendulum-v0"),
+        (["falsify", "RUN", "--shield", "--runs", "1"], "has no safety shield"),
     ],
 )
 def test_car_following_only_options_are_clear_errors(run, capsys, argv, message):
