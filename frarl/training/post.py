@@ -121,10 +121,23 @@ def evaluate_run(
         metrics["shield"] = True
     if n is None:
         run = RunFolder(Path(out))
-        own = standstill in (None, load_config(run.config).env.standstill)
-        name = scenarios if own else f"{scenarios}_{standstill}"
-        write_json(run.evaluation(f"{name}_shield" if shield else name), metrics)
+        name = evaluation_name(load_config(run.config), scenarios, standstill, shield)
+        write_json(run.evaluation(name), metrics)
     return metrics
+
+
+def evaluation_name(
+    cfg: TrainConfig, scenarios: str, standstill: str | None = None, shield: bool = False
+) -> str:
+    """The name :func:`evaluate_run` saves a car-following run's full-set metrics under.
+
+    ``<scenarios>`` in the run's own world (``cfg``'s ``env.standstill``; ``standstill`` None
+    or the same), else ``<scenarios>_<standstill>``; ``_shield`` appended for the shielded
+    policy: ``evaluation/<name>.json`` in the run folder.
+    """
+    own = standstill in (None, cfg.env.standstill)
+    name = scenarios if own else f"{scenarios}_{standstill}"
+    return f"{name}_shield" if shield else name
 
 
 def saved_evaluation(out: str | Path, scenarios: str) -> dict[str, Any] | None:
