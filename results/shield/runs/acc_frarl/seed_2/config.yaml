@@ -1,0 +1,67 @@
+method: frarl
+system: acc
+total_steps: 1000000
+warmup_steps: 200000
+seed: 2
+tensorboard: false
+ppo:
+  learning_rate: 0.0003
+  n_steps: 128
+  batch_size: 128
+  n_epochs: 4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  hidden_sizes:
+  - 64
+  - 64
+  activation: tanh
+  shared_network: true
+  log_std_init: 0.0
+  ortho_init: true
+  normalize_advantage: true
+  device: cpu
+env:
+  n_envs: 16
+  scenarios: synthetic
+  highd_path: null
+  n_trajectories: null
+  data_seed: 0
+rarl:
+  protagonist_iterations: 10
+  adversary_iterations: 1
+  accel_bounds:
+  - -10.0
+  - 3.0
+falsification:
+  every_iterations: 10
+  n_scenarios: 10
+  method: cross-entropy
+  budget: 500
+  max_runs: 20
+  spec: null
+  spec_name: safety
+  control_points: 11
+  interpolation: pchip
+  accel_bounds:
+  - -10.0
+  - 3.0
+  gap_bounds:
+  - 0.0
+  - 40.0
+  velocity_bounds:
+  - 10.0
+  - 40.0
+  mixing_ratio: 1.0
+  pool_size: 10
+  seed: 0
+evaluation:
+  every_steps: 20000
+  n_scenarios: 1000
+  seed: 0
+checkpoint:
+  every_steps: 50000
+  keep: 2
