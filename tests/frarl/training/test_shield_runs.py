@@ -59,14 +59,17 @@ def falsify(run, *extra):
 def test_the_shield_stops_what_falsifies_the_plain_policy(reckless, capsys):
     assert falsify(reckless) == 1
     plain = json.loads((reckless / "falsification" / "summary.json").read_text())
-    assert plain["n_falsified"] == 1 and set(plain) == PLAIN_KEYS
+    assert plain["n_falsified"] == 1
+    assert set(plain) == PLAIN_KEYS
     capsys.readouterr()
     assert falsify(reckless, "--shield") == 0
     printed = json.loads(capsys.readouterr().out)
     summary = json.loads((reckless / "falsification_shield" / "summary.json").read_text())
     assert summary == printed
-    assert summary["shield"] is True and set(summary) == PLAIN_KEYS | {"shield"}
-    assert summary["n_falsified"] == 0 and summary["min_robustness"] >= 0
+    assert summary["shield"] is True
+    assert set(summary) == PLAIN_KEYS | {"shield"}
+    assert summary["n_falsified"] == 0
+    assert summary["min_robustness"] >= 0
     assert summary["simulations"] == 60  # an unbroken policy spends the whole budget
     # the plain results are untouched by the shielded run
     again = json.loads((reckless / "falsification" / "summary.json").read_text())
@@ -77,7 +80,8 @@ def test_a_shielded_falsification_in_the_other_world_records_it(reckless, tmp_pa
     out = tmp_path / "hold"
     assert falsify(reckless, "--shield", "--standstill", "hold", "--out", str(out)) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["standstill"] == "hold" and summary["shield"] is True
+    assert summary["standstill"] == "hold"
+    assert summary["shield"] is True
 
 
 @pytest.mark.parametrize(
@@ -92,7 +96,8 @@ def test_evaluate_shield_saves_under_its_own_name(reckless, capsys, argv, name):
     assert main(["evaluate", str(reckless), "--shield", "--json", *argv]) == 0
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((reckless / "evaluation" / f"{name}.json").read_text())
-    assert saved == printed and saved["shield"] is True
+    assert saved == printed
+    assert saved["shield"] is True
     assert saved["collision_rate"] == 0.0
 
 
@@ -105,6 +110,7 @@ def test_evaluate_shield_is_the_shielded_policy_and_the_default_is_unchanged(rec
     expected = by_hand.to_dict()
     assert {k: got[k] for k in expected} == expected
     plain = evaluate_run(reckless, "test", standstill="hold")
-    assert "shield" not in plain and plain["collision_rate"] > 0
+    assert "shield" not in plain
+    assert plain["collision_rate"] > 0
     assert plain == json.loads((reckless / "evaluation" / "test_hold.json").read_text())
     assert run_policy(cfg, model) is model
