@@ -37,7 +37,7 @@ from pathlib import Path
 import pandas as pd
 
 from mtlfalsify.atomic import atomic_write_text
-from studies.tables import exact_mwu_p
+from studies.tables import exact_mwu_p, run_folders
 
 SPACES = ("train", "rich")
 SETS = ("test", "random")
@@ -52,11 +52,6 @@ ABLATION_QUANTITIES = (
     "depth_5000_train",
     "depth_5000_rich",
 )
-
-
-def run_folders(root: Path) -> list[Path]:
-    """Every ``<system>_<label>/seed_<k>`` folder under ``root`` with a final policy, sorted."""
-    return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
 
 
 def trained_world(run: Path) -> str:

@@ -33,20 +33,12 @@ from frarl.shield import shielded
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
+from studies.tables import run_folders
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "results" / "study" / "runs"
 OUT = ROOT / "results" / "heldout"
 QUANTITIES = ("collision_rate", "reverse_rate", "failure_rate", "mean_reward", "safe_violations")
-
-
-def run_folders(root: Path) -> list[Path]:
-    """Every finished ``<system>_<method>/seed_<k>`` run folder under ``root``, sorted.
-
-    Finished = it has its final ``model.zip``: a run still training (or stopped early) has
-    only checkpoints, and a cached cell of a checkpoint would stand for the final policy.
-    """
-    return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
 
 
 def evaluate_cells(

@@ -50,6 +50,15 @@ TESTED = (
 )
 
 
+def run_folders(root: Path) -> list[Path]:
+    """Every finished ``<system>_<label>/seed_<k>`` run folder under ``root``, sorted.
+
+    Finished = it has its final ``model.zip``: a run still training (or stopped early) has
+    only checkpoints, and a study over it would measure a checkpoint as the final policy.
+    """
+    return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
+
+
 def per_seed_table(runs: list[Path]) -> pd.DataFrame:
     """One row per run and scenario set: the final metrics and the falsification outcome.
 
