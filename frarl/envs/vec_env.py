@@ -77,8 +77,8 @@ class CarFollowingVecEnv(VecEnv):
         action_rate_weight: float = 0.0,
     ) -> None:
         self.system = check_system(system)
-        self.action_rate_weight = float(action_rate_weight)
         self.params = params
+        self.action_rate_weight = float(action_rate_weight)
         # online monitors of the shipped specs (issue 13), one set per env: envs restart apart
         self.safe_distance_weight = float(safe_distance_weight)
         wanted = monitor_specs or self.safe_distance_weight != 0.0
