@@ -32,7 +32,7 @@ from frarl.envs.dynamics import (
 )
 from frarl.envs.monitoring import EpisodeMonitor
 from frarl.envs.render import HumanViewer, draw_frame
-from frarl.envs.rewards import action_rate_term, check_system, step_reward
+from frarl.envs.rewards import check_system, shaping_terms, step_reward
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import Scenario, ScenarioSet, ScenarioSource
 from mtlfalsify.errors import ConfigError
@@ -100,7 +100,9 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     :mod:`frarl.envs.monitoring`), ``safe_distance_weight`` (w: add the dense term
     ``w * (rho_t - rho_{t-1})`` of the safe-distance robustness to the reward; default 0),
     ``action_rate_weight`` (w: add the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
-    :func:`~frarl.envs.rewards.action_rate_term`; default 0).
+    :func:`~frarl.envs.rewards.action_rate_term`; default 0), ``keep_up_bonus`` (b: add
+    ``+b`` on the steps eq. (14) rewards with 0, :func:`~frarl.envs.rewards.keep_up_term`;
+    default 0).
     ``reset(options={"scenario": Scenario |
     ScenarioSet})`` plays a given scenario; so does a mapping of what
     :func:`~frarl.envs.closed_loop.default_search_space` decodes (``gap_offset``,
@@ -126,6 +128,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         monitor_specs: bool = False,
         safe_distance_weight: float = 0.0,
         action_rate_weight: float = 0.0,
+        keep_up_bonus: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             known = ", ".join(self.metadata["render_modes"])
@@ -143,6 +146,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # online monitors of the shipped specs (issue 13): info["robustness"], dense reward
         self.safe_distance_weight = float(safe_distance_weight)
         self.action_rate_weight = float(action_rate_weight)
+        self.keep_up_bonus = float(keep_up_bonus)
         wanted = monitor_specs or self.safe_distance_weight != 0.0
         self._monitor = EpisodeMonitor(self.system, 1, params.dt) if wanted else None
 
@@ -205,9 +209,14 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward = step_reward(
             self.system, np.array([terminated]), sim.gap, sim.s_safe, sim.v_ego, sim.v_lead
         )
-        if self.action_rate_weight:
-            bounds = self.params.ego_accel_bounds
-            reward = reward + action_rate_term(a_before, sim.a_ego, bounds, self.action_rate_weight)
+        reward = reward + shaping_terms(
+            np.array([terminated]),
+            a_before,
+            sim,
+            self.params.ego_accel_bounds,
+            action_rate_weight=self.action_rate_weight,
+            keep_up_bonus=self.keep_up_bonus,
+        )
         truncated = outcome in (Outcome.LANE_END, Outcome.TIME_LIMIT)
         reward = float(reward[0]) + self._monitor_step(terminated or truncated)
         if self.render_mode == "human":

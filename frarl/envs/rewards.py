@@ -6,6 +6,8 @@ Paper: shared/paper/frarl.tex, eqs. (13) and (14).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -91,6 +93,72 @@ def action_rate_term(
     lo, hi = accel_bounds
     change = (np.asarray(a_after, dtype=np.float64) - a_before) / (hi - lo)
     return -float(weight) * change * change
+
+
+def keep_up_term(
+    failed: NDArray[np.bool_],
+    gap: FloatArray,
+    s_safe: FloatArray,
+    v_ego: FloatArray,
+    v_lead: FloatArray,
+    bonus: float,
+) -> FloatArray:
+    """Keep-up bonus ``+b`` on the steps where eq. (14) gives 0 (its last case), else 0.
+
+    Not in the paper (issue 12): eq. (14) charges a step in which the ego is slower than the
+    leader (at a safe distance) at least ``0.05 e^{-5} ~ 3.4e-4`` however small the deficit,
+    and nothing once ``v_ego >= v_lead``. Trained against a falsifier, FRARL's ACC policies
+    settle at ~0.9 v_lead for whole episodes (gap growing by tens of metres): ~4e-4 per step
+    is below what PPO's advantage estimates resolve next to the -1 of a failure. The bonus
+    pays ``b`` on exactly the steps eq. (14) rewards with 0: not failed, ``gap >= s_safe``
+    and ``v_ego >= v_lead``. It is a reward, not a penalty, so it can only make a failure
+    (which ends the episode and forfeits later bonuses) costlier. Training only: evaluation,
+    the falsifier and the paper's rewards never see it.
+
+    Args:
+        failed: ``collision | reverse`` per pair after the step, shape (B,).
+        gap: The gap after the step, shape (B,), m.
+        s_safe: The safe distance of eq. (12) after the step, shape (B,), m.
+        v_ego: The ego's speed after the step, shape (B,), m/s.
+        v_lead: The leader's speed after the step, shape (B,), m/s.
+        bonus: b >= 0 (0: the term is exactly 0).
+    """
+    keeps_up = ~np.asarray(failed) & (gap >= s_safe) & (v_ego >= v_lead)
+    return np.where(keeps_up, float(bonus), 0.0)
+
+
+def shaping_terms(
+    failed: NDArray[np.bool_],
+    a_before: FloatArray,
+    sim: Any,
+    accel_bounds: tuple[float, float],
+    *,
+    action_rate_weight: float,
+    keep_up_bonus: float,
+) -> FloatArray | float:
+    """The training-only reward terms of both envs for one step of ``sim``, summed.
+
+    :func:`action_rate_term` (weight ``action_rate_weight``) plus :func:`keep_up_term`
+    (``keep_up_bonus``); a term whose weight is 0 is skipped, and with both 0 the result is
+    the scalar 0 (the paper's rewards unchanged).
+
+    Args:
+        failed: ``collision | reverse`` per pair after the step, shape (B,).
+        a_before: ``a_ego`` before the step, shape (B,).
+        sim: The simulator after the step (``gap``, ``s_safe``, ``v_ego``, ``v_lead``,
+            ``a_ego``; :class:`frarl.envs.dynamics.CarFollowingBatch`).
+        accel_bounds: The ego's acceleration range.
+        action_rate_weight: w of :func:`action_rate_term` (0: skipped).
+        keep_up_bonus: b of :func:`keep_up_term` (0: skipped).
+    """
+    total: FloatArray | float = 0.0
+    if action_rate_weight:
+        total = total + action_rate_term(a_before, sim.a_ego, accel_bounds, action_rate_weight)
+    if keep_up_bonus:
+        total = total + keep_up_term(
+            failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead, keep_up_bonus
+        )
+    return total
 
 
 def step_reward(

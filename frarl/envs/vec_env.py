@@ -39,7 +39,7 @@ from frarl.envs.dynamics import (
     action_to_accel,
 )
 from frarl.envs.monitoring import DENSE_SPEC, EpisodeMonitor
-from frarl.envs.rewards import action_rate_term, check_system, step_reward
+from frarl.envs.rewards import check_system, shaping_terms, step_reward
 from frarl.envs.rollout import Policy
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import MixtureSource, ScenarioSet, ScenarioSource
@@ -63,6 +63,8 @@ class CarFollowingVecEnv(VecEnv):
             safe-distance robustness (default 0: none).
         action_rate_weight: w of the smoothness term
             :func:`~frarl.envs.rewards.action_rate_term` (default 0: none).
+        keep_up_bonus: b of the keep-up bonus :func:`~frarl.envs.rewards.keep_up_term`
+            (default 0: none).
     """
 
     def __init__(
@@ -75,10 +77,12 @@ class CarFollowingVecEnv(VecEnv):
         monitor_specs: bool = False,
         safe_distance_weight: float = 0.0,
         action_rate_weight: float = 0.0,
+        keep_up_bonus: float = 0.0,
     ) -> None:
         self.system = check_system(system)
         self.params = params
         self.action_rate_weight = float(action_rate_weight)
+        self.keep_up_bonus = float(keep_up_bonus)
         # online monitors of the shipped specs (issue 13), one set per env: envs restart apart
         self.safe_distance_weight = float(safe_distance_weight)
         wanted = monitor_specs or self.safe_distance_weight != 0.0
@@ -263,11 +267,14 @@ class CarFollowingVecEnv(VecEnv):
         outcome = sim.step(accel)
         failed = np.isin(outcome, TERMINAL)
         rewards = step_reward(self.system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
-        if self.action_rate_weight:
-            bounds = self.params.ego_accel_bounds
-            rewards = rewards + action_rate_term(
-                a_before, sim.a_ego, bounds, self.action_rate_weight
-            )
+        rewards = rewards + shaping_terms(
+            failed,
+            a_before,
+            sim,
+            self.params.ego_accel_bounds,
+            action_rate_weight=self.action_rate_weight,
+            keep_up_bonus=self.keep_up_bonus,
+        )
         dones = outcome != Outcome.RUNNING
         obs = sim.observe()
         infos: list[dict[str, Any]] = [

@@ -109,6 +109,8 @@ class EnvConfig:
             ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.envs.monitoring` (0: off, the paper).
         action_rate_weight: w of the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
             :func:`frarl.envs.rewards.action_rate_term` (0: off, the paper).
+        keep_up_bonus: b of the keep-up bonus ``+b`` on the steps eq. (14) rewards with 0
+            (:func:`frarl.envs.rewards.keep_up_term`; 0: off, the paper).
         standstill: What braking at v_ego = 0 does (:attr:`frarl.envs.dynamics.
             CarFollowingParams.standstill`): ``reverse`` (the paper's point mass drives
             backwards) or ``hold`` (the brakes hold the ego at 0), in training, evaluation
@@ -124,6 +126,7 @@ class EnvConfig:
     kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     safe_distance_weight: float = 0.0
     action_rate_weight: float = 0.0
+    keep_up_bonus: float = 0.0
     standstill: str = "reverse"
 
 
@@ -390,6 +393,7 @@ RANGES: dict[str, Range] = {
     "falsification.certify_rounds": _STEPS,
     "env.safe_distance_weight": Range(0.0, why="a reward weight"),
     "env.action_rate_weight": Range(0.0, why="a reward weight"),
+    "env.keep_up_bonus": Range(0.0, why="a reward weight"),
     "ppo.log_std_final": Range(-20.0, 2.0, why="a log standard deviation"),
     "evaluation.every_steps": _STEPS,
     "evaluation.n_scenarios": _COUNT,

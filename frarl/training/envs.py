@@ -47,6 +47,7 @@ def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> V
         params=world_params(cfg.env),
         safe_distance_weight=cfg.env.safe_distance_weight,
         action_rate_weight=cfg.env.action_rate_weight,
+        keep_up_bonus=cfg.env.keep_up_bonus,
     )
     return VecMonitor(env)
 

@@ -7,7 +7,13 @@ import pytest
 
 from frarl.envs.car_following import CarFollowingEnv
 from frarl.envs.dynamics import CarFollowingParams
-from frarl.envs.rewards import acc_reward, action_rate_term, ba_reward, step_reward
+from frarl.envs.rewards import (
+    acc_reward,
+    action_rate_term,
+    ba_reward,
+    keep_up_term,
+    step_reward,
+)
 from frarl.envs.vec_env import CarFollowingVecEnv
 from frarl.scenarios import random_scenarios
 from mtlfalsify.errors import UnknownNameError
@@ -111,3 +117,47 @@ def test_action_rate_term_is_added_for_the_recorded_acceleration_change(standsti
     atol = 1e-6 if episode is _vec_episode else 1e-12  # the VecEnv's rewards are float32
     np.testing.assert_allclose(smooth - plain, -0.3 * (change / 20.0) ** 2, rtol=0, atol=atol)
     assert (smooth < plain).any()
+
+
+def test_keep_up_term_pays_exactly_on_eq14_zero_case():
+    # failed; too close; slower than the leader; as fast; faster; both stopped
+    failed = np.array([True, False, False, False, False, False])
+    gap = np.array([50.0, 5.0, 50.0, 50.0, 50.0, 10.0])
+    s_safe = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 0.0])
+    v_ego = np.array([20.0, 20.0, 19.99, 20.0, 21.0, 0.0])
+    v_lead = np.array([20.0, 20.0, 20.0, 20.0, 20.0, 0.0])
+    term = keep_up_term(failed, gap, s_safe, v_ego, v_lead, 0.01)
+    np.testing.assert_array_equal(term, [0.0, 0.0, 0.0, 0.01, 0.01, 0.01])
+    np.testing.assert_array_equal(term > 0, acc_reward(failed, gap, s_safe, v_ego, v_lead) == 0)
+    assert (keep_up_term(failed, gap, s_safe, v_ego, v_lead, 0.0) == 0.0).all()
+
+
+def _keep_up_rewards(bonus, standstill):
+    """Rewards of one VecEnv episode with and without the bonus, and the states after each step."""
+    params = CarFollowingParams(standstill=standstill)
+    venv = CarFollowingVecEnv(
+        2, "acc", random_scenarios(4, seed=5), seed=0, params=params, keep_up_bonus=bonus
+    )
+    venv.reset()
+    actions = np.random.default_rng(1).uniform(-0.3, 1.0, 120)
+    rewards, states = [], []
+    for action in actions:
+        _, reward, dones, _ = venv.step(np.array([[action], [-action]]))
+        if dones.any():
+            break
+        sim = venv.simulator
+        rewards.append(reward)
+        states.append((sim.gap.copy(), sim.s_safe.copy(), sim.v_ego.copy(), sim.v_lead.copy()))
+    return np.array(rewards, dtype=np.float64), states
+
+
+@pytest.mark.parametrize("standstill", ["reverse", "hold"])
+def test_keep_up_bonus_is_added_on_the_steps_eq14_rewards_with_zero(standstill):
+    plain, states = _keep_up_rewards(0.0, standstill)
+    bonus, _ = _keep_up_rewards(0.02, standstill)
+    assert plain.shape == bonus.shape
+    assert len(plain) > 10
+    expected = np.array([np.where((g >= s) & (ve >= vl), 0.02, 0.0) for g, s, ve, vl in states])
+    np.testing.assert_allclose(bonus - plain, expected, rtol=0, atol=1e-6)  # float32 rewards
+    assert (expected > 0).any()
+    assert (expected == 0).any()
