@@ -81,6 +81,10 @@ class FrarlCallback(BaseCallback):
             (``max_runs`` runs of ``budget`` simulations); 0 (default) never stops. With
             several spaces, ``certify_rounds >= len(space)`` makes every space fail in turn.
             :attr:`certified_step` says when it fired.
+        certify_min_steps: The certificate ends training only at a round at or after this
+            many steps (its clean streak is counted from the start all the same); 0 (default):
+            at any round. A policy that passes the certificate's first rounds has not trained
+            at all, and the certificate bounds only what the falsifier's budget finds.
     """
 
     def __init__(
@@ -106,6 +110,7 @@ class FrarlCallback(BaseCallback):
         perturbations: int = 0,
         perturbation_scale: float = 0.05,
         certify_rounds: int = 0,
+        certify_min_steps: int = 0,
     ) -> None:
         super().__init__(verbose)
         if every_iterations < 1 or n_scenarios < 1 or warmup_steps < 0:
@@ -116,8 +121,11 @@ class FrarlCallback(BaseCallback):
             raise ConfigError(
                 "replay_worst and perturbations must be >= 0, perturbation_scale in [0, 1]"
             )
-        if certify_rounds < 0:
-            raise ConfigError(f"certify_rounds must be >= 0, got {certify_rounds}")
+        if certify_rounds < 0 or certify_min_steps < 0:
+            raise ConfigError(
+                "certify_rounds and certify_min_steps must be >= 0, got "
+                f"{certify_rounds} and {certify_min_steps}"
+            )
         self.spec = load_spec(spec, spec_name)
         self.spaces = [space] if isinstance(space, SearchSpace) else list(space)
         if not self.spaces:
@@ -134,7 +142,7 @@ class FrarlCallback(BaseCallback):
         self.rounds = 0
         self.last_step = -1
         self.history: list[dict[str, Any]] = []
-        self.certify_rounds = certify_rounds
+        self.certify_rounds, self.certify_min_steps = certify_rounds, certify_min_steps
         self.clean_rounds = 0  # consecutive rounds without a counterexample, up to now
         self.certified_step: int | None = None
 
@@ -200,7 +208,8 @@ class FrarlCallback(BaseCallback):
         if found is not None:
             self.pool.add(found, robustness)
         self.clean_rounds = 0 if found is not None else self.clean_rounds + 1
-        if self.certify_rounds and self.clean_rounds >= self.certify_rounds:
+        streak = self.certify_rounds and self.clean_rounds >= self.certify_rounds
+        if streak and step >= self.certify_min_steps:
             self.certified_step = step
         self.apply_pool(self.training_env)
         row = {"step": step, "round": self.rounds, "pool": len(self.pool), **cost}

@@ -193,6 +193,8 @@ class FalsificationConfig:
         certify_rounds: Issue 12's falsification certificate: training ends early once this
             many consecutive rounds found no counterexample within their whole budget
             (``max_runs`` x ``budget`` simulations each); 0: off (train ``total_steps``).
+        certify_min_steps: The certificate ends a run only at a round at or after this many
+            steps (0: at any round).
     """
 
     every_iterations: int = 10
@@ -217,6 +219,7 @@ class FalsificationConfig:
     perturbations: int = 0
     perturbation_scale: float = 0.05
     certify_rounds: int = 0
+    certify_min_steps: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -391,6 +394,7 @@ RANGES: dict[str, Range] = {
     "falsification.perturbations": _STEPS,
     "falsification.perturbation_scale": Range(0.0, 1.0, why="a fraction of each range"),
     "falsification.certify_rounds": _STEPS,
+    "falsification.certify_min_steps": _STEPS,
     "env.safe_distance_weight": Range(0.0, why="a reward weight"),
     "env.action_rate_weight": Range(0.0, why="a reward weight"),
     "env.keep_up_bonus": Range(0.0, why="a reward weight"),

@@ -50,6 +50,7 @@ def callback_options(cfg: TrainConfig, log_csv: Path | None) -> dict[str, Any]:
         "perturbations": f.perturbations,
         "perturbation_scale": f.perturbation_scale,
         "certify_rounds": f.certify_rounds,
+        "certify_min_steps": f.certify_min_steps,
     }
 
 

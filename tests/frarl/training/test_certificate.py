@@ -22,10 +22,11 @@ UNBREAKABLE = "spec safety = G (gap > -1000000)\n"  # no trace of the car-follow
 BROKEN = "spec safety = G (gap > 1000000)\n"  # every trace fails at once
 
 
-def certified_config(tmp_path, text: str, **changes):
+def certified_config(tmp_path, text: str, min_steps: int = 0, **changes):
     spec = tmp_path / "planted.mtl"
     spec.write_text(text)
     falsification = {"spec": str(spec), "certify_rounds": 2, "budget": 20, "max_runs": 1}
+    falsification["certify_min_steps"] = min_steps
     data = tiny_dict("frarl", total_steps=4096, falsification=falsification, **changes)
     return config_from_dict(data)
 
@@ -51,6 +52,15 @@ def test_training_stops_once_the_falsifier_fails_certify_rounds_times(tmp_path):
     assert status["certified_step"] == 1280
     assert status["steps"] < cfg.total_steps
     assert (run / "model.zip").is_file()
+
+
+def test_the_certificate_waits_for_certify_min_steps(tmp_path):
+    cfg = certified_config(tmp_path, UNBREAKABLE, min_steps=2000)
+    run = train(cfg, tmp_path / "run", progress=False)
+    rows = log_rows(run)
+    # rounds at 768, 1280, 1792 are clean but before 2000; the one at 2304 certifies
+    assert [int(r["step"]) for r in rows] == [768, 1280, 1792, 2304]
+    assert json.loads((run / "status.json").read_text())["certified_step"] == 2304
 
 
 def test_a_broken_policy_trains_to_the_end(tmp_path):
@@ -89,3 +99,5 @@ def test_a_negative_certify_rounds_is_refused():
 
     with pytest.raises(ConfigError, match="certify_rounds"):
         FrarlCallback(UNBREAKABLE.replace("spec safety = ", ""), [], certify_rounds=-1)
+    with pytest.raises(ConfigError, match="certify_min_steps"):
+        FrarlCallback(UNBREAKABLE.replace("spec safety = ", ""), [], certify_min_steps=-1)
