@@ -36,6 +36,23 @@ def ba_reward(failed: NDArray[np.bool_]) -> FloatArray:
     return np.where(failed, -1.0, 0.0)
 
 
+def acc_cases(
+    failed: NDArray[np.bool_],
+    gap: FloatArray,
+    s_safe: FloatArray,
+    v_ego: FloatArray,
+    v_lead: FloatArray,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which of eq. (14)'s middle cases holds: ``(too_close, too_slow)`` masks.
+
+    ``too_close``: not failed and ``gap < s_safe``; ``too_slow``: not failed, not too close
+    and ``v_ego < v_lead``. A step in neither (and not failed) is eq. (14)'s zero case.
+    """
+    too_close = ~np.asarray(failed) & (gap < s_safe)
+    too_slow = ~np.asarray(failed) & ~too_close & (v_ego < v_lead)
+    return too_close, too_slow
+
+
 def acc_reward(
     failed: NDArray[np.bool_],
     gap: FloatArray,
@@ -55,8 +72,7 @@ def acc_reward(
     Division is safe: s < s_safe with s > 0 implies s_safe > 0, and v_ego < v_lead with
     v_ego >= 0 (no reverse) implies v_lead > 0.
     """
-    too_close = ~failed & (gap < s_safe)
-    too_slow = ~failed & ~too_close & (v_ego < v_lead)
+    too_close, too_slow = acc_cases(failed, gap, s_safe, v_ego, v_lead)
     # Divide only where a term applies (elsewhere the ratio is 0), so unused entries can
     # neither divide by zero nor overflow the exponential.
     zeros = np.zeros(np.shape(gap))
@@ -123,7 +139,8 @@ def keep_up_term(
         v_lead: The leader's speed after the step, shape (B,), m/s.
         bonus: b >= 0 (0: the term is exactly 0).
     """
-    keeps_up = ~np.asarray(failed) & (gap >= s_safe) & (v_ego >= v_lead)
+    too_close, too_slow = acc_cases(failed, gap, s_safe, v_ego, v_lead)
+    keeps_up = ~np.asarray(failed) & ~too_close & ~too_slow
     return np.where(keeps_up, float(bonus), 0.0)
 
 

@@ -1,0 +1,113 @@
+"""Where ACC policies lose reward: eq. (14) per case on the test (or random) set.
+
+For every finished ACC run under ``--runs`` (``acc_<label>/seed_<k>``, e.g. the committed
+``results/study/runs`` and ``results/frarl_plus_hold/runs``) the final deterministic policy is
+rolled out over the set in the world it was trained in (``env.standstill``) and its mean
+return is split by :func:`frarl.evaluation.reward_terms.acc_reward_terms` into failures, steps
+too close and steps slower than the leader, with the share of steps in each case, the median
+speed ratio on the slow steps and the median margin ``gap - s_safe``. One row per run in
+``per_run.csv`` and ``tables.md`` (mean over seeds per label) under ``--out``::
+
+    python -m studies.reward_terms --runs results/study/runs results/frarl_plus_hold/runs
+        --labels ppo,frarl,frarl_plus_from_ppo --out results/frarl_plus_hold/reward_terms
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from frarl.envs.rollout import rollout
+from frarl.evaluation.evaluate import deterministic_policy
+from frarl.evaluation.reward_terms import acc_reward_terms
+from frarl.training.data import fixed_subset, scenario_set
+from frarl.training.envs import world_params
+from frarl.training.post import load_run_policy
+from mtlfalsify.atomic import atomic_write_text
+from studies.tables import run_folders
+
+
+def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
+    """One run's row: the mean eq. (14) terms of its final policy on ``scenarios``."""
+    cfg, model = load_run_policy(run)
+    policy = deterministic_policy(model)
+    chosen = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
+    params = world_params(cfg.env)  # one recorded rollout: ~1 GB at 28,037 scenarios
+    terms = acc_reward_terms(rollout("acc", policy, chosen, record=True, params=params))
+    label = run.parent.name.split("_", 1)[1]
+    return {
+        "label": label,
+        "seed": int(run.name.split("_")[1]),
+        "standstill": cfg.env.standstill,
+        "scenarios": scenarios,
+        "n": len(chosen),
+        **terms.to_dict(),
+    }
+
+
+def markdown(per_run: pd.DataFrame) -> str:
+    """Mean over seeds per label, one table row each."""
+    cols = [
+        "mean_reward",
+        "failure",
+        "too_close",
+        "too_slow",
+        "close_share",
+        "slow_share",
+        "slow_speed_ratio",
+        "margin_median",
+    ]
+    table = per_run.groupby("label", sort=False)[cols].mean()
+    seeds = per_run.groupby("label", sort=False)["seed"].count()
+    lines = ["| label | seeds | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
+    for label, row in table.iterrows():
+        cells = " | ".join(f"{row[c]:.4g}" for c in cols)
+        lines.append(f"| {label} | {seeds[label]} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Split every ACC run's reward, write ``per_run.csv`` and ``tables.md``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m studies.reward_terms",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--runs", type=Path, nargs="+", required=True, help="folders of runs")
+    parser.add_argument("--labels", default="", help="comma-separated labels (default: all)")
+    parser.add_argument("--scenarios", default="test", choices=("test", "random"))
+    parser.add_argument("--n", type=int, default=None, help="a fixed subset (default: all)")
+    parser.add_argument("--out", type=Path, required=True, help="results folder")
+    args = parser.parse_args(argv)
+    wanted = {label for label in args.labels.split(",") if label}
+    runs = [
+        run
+        for root in args.runs
+        for run in run_folders(root)
+        if run.parent.name.startswith("acc_")
+        and (not wanted or run.parent.name.split("_", 1)[1] in wanted)
+    ]
+    if not runs:
+        parser.error(f"no finished ACC run folders under {' '.join(map(str, args.runs))}")
+    rows = []
+    for i, run in enumerate(runs, 1):
+        rows.append(run_terms(run, args.scenarios, args.n))
+        print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
+    per_run = pd.DataFrame(rows)
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "per_run.csv", per_run.to_csv(index=False), overwrite=True)
+    atomic_write_text(args.out / "tables.md", markdown(per_run), overwrite=True)
+    print(markdown(per_run))
+    roots = " ".join(map(str, args.runs))
+    rerun = f"python -m studies.reward_terms --runs {roots} --scenarios {args.scenarios}"
+    rerun += f" --out {args.out}"
+    rerun += f" --labels {args.labels}" if args.labels else ""
+    print(f"rerun: {rerun}{f' --n {args.n}' if args.n else ''}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
