@@ -137,6 +137,8 @@ def test_mann_whitney_matches_brute_force_enumeration():
     [
         ("ba_frarl_plus_hold_smooth/seed_0", "stop_and_go"),
         ("acc_frarl_plus_hold_smooth_phase2/seed_1", "brake_pulses"),
+        ("acc_frarl_plus_from_ppo/seed_4", "stop_and_go"),  # round 4: 0.3 % before phase 2
+        ("acc_frarl_plus_from_ppo_certified/seed_4", "stop_and_go"),
     ],
 )
 def test_committed_frarl_plus_smooth_reevaluates_to_its_heldout_cell(run, family):

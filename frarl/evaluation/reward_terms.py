@@ -80,7 +80,7 @@ def acc_reward_terms(result: RolloutResult) -> AccRewardTerms:
     episodes = max(len(result), 1)
     ratio = (v_ego / np.where(slow, v_lead, 1.0))[slow]
     return AccRewardTerms(
-        failure=-float(failed.sum()) / episodes,
+        failure=float(-failed.sum()) / episodes,  # int negation: no -0.0
         too_close=float(np.where(close, reward, 0.0).sum()) / episodes,
         too_slow=float(np.where(slow, reward, 0.0).sum()) / episodes,
         close_share=float(close.sum()) / n_steps,
