@@ -15,6 +15,7 @@ speed ratio on the slow steps and the median margin ``gap - s_safe``. One row pe
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -22,7 +23,7 @@ import pandas as pd
 
 from frarl.envs.rollout import rollout
 from frarl.evaluation.evaluate import deterministic_policy
-from frarl.evaluation.reward_terms import acc_reward_terms
+from frarl.evaluation.reward_terms import AccRewardTerms, acc_reward_terms
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import world_params
 from frarl.training.post import load_run_policy
@@ -50,16 +51,7 @@ def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
 
 def markdown(per_run: pd.DataFrame) -> str:
     """Mean over seeds per label, one table row each."""
-    cols = [
-        "mean_reward",
-        "failure",
-        "too_close",
-        "too_slow",
-        "close_share",
-        "slow_share",
-        "slow_speed_ratio",
-        "margin_median",
-    ]
+    cols = ["mean_reward", *(f.name for f in dataclasses.fields(AccRewardTerms))]
     table = per_run.groupby("label", sort=False)[cols].mean()
     seeds = per_run.groupby("label", sort=False)["seed"].count()
     lines = ["| label | seeds | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
