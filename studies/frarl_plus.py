@@ -37,7 +37,7 @@ from pathlib import Path
 import pandas as pd
 
 from mtlfalsify.atomic import atomic_write_text
-from studies.tables import exact_mwu_p, run_folders
+from studies.tables import exact_mwu_p, run_folders, run_key
 
 SPACES = ("train", "rich")
 SETS = ("test", "random")
@@ -134,13 +134,13 @@ def per_seed(runs: list[Path], both: bool = False) -> pd.DataFrame:
     """
     rows = []
     for run in runs:
-        system, label = run.parent.name.split("_", 1)
+        system, label, seed = run_key(run)
         for world in worlds(run, both):
             tail = suffix(run, world)
             row: dict = {
                 "system": system,
                 "label": label,
-                "seed": int(run.name.split("_")[1]),
+                "seed": seed,
                 "standstill": world,
                 "trained": trained_world(run),
             }
@@ -303,9 +303,7 @@ def write_curves(runs: list[Path], out: Path) -> list[Path]:
     from frarl.reporting import load_run, plot_learning_curves
     from mtlfalsify.atomic import write_with
 
-    labelled = [
-        dataclasses.replace(load_run(r), method=r.parent.name.split("_", 1)[1]) for r in runs
-    ]
+    labelled = [dataclasses.replace(load_run(r), method=run_key(r)[1]) for r in runs]
     labelled = [r for r in labelled if not r.curves.empty]  # (their t_f would widen the axes)
     written = []
     for system in dict.fromkeys(r.system for r in labelled):
@@ -342,10 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     wanted = {x for x in args.labels.split(",") if x}
     runs = [
-        r
-        for root in args.runs
-        for r in run_folders(root)
-        if not wanted or r.parent.name.split("_", 1)[1] in wanted
+        r for root in args.runs for r in run_folders(root) if not wanted or run_key(r)[1] in wanted
     ]
     if not runs:
         parser.error(f"no run folders under {args.runs}")

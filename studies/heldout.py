@@ -33,7 +33,7 @@ from frarl.shield import shielded
 from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
-from studies.tables import run_folders
+from studies.tables import run_folders, run_key
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "results" / "study" / "runs"
@@ -46,8 +46,7 @@ def evaluate_cells(
 ) -> list[dict]:
     """Every (set, standstill, shield) cell of one run's final policy (``shields``: which)."""
     cfg, model = load_run_policy(run)
-    system, method = run.parent.name.split("_", 1)
-    seed = int(run.name.split("_")[1])
+    system, method, seed = run_key(run)
     sets = dict(heldout_families(n, seed=0))
     if full_sets:
         for name in ("test", "random"):
@@ -125,9 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-shield", action="store_true", help="skip the shield baseline cells")
     args = parser.parse_args(argv)
     wanted = {m for m in args.methods.split(",") if m}
-    runs = [
-        r for r in run_folders(args.runs) if not wanted or r.parent.name.split("_", 1)[1] in wanted
-    ]
+    runs = [r for r in run_folders(args.runs) if not wanted or run_key(r)[1] in wanted]
     if not runs:
         parser.error(f"no run folders under {args.runs}")
     cells = args.out / "cells"

@@ -28,7 +28,7 @@ from frarl.training.data import fixed_subset, scenario_set
 from frarl.training.envs import world_params
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
-from studies.tables import run_folders
+from studies.tables import run_folders, run_key
 
 
 def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
@@ -38,10 +38,10 @@ def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
     chosen = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
     params = world_params(cfg.env)  # one recorded rollout: ~1 GB at 28,037 scenarios
     terms = acc_reward_terms(rollout("acc", policy, chosen, record=True, params=params))
-    label = run.parent.name.split("_", 1)[1]
+    _, label, seed = run_key(run)
     return {
         "label": label,
-        "seed": int(run.name.split("_")[1]),
+        "seed": seed,
         "standstill": cfg.env.standstill,
         "scenarios": scenarios,
         "n": len(chosen),
@@ -79,8 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         run
         for root in args.runs
         for run in run_folders(root)
-        if run.parent.name.startswith("acc_")
-        and (not wanted or run.parent.name.split("_", 1)[1] in wanted)
+        if run_key(run)[0] == "acc" and (not wanted or run_key(run)[1] in wanted)
     ]
     if not runs:
         parser.error(f"no finished ACC run folders under {' '.join(map(str, args.runs))}")

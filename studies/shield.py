@@ -29,6 +29,7 @@ from frarl.training.config import load_config
 from frarl.training.post import evaluation_name
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
+from studies.tables import run_key
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "results" / "shield" / "runs"
@@ -91,8 +92,7 @@ def collect(runs: Path, plain: Path) -> pd.DataFrame:
     """Every measured row: the shielded policy under ``runs``, the plain one under ``plain``."""
     rows = []
     for run in sorted(p.parent for p in runs.glob("*_*/seed_*/config.yaml")):
-        system, method = run.parent.name.split("_", 1)
-        seed = int(run.name.split("_")[1])
+        system, method, seed = run_key(run)
         for world in STANDSTILL_MODES:
             shielded = cell(run, world, True, BUDGET, N_RUNS)
             if shielded is None:

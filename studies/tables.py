@@ -59,6 +59,12 @@ def run_folders(root: Path) -> list[Path]:
     return sorted(p.parent for p in root.glob("*_*/seed_*/model.zip"))
 
 
+def run_key(run: Path) -> tuple[str, str, int]:
+    """``(system, label, seed)`` of a ``<system>_<label>/seed_<k>`` run folder."""
+    system, label = run.parent.name.split("_", 1)
+    return system, label, int(run.name.split("_")[1])
+
+
 def per_seed_table(runs: list[Path]) -> pd.DataFrame:
     """One row per run and scenario set: the final metrics and the falsification outcome.
 

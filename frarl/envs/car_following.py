@@ -206,11 +206,10 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         outcome = Outcome(int(sim.step(accel)[0]))
         self._store()
         terminated = outcome in TERMINAL
-        reward = step_reward(
-            self.system, np.array([terminated]), sim.gap, sim.s_safe, sim.v_ego, sim.v_lead
-        )
+        failed = np.array([terminated])
+        reward = step_reward(self.system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
         reward = reward + shaping_terms(
-            np.array([terminated]),
+            failed,
             a_before,
             sim,
             self.params.ego_accel_bounds,
