@@ -66,19 +66,22 @@ CAR_FOLLOWING_OPTIONS = {
     "patience": 2,
 }
 #: The gradient falsifier's options for depth at equal wall time (a): cross-entropy-seeded
-#: starts (its first 300 simulations are cross-entropy's own), then 8 chains polish the best
-#: warm-up points with the projection-arc line search (24 points per arc, the first arc's
-#: largest step 0.1, gradients of eq. (9)'s exact robustness, one forward + backward pass per
-#: chain that moved): a collision's depth is its step's gap overshoot, a sawtooth in the
-#: inputs whose teeth (~1e-6 wide in the unit box) the arc's small steps descend.
+#: starts (its first 300 simulations are cross-entropy's own), then 2 chains polish the best
+#: samples with the projection-arc line search (24 points per arc, the first arc's largest
+#: step 0.1, gradients of eq. (9)'s exact robustness, one forward + backward pass per chain
+#: that moved) while cross-entropy keeps sampling alongside, 50 a round in the same batch,
+#: and hands the chains every sample deeper than theirs: a collision's depth is its step's
+#: gap overshoot, a sawtooth in the inputs whose teeth (~1e-6 wide in the unit box) the arc's
+#: small steps descend, and cross-entropy's breadth finds the deeper teeth.
 DEPTH_OPTIONS = {
     "init": "cross-entropy",
     "init_samples": 300,
-    "chains": 8,
+    "chains": 2,
     "line_search": 24,
     "first_step": 0.1,
     "patience": 4,
     "gradient": "exact",
+    "alongside": True,
 }
 
 STLJAX_WORKER = r"""
@@ -135,7 +138,7 @@ def _problem(folder: str) -> tuple:
 
 def part_a(args: argparse.Namespace) -> dict:
     """Simulations to falsification and depth at equal wall time on committed policies."""
-    from mtlfalsify.falsify import falsify
+    from mtlfalsify.falsify import falsify, make_falsifier
 
     rows = []
     for folder in _policies(args):
@@ -159,16 +162,17 @@ def part_a(args: argparse.Namespace) -> dict:
                 rows.append(row)
                 print(json.dumps(row), flush=True)
                 continue
+            polisher = make_falsifier("gradient", args.depth_options, seed=seed)
             deep = falsify(
                 system,
                 spec,
                 space,
-                method="gradient",
+                method=polisher,
                 seed=seed,
                 budget=args.depth_budget,
-                options=args.depth_options,
                 stop_on_falsification=False,
             )
+            sampled, sampled_rho = polisher.sampled
             ce = falsify(
                 system,
                 spec,
@@ -176,16 +180,16 @@ def part_a(args: argparse.Namespace) -> dict:
                 method="cross-entropy",
                 seed=seed,
                 budget=args.ce_depth_budget,
+                max_time=deep.wall_time + 1.0,  # only its history up to deep.wall_time is read
                 stop_on_falsification=False,
             )
             within = [h for h in ce.history if h.elapsed <= deep.wall_time]
-            warmup = args.depth_options.get("init_samples", 0)
-            seeded = [h.best_robustness for h in deep.history if h.simulations <= warmup]
             row["equal_time"] = {
                 "wall_s": deep.wall_time,
                 "gradient_robustness": deep.robustness,
                 "gradient_simulations": deep.simulations,
-                "gradient_warmup_robustness": min(seeded, default=None),
+                "gradient_samples": sampled,
+                "gradient_samples_robustness": sampled_rho if sampled else None,
                 "cross_entropy_robustness": min((h.best_robustness for h in within), default=None),
                 "cross_entropy_simulations": max((h.simulations for h in within), default=0),
             }
@@ -233,10 +237,10 @@ def _summary_a(rows: list[dict], gradient_budget: int) -> dict:
         "cross_entropy_median_simulations": median(sims("cross-entropy")),
         "gradient_within_20": sum(1 for n in sims("gradient") if n <= 20),
         "gradient_at_least_as_deep": f"{sum(deeper)}/{len(deeper)}",
-        "gradient_deeper_than_its_warmup": sum(
+        "gradient_deeper_than_its_samples": sum(
             1
             for r in rows
-            if (w := r["equal_time"].get("gradient_warmup_robustness")) is not None
+            if (w := r["equal_time"].get("gradient_samples_robustness")) is not None
             and r["equal_time"]["gradient_robustness"] < w
         ),
         "gradient_median_wall_s": median([r["gradient"]["wall_s"] for r in rows]),
@@ -362,8 +366,8 @@ def car_following_tables(result: dict) -> str:
     elif "a" in result:
         lines += [
             "| policy | seed | gradient: sims to violation (rho, s) | cross-entropy: sims "
-            "(rho, s) | equal time, s | gradient best rho (sims) | its warm-up's rho "
-            "| CE best rho (sims) |",
+            "(rho, s) | equal time, s | gradient best rho (sims) | its CE samples' best rho "
+            "(samples) | CE best rho (sims) |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for r in result["a"]["rows"]:
@@ -375,7 +379,7 @@ def car_following_tables(result: dict) -> str:
                 f"| {r['policy'].removeprefix('results/study/runs/')} | {r['seed']} "
                 f"| {first(r['gradient'])} | {first(r['cross-entropy'])} | {e['wall_s']:.1f} "
                 f"| {rho(e['gradient_robustness'])} ({e['gradient_simulations']}) "
-                f"| {rho(e.get('gradient_warmup_robustness'))} "
+                f"| {rho(e.get('gradient_samples_robustness'))} ({e.get('gradient_samples')}) "
                 f"| {rho(e['cross_entropy_robustness'])} ({e['cross_entropy_simulations']}) |"
             )
     if "d" in result:
@@ -542,9 +546,9 @@ def main() -> None:
         "--depth-options", type=json.loads, default=DEPTH_OPTIONS, help="(a) equal time, JSON"
     )
     parser.add_argument(
-        "--depth-budget", type=int, default=300 + 8 * 24 * 3, help="(a): simulations, equal time"
+        "--depth-budget", type=int, default=1500, help="(a): simulations, equal time"
     )
-    parser.add_argument("--ce-depth-budget", type=int, default=2000)
+    parser.add_argument("--ce-depth-budget", type=int, default=6000)
     parser.add_argument("--round-stride", type=int, default=1, help="(d): every k-th policy")
     parser.add_argument(
         "--tune-policies",

@@ -25,6 +25,16 @@ the default 1 for bang-bang candidates). The robustness of a trajectory jumps wh
 switch moves between steps (chasing cars): the arc's large steps jump across such switches,
 the small ones stay inside the current mode sequence where the gradient is exact.
 
+Sampling alongside (``alongside=True``, with ``init="cross-entropy"`` and the line search): the
+cross-entropy warm-up does not stop when the chains start. Every later round simulates
+cross-entropy's next samples together with the chains' arcs, in one batch, and cross-entropy
+is told only its own samples (so it proposes exactly the points it would alone). Its samples
+feed the chains: one that beats every chain's best replaces the worst chain (the chains keep
+polishing the deepest region found so far, not only the warm-up's), and a stalled chain
+restarts from the best sample no chain has started from (uniform only if none is left). An
+adopted sample costs no simulation of its own (it was simulated as cross-entropy's) and gets
+its one forward + backward pass when adopted.
+
 Counting. Each proposed point costs one numpy simulation by :func:`falsify`'s loop, which
 computes the robustness with the exact numpy engine: that is the value told back, stored and
 reported, so a result is ``falsified`` only if the numpy engine says ``rho < 0``. With Adam
@@ -79,6 +89,8 @@ class GradientDescent(Falsifier):
         init_samples: Simulations of the cross-entropy warm-up.
         line_search: Points of the projection arc per step (module docstring); 0: Adam.
         first_step: The largest step of a chain's first arc from a (re)start, in (0, 1].
+        alongside: Keep sampling cross-entropy after the warm-up, in the same rounds as the
+            arcs, and feed its best samples to the chains (module docstring).
         gradient: ``"exact"``, ``"logsumexp"`` or ``"gmsr"`` (:mod:`mtlfalsify.torch.smooth`).
         temperature: Temperature of ``logsumexp``.
         beta1: Adam's first-moment decay.
@@ -100,6 +112,7 @@ class GradientDescent(Falsifier):
         temperature: float = 0.1,
         line_search: int = 0,
         first_step: float = 1.0,
+        alongside: bool = False,
         beta1: float = 0.9,
         beta2: float = 0.999,
         seed: Seed = 0,
@@ -114,6 +127,7 @@ class GradientDescent(Falsifier):
         self.temperature = temperature
         self.line_search = line_search
         self.first_step = first_step
+        self.alongside = alongside
         self.beta1 = beta1
         self.beta2 = beta2
         self._problem: tuple[Any, Any, Any] | None = None
@@ -163,12 +177,20 @@ class GradientDescent(Falsifier):
             raise ConfigError(f"first_step must be in (0, 1], got {self.first_step!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ConfigError(f"learning_rate must be positive, got {self.learning_rate!r}")
+        if not isinstance(self.alongside, bool):
+            raise ConfigError(f"alongside must be true or false, got {self.alongside!r}")
+        if self.alongside and not (self.init == "cross-entropy" and self.line_search):
+            raise ConfigError(
+                "alongside needs init: cross-entropy and a line search (line_search > 0)"
+            )
         warmup = self.init_samples if self.init == "cross-entropy" else 0
         self._warmup_left = int(warmup)
         self._seen: list[tuple[FloatArray, FloatArray]] = []
+        self._started: set[bytes] = set()  # alongside: samples a chain has started from
         self._seeder: CrossEntropy | None = None
-        if self._warmup_left > 0:
-            self._seeder = CrossEntropy(samples=min(50, self._warmup_left), seed=self.rng)
+        if self._warmup_left > 0 or self.alongside:
+            samples = 50 if self.alongside else min(50, self._warmup_left)
+            self._seeder = CrossEntropy(samples=samples, seed=self.rng)
             self._seeder.reset(self.dim, self.rng)
         shape = (self.chains, self.dim)
         self._x: FloatArray | None = None
@@ -178,17 +200,33 @@ class GradientDescent(Falsifier):
         self._stall = np.zeros(self.chains, dtype=np.int64)
         self._grad = np.zeros(shape)
         self._asked = 0
+        self._asked_samples = 0  # alongside: cross-entropy's points after the arcs in a round
         self._alpha = np.ones(self.chains)  # line search: the next arc's largest step
         self._pending: list[tuple[int, float, FloatArray]] = []  # (chain, alpha, point)
 
     @property
     def batch_size(self) -> int:
-        """The chains (Adam), their arcs (line search), or a warm-up round."""
+        """The chains (Adam), their arcs (line search), or a warm-up round.
+
+        Alongside, cross-entropy's round is simulated with the chains' points.
+        """
         if self._seeder is not None and self._warmup_left > 0:
             return min(self._seeder.batch_size, self._warmup_left)
-        if self.line_search and self._pending:
-            return len(self._pending)
-        return self.chains
+        sampled = self._seeder.batch_size if self.alongside and self._seeder else 0
+        if self.line_search and (self._pending or (self.alongside and self._x is not None)):
+            return len(self._pending) + sampled
+        return self.chains + sampled
+
+    @property
+    def sampled(self) -> tuple[int, float]:
+        """Cross-entropy's samples so far (warm-up and alongside): count, least robustness.
+
+        The least robustness is ``inf`` before any; a run's gain from its chains is how far
+        its result lies below it.
+        """
+        if not self._seen:
+            return 0, math.inf
+        return sum(len(r) for _, r in self._seen), float(min(r.min() for _, r in self._seen))
 
     # ------------------------------------------------------------------ ask / tell
 
@@ -209,7 +247,13 @@ class GradientDescent(Falsifier):
                 self._pending = [(c, half, self._x[c].copy()) for c in range(self.chains)]
         if self.line_search:  # the gradients of the points a chain moves to are taken in tell
             self._asked = min(n, len(self._pending))
-            return np.array([p for _, _, p in self._pending[: self._asked]])
+            points = np.array([p for _, _, p in self._pending[: self._asked]])
+            points = points.reshape(self._asked, self.dim)
+            self._asked_samples = 0
+            if self.alongside and self._seeder is not None and n > self._asked:
+                self._asked_samples = min(n - self._asked, self._seeder.batch_size)
+                points = np.concatenate([points, self._seeder.ask(self._asked_samples)])
+            return points
         self._asked = min(n, self.chains)
         points = self._x[: self._asked].copy()
         self._grad[: self._asked] = self._gradient(points)
@@ -222,10 +266,16 @@ class GradientDescent(Falsifier):
             self._seeder.tell(points, rho)
             self._seen.append((points, rho))
             self._warmup_left -= len(rho)
+            if self.alongside and self._warmup_left <= 0:
+                self._start_from_samples()
             return
         assert self._x is not None
         if self.line_search:
-            self._tell_arc(points, rho)
+            arcs = self._asked
+            if self._asked_samples and self._seeder is not None:
+                self._seeder.tell(points[arcs:], rho[arcs:])
+                self._seen.append((points[arcs:], rho[arcs:]))
+            self._tell_arc(points[:arcs], rho[:arcs])
             return
         rows = np.arange(len(rho))
         improved = rho < self._best[rows]
@@ -238,14 +288,29 @@ class GradientDescent(Falsifier):
         for row in rows[restart]:
             self._restart(row)
 
-    def _restart(self, chain: int) -> None:
-        """Send ``chain`` to a fresh uniform point (line search: its next, one-point arc)."""
+    def _restart(self, chain: int, point: FloatArray | None = None, rho: float = math.inf) -> None:
+        """Send ``chain`` to a fresh uniform point (line search: its next, one-point arc).
+
+        Alongside, the point can be a simulated sample ``point`` of robustness ``rho``.
+        """
         assert self._x is not None
-        self._x[chain] = self.rng.random(self.dim)
+        self._x[chain] = self.rng.random(self.dim) if point is None else point
         self._m[chain] = self._v[chain] = 0.0
         self._steps[chain] = self._stall[chain] = 0
-        self._best[chain] = math.inf
+        self._best[chain] = rho
         self._alpha[chain] = self.first_step
+
+    def _best_unstarted(self, below: float = math.inf) -> tuple[FloatArray, float] | None:
+        """Alongside: the least robust sample (robustness < ``below``) no chain started from."""
+        points = np.concatenate([p for p, _ in self._seen])
+        rho = np.concatenate([r for _, r in self._seen])
+        for i in np.argsort(rho, kind="stable"):
+            if rho[i] >= below:
+                return None
+            if points[i].tobytes() not in self._started:
+                self._started.add(points[i].tobytes())
+                return points[i].copy(), float(rho[i])
+        return None
 
     def _tell_arc(self, points: FloatArray, rho: FloatArray) -> None:
         """Move each chain to the best point of its arc if it improved, then plan the next arcs."""
@@ -267,11 +332,23 @@ class GradientDescent(Falsifier):
             else:
                 self._alpha[chain] = min(told[r][1] for r in rows) / 2.0
                 self._stall[chain] += 1
+        if self.alongside:
+            moved += self._adopt_samples(moved)
+        self._plan_arcs(moved)
+
+    def _plan_arcs(self, moved: list[int]) -> None:
+        """Take the gradients of the chains that moved, then pend every chain's next arc."""
+        assert self._x is not None
         if moved:  # one forward + backward pass per chain that moved
             self._grad[moved] = self._gradient(self._x[moved])
         for chain in range(self.chains):
+            if any(c == chain for c, _, _ in self._pending):  # a start pended already
+                continue
             grad = self._grad[chain]
             flat = not np.isfinite(grad).all() or np.abs(grad).max() == 0
+            if self.alongside and (self._stall[chain] >= self.patience or flat):
+                self._stall[chain] = max(self._stall[chain], self.patience)  # idle
+                continue
             if self._stall[chain] >= self.patience or flat:
                 self._restart(chain)
                 self._pending.append((chain, self.first_step / 2.0, self._x[chain].copy()))
@@ -281,6 +358,45 @@ class GradientDescent(Falsifier):
                 alpha = self._alpha[chain] / 2.0**j
                 point = np.clip(self._x[chain] - alpha * direction, 0.0, 1.0)
                 self._pending.append((chain, alpha, point))
+
+    def _start_from_samples(self) -> None:
+        """Alongside, at the warm-up's end: start the chains at its best distinct samples.
+
+        They are simulated already, so they cost no simulation of their own; a chain for
+        which none is left starts at a uniform point.
+        """
+        self._x = np.full((self.chains, self.dim), 0.5)
+        adopted = []
+        for chain in range(self.chains):
+            if (new := self._best_unstarted()) is None:
+                self._restart(chain)
+                self._pending.append((chain, self.first_step / 2.0, self._x[chain].copy()))
+                continue
+            self._restart(chain, *new)
+            adopted.append(chain)
+        self._plan_arcs(adopted)
+
+    def _adopt_samples(self, moved: list[int]) -> list[int]:
+        """Alongside: chains that take over a cross-entropy sample; their gradients follow.
+
+        A sample less robust than every chain's best replaces the worst idle chain (one that
+        stalled), or the worst chain if none is idle; an idle chain restarts from the best
+        sample no chain has started from if that is less robust than its own best, and
+        otherwise stays idle (proposes no arc) until a deeper sample arrives.
+        """
+        adopted = []
+        idle = self._stall >= self.patience
+        pool = np.flatnonzero(idle) if idle.any() else np.arange(self.chains)
+        worst = int(pool[np.argmax(self._best[pool])])
+        if (new := self._best_unstarted(below=float(self._best.min()))) is not None:
+            self._restart(worst, *new)
+            adopted.append(worst)
+        for chain in np.flatnonzero(self._stall >= self.patience):
+            if (new := self._best_unstarted(below=float(self._best[chain]))) is None:
+                break
+            self._restart(int(chain), *new)
+            adopted.append(int(chain))
+        return [c for c in adopted if c not in moved]
 
     def _adam(self, rows: np.ndarray) -> None:
         assert self._x is not None
@@ -302,6 +418,7 @@ class GradientDescent(Falsifier):
             rho = np.concatenate([r for _, r in self._seen])
             best = np.argsort(rho, kind="stable")[: self.chains]
             starts[: best.size] = points[best]
+            self._started.update(p.tobytes() for p in points[best])
         return starts
 
     def _gradient(self, points: FloatArray) -> FloatArray:

@@ -11,7 +11,7 @@ torch = pytest.importorskip("torch")
 
 from mtlfalsify import Trace, parse  # noqa: E402
 from mtlfalsify.errors import ConfigError  # noqa: E402
-from mtlfalsify.falsify import InputSignal, SearchSpace, falsify  # noqa: E402
+from mtlfalsify.falsify import InputSignal, SearchSpace, falsify, make_falsifier  # noqa: E402
 from mtlfalsify.torch import TensorTrace  # noqa: E402
 from mtlfalsify.torch.space import decode  # noqa: E402
 
@@ -312,3 +312,131 @@ def test_cross_entropy_warmup_proposes_cross_entropys_own_points():
         stop_on_falsification=False, on_round=lambda r: plain.append(r.points),
     )  # fmt: skip
     np.testing.assert_array_equal(np.concatenate(seeded)[:100], np.concatenate(plain))
+
+
+ALONGSIDE = {
+    "init": "cross-entropy",
+    "init_samples": 50,  # whole rounds of cross-entropy's 50
+    "chains": 2,
+    "line_search": 3,
+    "first_step": 0.1,
+    "patience": 2,
+    "alongside": True,
+}
+
+
+def _rows(points):
+    return {row.tobytes() for row in np.concatenate(points)}
+
+
+def test_alongside_samples_are_cross_entropys_own_points():
+    # sampling alongside tells cross-entropy only its own samples, so it proposes exactly the
+    # points of the registry's cross-entropy run with the same seed, warm-up and after
+    spec = parse("G (h < 2.5)")
+    seeded, plain = [], []
+    polisher = make_falsifier("gradient", ALONGSIDE, seed=3)
+    falsify(
+        Tank(), spec, SPACE, method=polisher, budget=200, seed=3,
+        stop_on_falsification=False, on_round=lambda r: seeded.append(r.points),
+    )  # fmt: skip
+    sampled, _ = polisher.sampled
+    assert sampled > 50 + 50  # cross-entropy's rounds went on after the warm-up
+    falsify(
+        Tank(), spec, SPACE, method="cross-entropy", budget=sampled, seed=3,
+        stop_on_falsification=False, on_round=lambda r: plain.append(r.points),
+    )  # fmt: skip
+    assert _rows(plain) <= _rows(seeded)
+    # every other point is an arc point: sum(arcs) = 200 - sampled
+    assert len(_rows(seeded) - _rows(plain)) <= 200 - sampled
+
+
+def test_alongside_chains_start_from_the_warmup_without_resimulating_it():
+    history = falsify(
+        Tank(), parse("G (h < 2.5)"), SPACE, method="gradient", budget=50 + 2 * (2 * 3 + 50),
+        seed=1, options=ALONGSIDE, stop_on_falsification=False,
+    ).history  # fmt: skip
+    sizes = np.diff([0] + [h.simulations for h in history])
+    # the warm-up's round of 50, then two arcs of 3 plus cross-entropy's 50, twice
+    assert sizes.tolist() == [50, 56, 56]
+
+
+def test_alongside_a_deeper_sample_takes_over_the_worst_chain():
+    spec = parse("G (h < 2.5)")
+    polisher = make_falsifier("gradient", {**ALONGSIDE, "chains": 1}, seed=0)
+    polisher.reset(SPACE.dim, 0)
+    polisher.bind(Tank(), spec, SPACE)
+
+    def simulate(points):
+        return spec.robustness(Tank().simulate(*SPACE.decode(points), SPACE.times))
+
+    while polisher.sampled[0] < 50:  # the warm-up
+        points = polisher.ask(polisher.batch_size)
+        polisher.tell(points, simulate(points))
+    points = polisher.ask(polisher.batch_size)
+    assert len(points) == 3 + 50  # one chain's arc, then cross-entropy's samples
+    rho = simulate(points)
+    planted = points[3 + 17]
+    rho[3 + 17] = -100.0  # a sample deeper than the chain
+    polisher.tell(points, rho)
+    arc = polisher.ask(polisher.batch_size)[:3]
+    # the chain moved to the planted sample: its arc is x - alpha g / |g|_inf, alpha <= 0.1
+    assert np.abs(arc - planted).max() <= 0.1 + 1e-12
+    assert not np.array_equal(arc[0], planted)
+    assert polisher.sampled == (50 + 50, -100.0)
+
+
+def test_alongside_stalled_chains_idle_until_a_deeper_sample():
+    # h < 2.5 is unreachable: the chains polish their starts to the box corner where h
+    # peaks, stall, and (no sample is deeper than the corner) propose no more arcs, so the
+    # rounds shrink to one chain's arc plus cross-entropy's 50, then to its 50 alone
+    history = falsify(
+        Tank(), parse("G (h < 2.5)"), SPACE, method="gradient", budget=2000, seed=1,
+        options=ALONGSIDE, stop_on_falsification=False,
+    ).history  # fmt: skip
+    sizes = np.diff([0] + [h.simulations for h in history])[:-1].tolist()
+    assert sizes[:2] == [50, 56]
+    assert 53 in sizes
+    assert sizes[-1] == 50
+    assert sizes.index(53) < sizes.index(50, 1)
+
+
+@settings(max_examples=6, deadline=None)
+@given(threshold=st.floats(0.2, 3.0), seed=st.integers(0, 100), budget=st.integers(1, 160))
+def test_alongside_is_exact_and_deterministic(threshold, seed, budget):
+    spec = parse(f"G (h < {threshold})")
+    runs = [
+        falsify(Tank(), spec, SPACE, method="gradient", budget=budget, seed=seed,
+                options=ALONGSIDE, stop_on_falsification=False)
+        for _ in range(2)
+    ]  # fmt: skip
+    result = runs[0]
+    assert result.simulations == budget
+    assert result.falsified == (result.robustness < 0)
+    rho = spec.robustness(Tank().simulate(*SPACE.decode(result.point), SPACE.times))
+    assert float(rho[0]) == result.robustness
+    np.testing.assert_array_equal(result.point, runs[1].point)
+
+
+def test_alongside_polishing_goes_below_its_samples():
+    # the tank is smooth: the chains descend below the best of cross-entropy's samples
+    # (with 150 samples cross-entropy has not yet reached the corner where h peaks)
+    polisher = make_falsifier("gradient", ALONGSIDE, seed=0)
+    result = falsify(
+        Tank(), parse("G (h < 0.5)"), SPACE, method=polisher, budget=50 + 2 * 56, seed=0,
+        stop_on_falsification=False,
+    )  # fmt: skip
+    assert polisher.sampled[0] == 150
+    assert result.robustness < polisher.sampled[1] - 0.02
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"alongside": True, "line_search": 3},  # no cross-entropy warm-up
+        {"alongside": True, "init": "cross-entropy", "init_samples": 5},  # Adam
+        {"alongside": "yes", "init": "cross-entropy", "line_search": 3},
+    ],
+)
+def test_bad_alongside_is_a_config_error(options):
+    with pytest.raises(ConfigError, match="alongside"):
+        falsify(Tank(), parse("G (h < 0.9)"), SPACE, method="gradient", budget=5, options=options)
