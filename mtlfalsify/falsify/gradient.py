@@ -29,9 +29,10 @@ Sampling alongside (``alongside=True``, with ``init="cross-entropy"`` and the li
 cross-entropy warm-up does not stop when the chains start. Every later round simulates
 cross-entropy's next samples together with the chains' arcs, in one batch, and cross-entropy
 is told only its own samples (so it proposes exactly the points it would alone). Its samples
-feed the chains: one that beats every chain's best replaces the worst chain (the chains keep
-polishing the deepest region found so far, not only the warm-up's), and a stalled chain
-restarts from the best sample no chain has started from (uniform only if none is left). An
+feed the chains: one that beats every chain's best replaces the worst (idle first) chain, so
+the chains keep polishing the deepest region found so far, not only the warm-up's. A stalled
+chain goes idle: it restarts from the best sample no chain has started from only if that is
+deeper than its own best, and otherwise proposes no arcs until a deeper sample arrives. An
 adopted sample costs no simulation of its own (it was simulated as cross-entropy's) and gets
 its one forward + backward pass when adopted.
 
