@@ -66,18 +66,19 @@ CAR_FOLLOWING_OPTIONS = {
     "patience": 2,
 }
 #: The gradient falsifier's options for depth at equal wall time (a): cross-entropy-seeded
-#: starts (its first 300 simulations are cross-entropy's own), then 2 chains polish the best
-#: samples with the projection-arc line search (24 points per arc, the first arc's largest
-#: step 0.1, gradients of eq. (9)'s exact robustness, one forward + backward pass per chain
-#: that moved) while cross-entropy keeps sampling alongside, 50 a round in the same batch,
-#: and hands the chains every sample deeper than theirs: a collision's depth is its step's
-#: gap overshoot, a sawtooth in the inputs whose teeth (~1e-6 wide in the unit box) the arc's
-#: small steps descend, and cross-entropy's breadth finds the deeper teeth.
+#: starts (its first 300 simulations are cross-entropy's own), then 1 chain polishes the best
+#: sample with the projection-arc line search (12 points per arc, the first arc's largest step
+#: 0.1, gradients of eq. (9)'s exact robustness, one forward + backward pass when it moves)
+#: while cross-entropy keeps sampling alongside, 50 a round in the same batch, and hands the
+#: chain every sample deeper than its best: a collision's depth is its step's gap overshoot, a
+#: sawtooth in the inputs whose teeth (~1e-6 wide in the unit box) the arcs' small steps
+#: descend (two arcs of 12 span 0.1 to 6e-9), and cross-entropy's breadth finds the deeper
+#: teeth; the arcs take 12 of a round's 62 simulations, so sampling keeps ~80% of its pace.
 DEPTH_OPTIONS = {
     "init": "cross-entropy",
     "init_samples": 300,
-    "chains": 2,
-    "line_search": 24,
+    "chains": 1,
+    "line_search": 12,
     "first_step": 0.1,
     "patience": 4,
     "gradient": "exact",
