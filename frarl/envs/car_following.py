@@ -32,7 +32,7 @@ from frarl.envs.dynamics import (
 )
 from frarl.envs.monitoring import EpisodeMonitor
 from frarl.envs.render import HumanViewer, draw_frame
-from frarl.envs.rewards import check_system, shaping_terms, step_reward
+from frarl.envs.rewards import check_system, training_reward
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import Scenario, ScenarioSet, ScenarioSource
 from mtlfalsify.errors import ConfigError
@@ -207,8 +207,8 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._store()
         terminated = outcome in TERMINAL
         failed = np.array([terminated])
-        reward = step_reward(self.system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
-        reward = reward + shaping_terms(
+        reward = training_reward(
+            self.system,
             failed,
             a_before,
             sim,

@@ -144,7 +144,8 @@ def keep_up_term(
     return np.where(keeps_up, float(bonus), 0.0)
 
 
-def shaping_terms(
+def training_reward(
+    system: str,
     failed: NDArray[np.bool_],
     a_before: FloatArray,
     sim: Any,
@@ -152,14 +153,15 @@ def shaping_terms(
     *,
     action_rate_weight: float,
     keep_up_bonus: float,
-) -> FloatArray | float:
-    """The training-only reward terms of both envs for one step of ``sim``, summed.
+) -> FloatArray:
+    """The reward both envs pay for one step of ``sim``: eq. (13)/(14) plus training terms.
 
-    :func:`action_rate_term` (weight ``action_rate_weight``) plus :func:`keep_up_term`
-    (``keep_up_bonus``); a term whose weight is 0 is skipped, and with both 0 the result is
-    the scalar 0 (the paper's rewards unchanged).
+    :func:`step_reward` of the state after the step, plus :func:`action_rate_term` (weight
+    ``action_rate_weight``) and :func:`keep_up_term` (``keep_up_bonus``); a term whose weight
+    is 0 is skipped, so with both 0 this is the paper's reward unchanged.
 
     Args:
+        system: ``"ba"`` or ``"acc"`` (:func:`check_system`).
         failed: ``collision | reverse`` per pair after the step, shape (B,).
         a_before: ``a_ego`` before the step, shape (B,).
         sim: The simulator after the step (``gap``, ``s_safe``, ``v_ego``, ``v_lead``,
@@ -168,14 +170,15 @@ def shaping_terms(
         action_rate_weight: w of :func:`action_rate_term` (0: skipped).
         keep_up_bonus: b of :func:`keep_up_term` (0: skipped).
     """
-    total: FloatArray | float = 0.0
+    shaping: FloatArray | float = 0.0
     if action_rate_weight:
-        total = total + action_rate_term(a_before, sim.a_ego, accel_bounds, action_rate_weight)
+        shaping = shaping + action_rate_term(a_before, sim.a_ego, accel_bounds, action_rate_weight)
     if keep_up_bonus:
-        total = total + keep_up_term(
+        shaping = shaping + keep_up_term(
             failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead, keep_up_bonus
         )
-    return total
+    reward = step_reward(system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
+    return reward + shaping
 
 
 def step_reward(

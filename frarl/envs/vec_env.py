@@ -39,7 +39,7 @@ from frarl.envs.dynamics import (
     action_to_accel,
 )
 from frarl.envs.monitoring import DENSE_SPEC, EpisodeMonitor
-from frarl.envs.rewards import check_system, shaping_terms, step_reward
+from frarl.envs.rewards import check_system, training_reward
 from frarl.envs.rollout import Policy
 from frarl.scenarios.adversarial import scenarios_from_values
 from frarl.scenarios.base import MixtureSource, ScenarioSet, ScenarioSource
@@ -266,8 +266,8 @@ class CarFollowingVecEnv(VecEnv):
         a_before = sim.a_ego.copy()
         outcome = sim.step(accel)
         failed = np.isin(outcome, TERMINAL)
-        rewards = step_reward(self.system, failed, sim.gap, sim.s_safe, sim.v_ego, sim.v_lead)
-        rewards = rewards + shaping_terms(
+        rewards = training_reward(
+            self.system,
             failed,
             a_before,
             sim,
