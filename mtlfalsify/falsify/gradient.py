@@ -227,7 +227,15 @@ class GradientDescent(Falsifier):
         """
         if not self._seen:
             return 0, math.inf
-        return sum(len(r) for _, r in self._seen), float(min(r.min() for _, r in self._seen))
+        _, rho = self._samples()
+        return len(rho), float(rho.min())
+
+    def _samples(self) -> tuple[FloatArray, FloatArray]:
+        """Every cross-entropy sample told so far and its robustness, in order."""
+        return (
+            np.concatenate([p for p, _ in self._seen]),
+            np.concatenate([r for _, r in self._seen]),
+        )
 
     # ------------------------------------------------------------------ ask / tell
 
@@ -303,8 +311,7 @@ class GradientDescent(Falsifier):
 
     def _best_unstarted(self, below: float = math.inf) -> tuple[FloatArray, float] | None:
         """Alongside: the least robust sample (robustness < ``below``) no chain started from."""
-        points = np.concatenate([p for p, _ in self._seen])
-        rho = np.concatenate([r for _, r in self._seen])
+        points, rho = self._samples()
         for i in np.argsort(rho, kind="stable"):
             if rho[i] >= below:
                 return None
@@ -415,8 +422,7 @@ class GradientDescent(Falsifier):
         """Uniform starts, or the best distinct warm-up points (then uniform ones)."""
         starts = self.rng.random((self.chains, self.dim))
         if self._seen:
-            points = np.concatenate([p for p, _ in self._seen])
-            rho = np.concatenate([r for _, r in self._seen])
+            points, rho = self._samples()
             best = np.argsort(rho, kind="stable")[: self.chains]
             starts[: best.size] = points[best]
             self._started.update(p.tobytes() for p in points[best])
