@@ -2,7 +2,7 @@
 
 (a) On the committed FRARL/PPO policies (every ``results/study/runs/{ba,acc}_{frarl,ppo}/seed_*``
     unless ``--policies``; loaded by :func:`frarl.training.post.load_run_policy`, closed loop
-    differentiated by the numba adjoint of :mod:`frarl.envs.adjoint`), per policy and falsifier
+    differentiated by the numba adjoint of :mod:`frarl.car_following.envs.adjoint`), per policy and falsifier
     seed: simulations and wall time to the first violation of the safety spec for ``gradient``
     (1 chain, ``--gradient-options``; a forward + backward pass and its numpy re-check count as
     one simulation) and ``cross-entropy`` (50 per round, ``--ce-budget``); then, at equal wall
@@ -133,13 +133,13 @@ def _policies(args: argparse.Namespace) -> list[str]:
 
 def _problem(folder: str) -> tuple:
     """A committed policy's falsification problem: config, closed loop, search space, spec."""
-    from frarl.training.envs import closed_loop_system, search_space, spec_for
+    from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
     from frarl.training.post import load_run_policy
 
     cfg, model = load_run_policy(ROOT / folder)
     system = closed_loop_system(model, cfg.system)
     if getattr(system, "mlp", None) is None:
-        raise SystemExit(f"{folder}: the policy has no adjoint (frarl.envs.adjoint.read_mlp)")
+        raise SystemExit(f"{folder}: the policy has no adjoint (frarl.car_following.envs.adjoint.read_mlp)")
     return cfg, system, search_space(cfg.falsification), spec_for(cfg)
 
 

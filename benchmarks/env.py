@@ -8,7 +8,7 @@ Measures (each the best of ``--repeats`` runs, CPU only):
 - env-steps/s of the bare batched simulator (``CarFollowingBatch``) at B = 28,037;
 - the time to roll out a 64x64 tanh MLP policy (torch, 1 thread, the paper's network shape
   with random weights) over all 28,037 scenarios of the synthetic naturalistic test split
-  (``frarl.envs.rollout.rollout``: rewards, outcomes, safe-distance violations); target
+  (``frarl.car_following.envs.rollout.rollout``: rewards, outcomes, safe-distance violations); target
   under 10 s. A random-weight MLP crashes early, so the evaluation is also timed with the MLP
   evaluated at every step but the action taken from a gap-keeping controller, whose episodes
   last until the lane end: the cost of evaluating a policy that has learnt to drive. The
@@ -72,7 +72,7 @@ def single_env_rate(steps: int, repeats: int, scenarios) -> float:
 
 
 def vec_env_rate(n_envs: int, iterations: int, repeats: int, scenarios) -> float:
-    from frarl.envs.vec_env import CarFollowingVecEnv
+    from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 
     venv = CarFollowingVecEnv(n_envs, "ba", scenarios, seed=0)
     actions = np.zeros((n_envs, 1), dtype=np.float32)
@@ -86,7 +86,7 @@ def vec_env_rate(n_envs: int, iterations: int, repeats: int, scenarios) -> float
 
 
 def batch_rate(scenarios, steps: int, repeats: int) -> float:
-    from frarl.envs.dynamics import CarFollowingBatch
+    from frarl.car_following.envs.dynamics import CarFollowingBatch
 
     n = len(scenarios)
     sim = CarFollowingBatch(n)
@@ -131,9 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "env.json")
     args = parser.parse_args(argv)
 
-    from frarl.envs.rollout import rollout
-    from frarl.scenarios import random_scenarios
-    from frarl.scenarios.synthetic import naturalistic_split
+    from frarl.car_following.envs.rollout import rollout
+    from frarl.car_following.scenarios import random_scenarios
+    from frarl.car_following.scenarios.synthetic import naturalistic_split
 
     small = random_scenarios(200, seed=0)
     start = time.perf_counter()

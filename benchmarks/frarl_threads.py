@@ -47,7 +47,7 @@ def child(setting: str, steps: int) -> dict[str, object]:
 
     import frarl
     from frarl import gym_loop
-    from frarl.evaluation import deterministic_policy
+    from frarl.car_following.evaluation import deterministic_policy
     from frarl.examples import pendulum
     from mtlfalsify import parse
 

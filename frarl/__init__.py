@@ -47,13 +47,13 @@ def _register_envs() -> None:
         import gymnasium
     except ImportError:  # the scenario and simulator modules work without the rl extra
         return
-    from frarl.envs.dynamics import DEFAULT_PARAMS
+    from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
 
     for env_id, system in ENV_IDS.items():
         if env_id not in gymnasium.registry:  # re-import must not warn "overriding"
             gymnasium.register(
                 id=env_id,
-                entry_point="frarl.envs.car_following:CarFollowingEnv",
+                entry_point="frarl.car_following.envs.car_following:CarFollowingEnv",
                 max_episode_steps=DEFAULT_PARAMS.max_steps,
                 kwargs={"system": system},
             )
@@ -65,7 +65,7 @@ def _register_envs() -> None:
 _register_envs()
 
 _LAZY_MEMBERS = {
-    "evaluate": "frarl.evaluation",
+    "evaluate": "frarl.car_following.evaluation",
     "train": "frarl.training",
     "FrarlCallback": "frarl.callback",
     "ScenarioWrapper": "frarl.scenario_env",

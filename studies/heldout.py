@@ -2,10 +2,10 @@
 
 Issue 12's measurement side, no training: every final policy under ``results/study/runs/``
 (or ``--runs``) is evaluated deterministically on the held-out families of
-:mod:`frarl.scenarios.heldout` (never drawn in training or falsification) and, with
+:mod:`frarl.car_following.scenarios.heldout` (never drawn in training or falsification) and, with
 ``--full-sets``, on the full test and random sets, under the paper's point mass
 (``standstill: reverse``) and with holding brakes (``hold``), each plain and behind the
-safety shield of :mod:`frarl.shield` (a baseline, reported apart from FRARL's own numbers)::
+safety shield of :mod:`frarl.car_following.shield` (a baseline, reported apart from FRARL's own numbers)::
 
     python -m studies.heldout [--n 1000] [--full-sets] [--out results/heldout]
 
@@ -26,11 +26,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from frarl.envs.dynamics import STANDSTILL_MODES, CarFollowingParams
-from frarl.evaluation import evaluate
-from frarl.scenarios.heldout import heldout_families
-from frarl.shield import shielded
-from frarl.training.data import fixed_subset, scenario_set
+from frarl.car_following.envs.dynamics import STANDSTILL_MODES, CarFollowingParams
+from frarl.car_following.evaluation import evaluate
+from frarl.car_following.scenarios.heldout import heldout_families
+from frarl.car_following.shield import shielded
+from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
 from studies.tables import run_folders, run_key

@@ -20,7 +20,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import frarl
-from frarl.evaluation.evaluate import deterministic_policy
+from frarl.car_following.evaluation.evaluate import deterministic_policy
 from frarl.examples import pendulum
 from frarl.gym_loop import GymClosedLoop
 from mtlfalsify.atomic import atomic_write_text

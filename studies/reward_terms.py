@@ -3,7 +3,7 @@
 For every finished ACC run under ``--runs`` (``acc_<label>/seed_<k>``, e.g. the committed
 ``results/study/runs`` and ``results/frarl_plus_hold/runs``) the final deterministic policy is
 rolled out over the set in the world it was trained in (``env.standstill``) and its mean
-return is split by :func:`frarl.evaluation.reward_terms.acc_reward_terms` into failures, steps
+return is split by :func:`frarl.car_following.evaluation.reward_terms.acc_reward_terms` into failures, steps
 too close and steps slower than the leader, with the share of steps in each case, the median
 speed ratio on the slow steps and the median margin ``gap - s_safe``. One row per run in
 ``per_run.csv`` and ``tables.md`` (mean over seeds per label) under ``--out``::
@@ -21,11 +21,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from frarl.envs.rollout import rollout
-from frarl.evaluation.evaluate import deterministic_policy
-from frarl.evaluation.reward_terms import AccRewardTerms, acc_reward_terms
-from frarl.training.data import fixed_subset, scenario_set
-from frarl.training.envs import world_params
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.evaluation.evaluate import deterministic_policy
+from frarl.car_following.evaluation.reward_terms import AccRewardTerms, acc_reward_terms
+from frarl.car_following.training.data import fixed_subset, scenario_set
+from frarl.car_following.training.envs import world_params
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
 from studies.tables import run_folders, run_key

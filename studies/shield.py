@@ -1,6 +1,6 @@
 """The safety-shield baseline over the committed FRARL policies, both standstill worlds.
 
-Issue 12 asks for the shield of :mod:`frarl.shield` as a clearly labelled baseline beside
+Issue 12 asks for the shield of :mod:`frarl.car_following.shield` as a clearly labelled baseline beside
 FRARL, never mixed into FRARL's numbers. ``results/shield/measure.sh ba|acc`` runs
 ``frarl falsify --shield`` (3 runs, budget 1000, spaces ``train`` and ``rich``) and
 ``frarl evaluate --shield`` (``test`` and ``random``) on copies of the runs
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from frarl.envs.dynamics import STANDSTILL_MODES
+from frarl.car_following.envs.dynamics import STANDSTILL_MODES
 from frarl.training.config import load_config
 from frarl.training.post import evaluation_name
 from mtlfalsify.atomic import atomic_write_text

@@ -140,7 +140,7 @@ def deepest_violation(run: Path, budget: int, seeds: int) -> dict:
     ``budget`` simulations on min_{x0, u} rho(phi, y(x0, u), 0), eq. (7): how far below zero
     the policy can be pushed, comparable across policies.
     """
-    from frarl.training.envs import closed_loop_system, search_space, spec_for
+    from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
     from frarl.training.post import load_run_policy
     from mtlfalsify.falsify.run import falsify as search
 
@@ -249,8 +249,8 @@ def subset_check(results: Path, run: str, n: int) -> dict:
     A deterministic quantity: the deterministic policy on fixed scenarios (fixed gaps), one
     batch of ``n`` cars, so the collision and reverse counts are exact integers.
     """
-    from frarl.evaluation import evaluate
-    from frarl.training.data import scenario_set
+    from frarl.car_following.evaluation import evaluate
+    from frarl.car_following.training.data import scenario_set
     from frarl.training.post import load_run_policy
 
     cfg, model = load_run_policy(results / "runs" / run)

@@ -33,8 +33,8 @@ def page_text() -> str:
 
 
 def test_committed_policy_reevaluates_to_the_recorded_subset_numbers(page_data, page_text):
-    from frarl.evaluation import evaluate
-    from frarl.training.data import scenario_set
+    from frarl.car_following.evaluation import evaluate
+    from frarl.car_following.training.data import scenario_set
     from frarl.training.post import load_run_policy
 
     check = page_data["subset_check"]
@@ -144,9 +144,9 @@ def test_mann_whitney_matches_brute_force_enumeration():
 def test_committed_frarl_plus_smooth_reevaluates_to_its_heldout_cell(run, family):
     """Issue 12's page: a committed FRARL+ smooth policy, re-run on a held-out family in the
     holding-brake world, gives exactly the committed cell (a clean seed and a failing one)."""
-    from frarl.envs.dynamics import CarFollowingParams
-    from frarl.evaluation import evaluate
-    from frarl.scenarios.heldout import heldout_families
+    from frarl.car_following.envs.dynamics import CarFollowingParams
+    from frarl.car_following.evaluation import evaluate
+    from frarl.car_following.scenarios.heldout import heldout_families
     from frarl.training.post import load_run_policy
 
     folder = ROOT / "results" / "frarl_plus_hold" / "runs" / run

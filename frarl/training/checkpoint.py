@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.scenarios.base import ScenarioSet
 from frarl.training.legacy_rng import read_legacy_rng
 from frarl.training.logs import PENDING, pending_values
 from frarl.training.run_folder import RunFolder, read_bytes, read_json

@@ -36,7 +36,7 @@ from typing import Any
 
 import yaml
 
-from frarl.envs.dynamics import STANDSTILL_MODES
+from frarl.car_following.envs.dynamics import STANDSTILL_MODES
 from frarl.training.config_ranges import (  # RANGES and the bounds: importable here too
     _FINITE,
     MAX_LAYERS,
@@ -128,12 +128,12 @@ class EnvConfig:
             imports ``module`` first (docs/frarl_library.md); ``n_envs`` copies train.
         kwargs: Keyword arguments of ``gymnasium.make(id, ...)``.
         safe_distance_weight: w of the dense safe-distance reward term
-            ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.envs.monitoring` (0: off, the paper).
+            ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.car_following.envs.monitoring` (0: off, the paper).
         action_rate_weight: w of the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
-            :func:`frarl.envs.rewards.action_rate_term` (0: off, the paper).
+            :func:`frarl.car_following.envs.rewards.action_rate_term` (0: off, the paper).
         keep_up_bonus: b of the keep-up bonus ``+b`` on the steps eq. (14) rewards with 0
-            (:func:`frarl.envs.rewards.keep_up_term`; 0: off, the paper).
-        standstill: What braking at v_ego = 0 does (:attr:`frarl.envs.dynamics.
+            (:func:`frarl.car_following.envs.rewards.keep_up_term`; 0: off, the paper).
+        standstill: What braking at v_ego = 0 does (:attr:`frarl.car_following.envs.dynamics.
             CarFollowingParams.standstill`): ``reverse`` (the paper's point mass drives
             backwards) or ``hold`` (the brakes hold the ego at 0), in training, evaluation
             and falsification alike.
@@ -202,7 +202,7 @@ class FalsificationConfig:
             car-following fields above are ignored then.
         spaces: Issue 12: the named search spaces the falsifier attacks in turn, round r
             using ``spaces[r % len(spaces)]`` (``train``: the fields above; ``rich``:
-            :data:`frarl.training.envs.SPACES`).
+            :data:`frarl.car_following.training.envs.SPACES`).
         replay_worst: Issue 12's prioritised replay: the pool's this many lowest-robustness
             counterexamples are played twice as often (0: off, uniform as in Algorithm 1).
         perturbations: Issue 12: this many random perturbations of the worst counterexamples
@@ -394,7 +394,7 @@ INTERVALS = (
 #: Tuple fields that need at least one entry.
 NON_EMPTY = ("ppo.hidden_sizes", "falsification.spaces")
 
-#: The named falsification search spaces (:data:`frarl.training.envs.SPACES`).
+#: The named falsification search spaces (:data:`frarl.car_following.training.envs.SPACES`).
 SEARCH_SPACES = ("train", "rich")
 
 _DEVICE = re.compile(r"(cpu|cuda(:[0-9]+)?|mps|auto)\Z")

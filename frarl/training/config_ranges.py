@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from frarl.envs.dynamics import DEFAULT_PARAMS
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
 
 
 @dataclasses.dataclass(frozen=True)

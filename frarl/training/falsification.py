@@ -19,10 +19,10 @@ import numpy as np
 
 from frarl.callback import FrarlCallback
 from frarl.counterexamples import CounterexamplePool, find_counterexamples
-from frarl.envs.dynamics import DEFAULT_PARAMS, start_gap_floor
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, start_gap_floor
+from frarl.car_following.scenarios.base import ScenarioSet
 from frarl.training.config import TrainConfig
-from frarl.training.envs import closed_loop_system, search_space, spec_for
+from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
 from frarl.training.run_folder import RunFolder
 
 
@@ -68,7 +68,7 @@ def frarl_callback(cfg: TrainConfig, run: RunFolder | None = None) -> FrarlCallb
 
 def pool_scenarios(pool: dict[str, Any] | None) -> ScenarioSet | None:
     """A callback pool as the car-following scenarios the env plays (None while empty)."""
-    from frarl.scenarios.adversarial import scenarios_from_values
+    from frarl.car_following.scenarios.adversarial import scenarios_from_values
 
     return None if pool is None else scenarios_from_values(pool)
 

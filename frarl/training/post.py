@@ -12,12 +12,12 @@ import json
 from pathlib import Path
 from typing import Any
 
-from frarl.evaluation import evaluate
+from frarl.car_following.evaluation import evaluate
 from frarl.output_folder import staged_folder
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import TrainConfig, config_to_dict
-from frarl.training.data import fixed_subset, scenario_set
-from frarl.training.envs import world_params
+from frarl.car_following.training.data import fixed_subset, scenario_set
+from frarl.car_following.training.envs import world_params
 from frarl.training.falsify_jobs import FalsifyJob, run_jobs
 from frarl.training.run_folder import (
     FALSIFICATION_LAYOUT,
@@ -62,7 +62,7 @@ def with_standstill(cfg: TrainConfig, standstill: str) -> TrainConfig:
     Raises:
         ConfigError: On a user-env run or an unknown standstill model.
     """
-    from frarl.envs.dynamics import STANDSTILL_MODES
+    from frarl.car_following.envs.dynamics import STANDSTILL_MODES
 
     if is_user_env(cfg):
         raise ConfigError(f"--standstill: a run on env.id {cfg.env.id} has no standstill model")
@@ -184,7 +184,7 @@ def falsify_run(
     Each run is an independent falsifier run (seed ``seed + i``) that stops at its first
     counterexample, with the run config's spec, (unless given) method and budget, and the
     search space ``space`` (``train``: the config's; ``rich``: issue 12's richer one,
-    :data:`frarl.training.envs.SPACES`; a user-env run has only ``train``, its
+    :data:`frarl.car_following.training.envs.SPACES`; a user-env run has only ``train``, its
     ``falsification.space``, and its closed loop is :func:`frarl.gym_loop.closed_loop_of`'s).
     Results go to ``<folder>/run_<i>/``
     (``result.json``, ``trace.csv``,

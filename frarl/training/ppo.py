@@ -27,7 +27,7 @@ from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from frarl.envs.car_following import action_space, observation_space
+from frarl.car_following.envs.car_following import action_space, observation_space
 from frarl.training.config import PPOConfig
 from mtlfalsify.errors import ConfigError
 

@@ -187,7 +187,7 @@ def run_policy(cfg: Any, model: Any, shield: bool = False) -> Any:
     """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's, or behind the shield.
 
     ``shield`` wraps a car-following run's deterministic policy in the safety shield of
-    :func:`frarl.shield.shielded`, with the run's world constants (:func:`world_params`): a
+    :func:`frarl.car_following.shield.shielded`, with the run's world constants (:func:`world_params`): a
     labelled baseline (issue 12), never FRARL's own numbers.
 
     Raises:
@@ -201,8 +201,8 @@ def run_policy(cfg: Any, model: Any, shield: bool = False) -> Any:
             f"--shield: a run on env.id {cfg.env.id} has no safety shield (it guards "
             "car-following policies only)"
         )
-    from frarl.shield import shielded
-    from frarl.training.envs import world_params
+    from frarl.car_following.shield import shielded
+    from frarl.car_following.training.envs import world_params
 
     return shielded(model, params=world_params(cfg.env))
 
@@ -212,7 +212,7 @@ def falsification_problem(
 ) -> tuple[Any, Spec, Any]:
     """The closed loop (deterministic policy), spec and search space a run is falsified on.
 
-    Car following: :func:`frarl.training.envs.closed_loop_system` and the named search space;
+    Car following: :func:`frarl.car_following.training.envs.closed_loop_system` and the named search space;
     ``shield``: the policy behind the safety shield (:func:`run_policy`). A user env:
     :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers one,
     else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and ``falsification.space``
@@ -224,7 +224,7 @@ def falsification_problem(
     """
     policy = run_policy(cfg, model, shield)
     if not is_user_env(cfg):
-        from frarl.training.envs import closed_loop_system, search_space, spec_for, world_params
+        from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for, world_params
 
         return (
             closed_loop_system(policy, cfg.system, world_params(cfg.env)),
@@ -236,7 +236,7 @@ def falsification_problem(
             f"--space {space}: a run on env.id {cfg.env.id} has only its config's search "
             "space (train)"
         )
-    from frarl.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
     from frarl.gym_loop import closed_loop_of
     from frarl.training.user_env import user_vec_env
 
@@ -265,7 +265,7 @@ def evaluate_user_policy(cfg: Any, model: Any, n: int | None = None) -> dict[str
     """
     import numpy as np
 
-    from frarl.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
     from frarl.gym_loop import GymClosedLoop
 
     spec, space = user_spec(cfg), user_space(cfg, "evaluate")

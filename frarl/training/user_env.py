@@ -33,7 +33,7 @@ from frarl.training.env_kwargs import kwargs_problem
 from frarl.training.falsification import callback_options
 from frarl.training.logs import append_row
 from frarl.training.ppo import load_ppo, make_ppo
-from frarl.training.rarl import RarlAdversary
+from frarl.car_following.training.rarl import RarlAdversary
 from frarl.training.run_policy import evaluate_user_policy
 from frarl.training.trainer import Trainer
 from mtlfalsify.atomic import write_with

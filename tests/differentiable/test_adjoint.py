@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
-from frarl.envs import adjoint  # noqa: E402
-from frarl.envs.closed_loop import default_search_space  # noqa: E402
-from frarl.envs.differentiable import DifferentiableClosedLoop, closed_loop  # noqa: E402
-from frarl.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
-from frarl.training.envs import closed_loop_system, spec_for  # noqa: E402
+from frarl.car_following.envs import adjoint  # noqa: E402
+from frarl.car_following.envs.closed_loop import default_search_space  # noqa: E402
+from frarl.car_following.envs.differentiable import DifferentiableClosedLoop, closed_loop  # noqa: E402
+from frarl.car_following.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
+from frarl.car_following.training.envs import closed_loop_system, spec_for  # noqa: E402
 from frarl.training.post import load_run_policy  # noqa: E402
 from mtlfalsify.errors import ConfigError  # noqa: E402
 from mtlfalsify.falsify import falsify  # noqa: E402
@@ -142,8 +142,8 @@ def test_adjoint_matches_autograd_and_finite_differences_through_stops(mode):
 
 def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
     stable_baselines3 = pytest.importorskip("stable_baselines3")
-    from frarl.envs.car_following import CarFollowingEnv
-    from frarl.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.envs.car_following import CarFollowingEnv
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
 
     model = stable_baselines3.PPO("MlpPolicy", CarFollowingEnv(system="ba"), seed=0, device="cpu")
     system = closed_loop_system(model, "ba", WORLDS["reverse"])
@@ -167,8 +167,8 @@ def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
 
 def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
     """FRARL's callback falsifies the VecEnv's closed loop: it must be the differentiable one."""
-    from frarl.envs.vec_env import CarFollowingVecEnv
-    from frarl.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
 
     cfg, model, space = committed
     env = CarFollowingVecEnv(2, cfg.system, seed=0, params=WORLDS["hold"])

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 torch = pytest.importorskip("torch")
 
-from frarl.envs.closed_loop import default_search_space  # noqa: E402
-from frarl.envs.differentiable import DifferentiableClosedLoop  # noqa: E402
-from frarl.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
+from frarl.car_following.envs.closed_loop import default_search_space  # noqa: E402
+from frarl.car_following.envs.differentiable import DifferentiableClosedLoop  # noqa: E402
+from frarl.car_following.envs.dynamics import SIGNAL_NAMES, CarFollowingParams  # noqa: E402
 from mtlfalsify import parse  # noqa: E402
 from mtlfalsify.falsify import falsify  # noqa: E402
 from mtlfalsify.torch import TorchMonitor  # noqa: E402
@@ -84,9 +84,9 @@ def test_gradient_falsifier_breaks_a_weak_policy():
 
 def test_sb3_actor_is_the_evaluations_deterministic_policy():
     stable_baselines3 = pytest.importorskip("stable_baselines3")
-    from frarl.envs.car_following import CarFollowingEnv
-    from frarl.evaluation.evaluate import deterministic_policy
-    from frarl.training.envs import closed_loop_system
+    from frarl.car_following.envs.car_following import CarFollowingEnv
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.training.envs import closed_loop_system
 
     model = stable_baselines3.PPO("MlpPolicy", CarFollowingEnv(system="ba"), seed=0, device="cpu")
     obs = np.random.default_rng(0).normal(size=(16, 5)).astype(np.float32)

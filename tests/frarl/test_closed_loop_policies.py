@@ -10,7 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecNormalize
 
 import frarl
-from frarl.evaluation import deterministic_policy
+from frarl.car_following.evaluation import deterministic_policy
 from frarl.examples import pendulum
 from frarl.gym_loop import closed_loop_of, unwrap_vec_env
 from mtlfalsify.errors import ConfigError
@@ -173,9 +173,9 @@ def test_a_dict_observation_goes_through_the_policys_own_preprocessing():
 
 
 def test_a_stateful_policy_on_a_batched_closed_loop_is_refused_before_the_first_step():
-    from frarl.envs.closed_loop import default_search_space
-    from frarl.envs.vec_env import CarFollowingVecEnv
-    from frarl.scenarios import random_scenarios
+    from frarl.car_following.envs.closed_loop import default_search_space
+    from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+    from frarl.car_following.scenarios import random_scenarios
     from mtlfalsify.resources import shipped_spec
 
     venv = VecFrameStack(CarFollowingVecEnv(2, "ba", random_scenarios(4, seed=0), seed=0), 2)

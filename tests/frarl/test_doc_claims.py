@@ -8,7 +8,7 @@ import re
 import numpy as np
 
 import frarl
-from frarl.envs.closed_loop import ClosedLoopSystem, default_search_space
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_search_space
 from mtlfalsify.resources import REPOSITORY_ROOT
 
 

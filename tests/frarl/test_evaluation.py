@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from frarl.envs.dynamics import Outcome
-from frarl.evaluation import evaluate, summarize_episodes
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.envs.dynamics import Outcome
+from frarl.car_following.evaluation import evaluate, summarize_episodes
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 
 DT = 0.04
@@ -121,7 +121,7 @@ def test_summaries_are_json_ready():
 def test_evaluate_accepts_an_sb3_model(tmp_path):
     from stable_baselines3 import PPO
 
-    from frarl.envs.vec_env import CarFollowingVecEnv
+    from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 
     scenarios = leader_set([0.0, 0.0])
     model = PPO(
@@ -136,8 +136,8 @@ def test_evaluate_accepts_an_sb3_model(tmp_path):
 def test_fast_deterministic_policy_equals_sb3_predict():
     from stable_baselines3 import PPO
 
-    from frarl.envs.vec_env import CarFollowingVecEnv
-    from frarl.evaluation import deterministic_policy
+    from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+    from frarl.car_following.evaluation import deterministic_policy
     from frarl.training.config import PPOConfig
     from frarl.training.ppo import make_ppo
 
@@ -154,7 +154,7 @@ def test_fast_deterministic_policy_equals_sb3_predict():
 
 def _naive_episode(system, policy, scenario):
     """One episode in the single gymnasium env, step by step: the definitional reference."""
-    from frarl.envs.car_following import CarFollowingEnv
+    from frarl.car_following.envs.car_following import CarFollowingEnv
 
     env = CarFollowingEnv(system, ScenarioSet.from_scenarios([scenario]))
     obs, _ = env.reset(seed=0)

@@ -2,7 +2,7 @@ import frarl
 
 
 def test_library_api_is_reachable_from_the_package():
-    from frarl.evaluation import evaluate
+    from frarl.car_following.evaluation import evaluate
     from frarl.training import train
 
     assert frarl.train is train

@@ -6,12 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from frarl.envs.dynamics import CarFollowingParams
-from frarl.envs.rollout import rollout
-from frarl.evaluation import evaluate
-from frarl.evaluation.reward_terms import acc_reward_terms
-from frarl.scenarios import random_scenarios
-from frarl.training.data import fixed_subset, scenario_set
+from frarl.car_following.envs.dynamics import CarFollowingParams
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.evaluation import evaluate
+from frarl.car_following.evaluation.reward_terms import acc_reward_terms
+from frarl.car_following.scenarios import random_scenarios
+from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.training.post import load_run_policy
 from mtlfalsify.errors import ConfigError
 from studies import reward_terms

@@ -8,8 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.scenarios import ScenarioSet
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.scenarios import ScenarioSet
 from mtlfalsify.resources import REPOSITORY_ROOT
 
 

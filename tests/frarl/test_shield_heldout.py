@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.envs.dynamics import CarFollowingParams, Outcome, start_gap_floor
-from frarl.envs.rollout import rollout
-from frarl.scenarios.heldout import FAMILIES, heldout_families, heldout_family
-from frarl.scenarios.random import random_scenarios
-from frarl.shield import shielded
+from frarl.car_following.envs.dynamics import CarFollowingParams, Outcome, start_gap_floor
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.scenarios.heldout import FAMILIES, heldout_families, heldout_family
+from frarl.car_following.scenarios.random import random_scenarios
+from frarl.car_following.shield import shielded
 from mtlfalsify.errors import ConfigError
 
 HOLD = CarFollowingParams(standstill="hold")

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.scenarios import ScenarioSet
+from frarl.car_following.scenarios import ScenarioSet
 
 
 def _constant(v_lead0, gap0=None, v_ego0=None, accel=0.0, length=500):

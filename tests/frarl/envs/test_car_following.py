@@ -7,9 +7,9 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import frarl
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.rollout import rollout
-from frarl.scenarios import ScenarioSet, random_scenarios
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.scenarios import ScenarioSet, random_scenarios
 from mtlfalsify.cli import main as mtl_main
 from mtlfalsify.csv_io import write_trace
 from mtlfalsify.errors import ConfigError

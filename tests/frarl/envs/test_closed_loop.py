@@ -3,10 +3,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.envs.closed_loop import ClosedLoopSystem, default_search_space
-from frarl.envs.dynamics import safe_distance
-from frarl.envs.rollout import rollout
-from frarl.scenarios import adversarial_scenarios
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_search_space
+from frarl.car_following.envs.dynamics import safe_distance
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.scenarios import adversarial_scenarios
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.system import System
 
@@ -97,8 +97,8 @@ def test_default_search_space_round_trip():
 
 
 def test_compaction_changes_nothing(monkeypatch, feedback_policy):
-    import frarl.envs.rollout as rollout_module
-    from frarl.scenarios import random_scenarios
+    import frarl.car_following.envs.rollout as rollout_module
+    from frarl.car_following.scenarios import random_scenarios
 
     scen = random_scenarios(60, seed=9, accel_range=(-8.0, 4.0))
 

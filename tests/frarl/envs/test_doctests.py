@@ -6,12 +6,12 @@ import importlib
 import pytest
 
 MODULES = [
-    "frarl.envs.car_following",
-    "frarl.envs.rollout",
-    "frarl.envs.vec_env",
-    "frarl.scenarios.base",
-    "frarl.scenarios.random",
-    "frarl.scenarios.synthetic",
+    "frarl.car_following.envs.car_following",
+    "frarl.car_following.envs.rollout",
+    "frarl.car_following.envs.vec_env",
+    "frarl.car_following.scenarios.base",
+    "frarl.car_following.scenarios.random",
+    "frarl.car_following.scenarios.synthetic",
 ]
 
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     OBSERVATION_SCALE,
     CarFollowingBatch,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.envs.vec_env import CarFollowingVecEnv
-from frarl.scenarios import random_scenarios
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.scenarios import random_scenarios
 
 
 def _steps(env, actions):

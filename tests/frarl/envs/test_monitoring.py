@@ -12,9 +12,9 @@ import itertools
 import numpy as np
 import pytest
 
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.vec_env import CarFollowingVecEnv
-from frarl.scenarios import random_scenarios
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.scenarios import random_scenarios
 from mtlfalsify import Trace, load_all, parse
 from mtlfalsify.resources import shipped_spec
 
@@ -132,7 +132,7 @@ def test_the_dense_term_alone_monitors_only_its_spec_and_rewards_the_same(system
 
 
 def test_lockstep_state_formula_monitors_equal_the_offline_prefix_at_every_step():
-    from frarl.envs.monitoring import EpisodeMonitor, is_state_formula, monitored_formulas
+    from frarl.car_following.envs.monitoring import EpisodeMonitor, is_state_formula, monitored_formulas
 
     specs = _specs("ba")
     assert all(is_state_formula(f.child) for f, _ in monitored_formulas("ba").values())

@@ -9,8 +9,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from frarl.envs.rollout import rollout
-from frarl.scenarios import ScenarioSet
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.scenarios import ScenarioSet
 
 DT, A_MAX, DELTA, LANE = 0.04, 10.0, 0.3, 600.0
 SCALE = np.array([50.0, 10.0, 30.0, 10.0, 10.0], dtype=np.float32)

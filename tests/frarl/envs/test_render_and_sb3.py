@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.closed_loop import ClosedLoopSystem
-from frarl.envs.render import CAR_ROWS, EGO, LEADER, draw_frame
-from frarl.scenarios import ScenarioSet
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem
+from frarl.car_following.envs.render import CAR_ROWS, EGO, LEADER, draw_frame
+from frarl.car_following.scenarios import ScenarioSet
 
 SCENARIO = ScenarioSet(np.zeros((1, 500)), [20.0], [30.0])
 
@@ -75,7 +75,7 @@ def test_unknown_render_mode_lists_the_known_ones():
 def test_closed_loop_system_accepts_an_sb3_model():
     from stable_baselines3 import PPO
 
-    from frarl.evaluation.evaluate import deterministic_policy
+    from frarl.car_following.evaluation.evaluate import deterministic_policy
 
     model = PPO("MlpPolicy", CarFollowingEnv("ba", SCENARIO), n_steps=64, batch_size=64, seed=0)
     times = np.arange(50) * 0.04

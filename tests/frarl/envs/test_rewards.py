@@ -5,17 +5,17 @@ import math
 import numpy as np
 import pytest
 
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.dynamics import CarFollowingParams
-from frarl.envs.rewards import (
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.dynamics import CarFollowingParams
+from frarl.car_following.envs.rewards import (
     acc_reward,
     action_rate_term,
     ba_reward,
     keep_up_term,
     step_reward,
 )
-from frarl.envs.vec_env import CarFollowingVecEnv
-from frarl.scenarios import random_scenarios
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.scenarios import random_scenarios
 from mtlfalsify.errors import UnknownNameError
 
 

@@ -5,10 +5,10 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor
 
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.dynamics import OBSERVATION_SCALE, safe_distance
-from frarl.envs.vec_env import CarFollowingVecEnv
-from frarl.scenarios import MixtureSource, ScenarioSet, random_scenarios
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.dynamics import OBSERVATION_SCALE, safe_distance
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.scenarios import MixtureSource, ScenarioSet, random_scenarios
 
 
 def test_auto_reset_on_collision_follows_sb3_conventions(constant_scenarios):

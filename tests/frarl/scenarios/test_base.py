@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.envs.dynamics import DEFAULT_PARAMS, safe_distance
-from frarl.scenarios import (
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, safe_distance
+from frarl.car_following.scenarios import (
     MixtureSource,
     RandomScenarios,
     Scenario,
@@ -13,7 +13,7 @@ from frarl.scenarios import (
     adversarial_scenarios,
     random_scenarios,
 )
-from frarl.scenarios.base import split_size
+from frarl.car_following.scenarios.base import split_size
 from mtlfalsify.errors import ConfigError
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from frarl.scenarios.highd import highd_split, load_highd
+from frarl.car_following.scenarios.highd import highd_split, load_highd
 from mtlfalsify.errors import ConfigError
 
 FIXTURE = Path(__file__).parent.parent / "data" / "highd"

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.scenarios.synthetic import (
+from frarl.car_following.scenarios.synthetic import (
     NaturalisticModel,
     cache_root,
     generate_naturalistic,

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from frarl.envs.dynamics import safe_distance
+from frarl.car_following.envs.dynamics import safe_distance
 from frarl.training.config import EnvConfig
-from frarl.training.data import fixed_subset, scenario_set
+from frarl.car_following.training.data import fixed_subset, scenario_set
 from mtlfalsify.errors import ConfigError
 
 HIGHD = Path(__file__).parents[1] / "data" / "highd"

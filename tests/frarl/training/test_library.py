@@ -11,13 +11,13 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor
 
 import frarl
-from frarl.envs.car_following import CarFollowingEnv
-from frarl.envs.closed_loop import ClosedLoopSystem, default_search_space
-from frarl.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.envs.car_following import CarFollowingEnv
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_search_space
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 from frarl.examples import pendulum
 from frarl.gym_loop import GymClosedLoop
-from frarl.training.data import scenario_set
-from frarl.training.envs import base_env
+from frarl.car_following.training.data import scenario_set
+from frarl.car_following.training.envs import base_env
 from frarl.training.falsification import pool_scenarios
 from frarl.training.ppo import make_ppo
 from frarl.training.run_folder import RunFolder
@@ -60,7 +60,7 @@ def test_public_api_reproduces_frarl_train_bit_for_bit(tiny, tmp_path):
         assert torch.equal(value, model.policy.state_dict()[name]), name
     assert callback.rounds == 3  # boundaries 768, 1280, 1792 (t > t_f = 512, every 2 iterations)
     saved = pool_scenarios(callback.pool.arrays)
-    from frarl.scenarios.base import ScenarioSet
+    from frarl.car_following.scenarios.base import ScenarioSet
 
     cli_pool = ScenarioSet.load(RunFolder(out).pool)
     np.testing.assert_array_equal(saved.lead_accel, cli_pool.lead_accel)
@@ -253,7 +253,7 @@ def test_docstring_examples_run(name):
 
 
 def test_the_native_vec_env_speaks_the_scenario_env_protocol():
-    from frarl.scenarios import random_scenarios
+    from frarl.car_following.scenarios import random_scenarios
 
     venv = CarFollowingVecEnv(3, "ba", random_scenarios(8, seed=0), seed=0)
     scenario = {"gap_offset": 5.0, "v_lead0": 20.0, "a_lead": np.full(501, -2.0)}

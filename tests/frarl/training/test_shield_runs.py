@@ -1,7 +1,7 @@
 """``frarl falsify --shield`` and ``frarl evaluate --shield``: the shield baseline on a run.
 
 The policy is a planted reckless one (full throttle whatever it sees), so the plain policy is
-falsified at once and collides, while behind the safety shield of :mod:`frarl.shield` it is
+falsified at once and collides, while behind the safety shield of :mod:`frarl.car_following.shield` it is
 neither; the shielded results are saved apart from the policy's own.
 """
 
@@ -13,10 +13,10 @@ import pytest
 import torch
 
 from frarl.cli import main
-from frarl.evaluation import evaluate
-from frarl.shield import shielded
-from frarl.training.data import scenario_set
-from frarl.training.envs import world_params
+from frarl.car_following.evaluation import evaluate
+from frarl.car_following.shield import shielded
+from frarl.car_following.training.data import scenario_set
+from frarl.car_following.training.envs import world_params
 from frarl.training.post import evaluate_run, load_run_policy
 from frarl.training.run_policy import run_policy
 

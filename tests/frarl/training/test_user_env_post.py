@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from frarl.cli import main
-from frarl.evaluation.evaluate import deterministic_policy
+from frarl.car_following.evaluation.evaluate import deterministic_policy
 from frarl.examples import pendulum
 from frarl.scenario_env import scenario_row
 from frarl.training.post import load_run_policy

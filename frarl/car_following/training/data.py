@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from frarl.envs.dynamics import DEFAULT_PARAMS, place_leader
-from frarl.scenarios.base import ScenarioSet
-from frarl.scenarios.random import random_scenarios
-from frarl.scenarios.synthetic import PAPER_SIZE, naturalistic_split
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, place_leader
+from frarl.car_following.scenarios.base import ScenarioSet
+from frarl.car_following.scenarios.random import random_scenarios
+from frarl.car_following.scenarios.synthetic import PAPER_SIZE, naturalistic_split
 from frarl.training.config import EnvConfig
 from mtlfalsify.errors import ConfigError
 
@@ -29,7 +29,7 @@ RANDOM_SEED_OFFSET = 7919
 def dataset_split(cfg: EnvConfig, split: str) -> ScenarioSet:
     """The ``train`` or ``test`` split of the configured dataset."""
     if cfg.scenarios == "highd":
-        from frarl.scenarios import highd
+        from frarl.car_following.scenarios import highd
 
         return highd.highd_split(cfg.highd_path, split, seed=cfg.data_seed)
     return naturalistic_split(split, n=cfg.n_trajectories or PAPER_SIZE, seed=cfg.data_seed)

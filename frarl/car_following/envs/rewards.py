@@ -165,7 +165,7 @@ def training_reward(
         failed: ``collision | reverse`` per pair after the step, shape (B,).
         a_before: ``a_ego`` before the step, shape (B,).
         sim: The simulator after the step (``gap``, ``s_safe``, ``v_ego``, ``v_lead``,
-            ``a_ego``; :class:`frarl.envs.dynamics.CarFollowingBatch`).
+            ``a_ego``; :class:`frarl.car_following.envs.dynamics.CarFollowingBatch`).
         accel_bounds: The ego's acceleration range.
         action_rate_weight: w of :func:`action_rate_term` (0: skipped).
         keep_up_bonus: b of :func:`keep_up_term` (0: skipped).

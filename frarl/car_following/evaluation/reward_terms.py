@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from frarl.envs.dynamics import Outcome
-from frarl.envs.rewards import acc_cases, acc_reward
-from frarl.envs.rollout import RolloutResult
+from frarl.car_following.envs.dynamics import Outcome
+from frarl.car_following.envs.rewards import acc_cases, acc_reward
+from frarl.car_following.envs.rollout import RolloutResult
 from mtlfalsify.errors import ConfigError
 
 

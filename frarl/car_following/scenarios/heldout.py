@@ -30,8 +30,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, start_gap_floor
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, start_gap_floor
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 
 #: Steps per second of the scenario sequences (the env's 25 Hz).

@@ -1,6 +1,6 @@
 """The training side's view of the car-following world: envs, policies, closed loop, spec.
 
-Everything training needs from :mod:`frarl.envs` and :mod:`mtlfalsify` goes through here, so
+Everything training needs from :mod:`frarl.car_following.envs` and :mod:`mtlfalsify` goes through here, so
 the trainer, the adversaries and the evaluation agree on one construction of each:
 
 - :func:`make_vec_env`: the native batched VecEnv, wrapped in SB3's ``VecMonitor`` (episode
@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from frarl.envs.closed_loop import ClosedLoopSystem
-from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
-from frarl.envs.vec_env import CarFollowingVecEnv
-from frarl.evaluation.evaluate import deterministic_policy
-from frarl.scenarios.adversarial import scenarios_from_values
-from frarl.scenarios.base import ScenarioSet, ScenarioSource
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
+from frarl.car_following.envs.vec_env import CarFollowingVecEnv
+from frarl.car_following.evaluation.evaluate import deterministic_policy
+from frarl.car_following.scenarios.adversarial import scenarios_from_values
+from frarl.car_following.scenarios.base import ScenarioSet, ScenarioSource
 from frarl.training.config import SEARCH_SPACES, EnvConfig, FalsificationConfig, TrainConfig
 from mtlfalsify.errors import ConfigError, did_you_mean
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
@@ -134,11 +134,11 @@ def closed_loop_system(
     """The black box Sigma of the paper: the deterministic policy in the car-following loop.
 
     For an SB3 actor-critic the system is also differentiable (``simulate_torch``, see
-    :mod:`frarl.envs.differentiable`), so ``falsification.method: gradient`` can attack it;
+    :mod:`frarl.car_following.envs.differentiable`), so ``falsification.method: gradient`` can attack it;
     its numpy ``simulate`` is the same either way. ``params``: the world (e.g. the run's
     :func:`world_params`).
     """
-    from frarl.envs.differentiable import closed_loop
+    from frarl.car_following.envs.differentiable import closed_loop
 
     return closed_loop(system, deterministic_policy(model), params)
 
@@ -148,7 +148,7 @@ def candidates_to_scenarios(
 ) -> ScenarioSet:
     """Turn falsifier candidates (closed-loop x0 and inputs, batched) into env scenarios.
 
-    :func:`~frarl.scenarios.adversarial.scenarios_from_values` on their union: the leader is
+    :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values` on their union: the leader is
     placed exactly as :class:`ClosedLoopSystem` places it, and the first ``max_steps`` input
     samples are the per-step accelerations, so the env replays the falsifier's simulation.
     """

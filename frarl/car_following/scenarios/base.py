@@ -31,7 +31,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, place_leader
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, place_leader
 from mtlfalsify.errors import ConfigError
 
 FloatArray = NDArray[np.float64]

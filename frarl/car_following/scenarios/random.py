@@ -20,13 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 
 
 @dataclass(frozen=True)
 class RandomScenarios:
-    """A :class:`~frarl.scenarios.base.ScenarioSource` of random scenarios.
+    """A :class:`~frarl.car_following.scenarios.base.ScenarioSource` of random scenarios.
 
     Attributes:
         accel_range: (lo, hi) of the uniform leader acceleration, m/s^2.

@@ -4,7 +4,7 @@ One ego/leader pair, stepped by the batched simulator with B = 1, so the env and
 batched path share one implementation of the physics.
 
 >>> import numpy as np
->>> from frarl.scenarios import ScenarioSet
+>>> from frarl.car_following.scenarios import ScenarioSet
 >>> env = CarFollowingEnv("acc", ScenarioSet(np.zeros((1, 500)), [30.0], [20.0]))
 >>> obs, info = env.reset(seed=0)
 >>> [round(float(x), 3) for x in obs], info["gap"]
@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     OBSERVATION_BOUND,
     SIGNAL_NAMES,
@@ -30,11 +30,11 @@ from frarl.envs.dynamics import (
     Outcome,
     action_to_accel,
 )
-from frarl.envs.monitoring import EpisodeMonitor
-from frarl.envs.render import HumanViewer, draw_frame
-from frarl.envs.rewards import check_system, training_reward
-from frarl.scenarios.adversarial import scenarios_from_values
-from frarl.scenarios.base import Scenario, ScenarioSet, ScenarioSource
+from frarl.car_following.envs.monitoring import EpisodeMonitor
+from frarl.car_following.envs.render import HumanViewer, draw_frame
+from frarl.car_following.envs.rewards import check_system, training_reward
+from frarl.car_following.scenarios.adversarial import scenarios_from_values
+from frarl.car_following.scenarios.base import Scenario, ScenarioSet, ScenarioSource
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
 
@@ -53,7 +53,7 @@ def action_space() -> spaces.Box:
 
 def default_scenarios() -> ScenarioSource:
     """The training split of the synthetic naturalistic dataset (generated once, cached)."""
-    from frarl.scenarios.synthetic import naturalistic_split
+    from frarl.car_following.scenarios.synthetic import naturalistic_split
 
     return naturalistic_split("train")
 
@@ -65,7 +65,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     The ego (the agent) follows a leader whose accelerations come from a scenario (synthetic
     naturalistic by default, HighD, random, or adversarial). ``system="ba"`` is the braking
     assistant (reward eq. 13), ``system="acc"`` adaptive cruise control (eq. 14). Physics,
-    coordinates and constants: :mod:`frarl.envs.dynamics` (point masses, 25 Hz, exact
+    coordinates and constants: :mod:`frarl.car_following.envs.dynamics` (point masses, 25 Hz, exact
     constant-acceleration steps, gap = leader rear bumper - ego front bumper).
 
     ## Action Space
@@ -80,7 +80,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Rewards
     BA: -1 on collision (gap <= 0) or reverse driving (v_ego < 0), else 0. ACC: the same, else
     -0.1 exp(-5 s / s_safe) if s < s_safe, else -0.05 exp(-5 v_ego / v_lead) if
-    v_ego < v_lead, else 0 (:mod:`frarl.envs.rewards`).
+    v_ego < v_lead, else 0 (:mod:`frarl.car_following.envs.rewards`).
 
     ## Starting State
     Ego at s = 10 m with the scenario's initial velocity (default: the leader's); leader at
@@ -97,15 +97,15 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     the synthetic training split), ``params`` (:class:`CarFollowingParams`), ``render_mode``
     (None | "ansi" | "rgb_array" | "human"), ``monitor_specs`` (put each shipped spec's
     current robustness, from online monitors, in ``info["robustness"]``:
-    :mod:`frarl.envs.monitoring`), ``safe_distance_weight`` (w: add the dense term
+    :mod:`frarl.car_following.envs.monitoring`), ``safe_distance_weight`` (w: add the dense term
     ``w * (rho_t - rho_{t-1})`` of the safe-distance robustness to the reward; default 0),
     ``action_rate_weight`` (w: add the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
-    :func:`~frarl.envs.rewards.action_rate_term`; default 0), ``keep_up_bonus`` (b: add
-    ``+b`` on the steps eq. (14) rewards with 0, :func:`~frarl.envs.rewards.keep_up_term`;
+    :func:`~frarl.car_following.envs.rewards.action_rate_term`; default 0), ``keep_up_bonus`` (b: add
+    ``+b`` on the steps eq. (14) rewards with 0, :func:`~frarl.car_following.envs.rewards.keep_up_term`;
     default 0).
     ``reset(options={"scenario": Scenario |
     ScenarioSet})`` plays a given scenario; so does a mapping of what
-    :func:`~frarl.envs.closed_loop.default_search_space` decodes (``gap_offset``,
+    :func:`~frarl.car_following.envs.closed_loop.default_search_space` decodes (``gap_offset``,
     ``v_lead0``, ``a_lead``), and ``info["signals"]`` holds the current sample of every
     signal: the scenario-env protocol of ``docs/frarl_library.md``.
     :meth:`episode_trace` exports the episode as an :class:`mtlfalsify.Trace`.
@@ -261,7 +261,7 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Render the current state as ``render_mode`` asks (gymnasium's convention).
 
         ``"ansi"``: one line with time, gap, safe distance and both velocities;
-        ``"rgb_array"``: a ``(64, 256, 3)`` uint8 top view (:func:`frarl.envs.render.draw_frame`);
+        ``"rgb_array"``: a ``(64, 256, 3)`` uint8 top view (:func:`frarl.car_following.envs.render.draw_frame`);
         ``"human"``: that view in a matplotlib window (also drawn after every reset and step);
         None: nothing.
         """

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from frarl.scenarios.base import ScenarioSet
-from frarl.scenarios.synthetic import cache_root
+from frarl.car_following.scenarios.base import ScenarioSet
+from frarl.car_following.scenarios.synthetic import cache_root
 from mtlfalsify.errors import ConfigError
 
 FRAME_RATE = 25

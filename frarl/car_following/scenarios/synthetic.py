@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 
 #: The paper's dataset size (HighD lane-following tracks with at least 250 frames).

@@ -18,7 +18,7 @@ costs in reward. :func:`shielded` wraps a batched policy ``obs (B, 5) -> actions
   the point mass of the paper's model never reverses.
 
 The shield reads the state from the observation (paper Table I: ``gap``, ``v_ego - v_lead``,
-``v_ego`` scaled by :data:`~frarl.envs.dynamics.OBSERVATION_SCALE`), so it needs no access to
+``v_ego`` scaled by :data:`~frarl.car_following.envs.dynamics.OBSERVATION_SCALE`), so it needs no access to
 the simulator and wraps any policy, trained or hand-written.
 """
 
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     OBSERVATION_SCALE,
     CarFollowingParams,
@@ -38,7 +38,7 @@ from frarl.envs.dynamics import (
     advance,
     safe_distance,
 )
-from frarl.evaluation.evaluate import deterministic_policy
+from frarl.car_following.evaluation.evaluate import deterministic_policy
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -60,7 +60,7 @@ def unsafe_next(
     """Whether one step at ``accel`` against a leader braking at ``a_max`` ends inside eq. (12).
 
     Both vehicles advance by the exact constant-acceleration step of
-    :func:`~frarl.envs.dynamics.advance` (stopping at v = 0), and the result is compared with
+    :func:`~frarl.car_following.envs.dynamics.advance` (stopping at v = 0), and the result is compared with
     ``safe_distance(v_ego', v_lead') + margin``.
     """
     dt = params.dt

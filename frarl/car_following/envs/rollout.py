@@ -1,6 +1,6 @@
 """Batched closed-loop rollouts of a policy over many scenarios (evaluation, falsification).
 
-One loop, :func:`run_closed_loop`, steps a :class:`~frarl.envs.dynamics.CarFollowingBatch`
+One loop, :func:`run_closed_loop`, steps a :class:`~frarl.car_following.envs.dynamics.CarFollowingBatch`
 with a policy until every pair's episode has ended, accumulating per-episode returns, outcomes,
 lengths and safe-distance violations (the paper's evaluation counts, section "Evaluation"),
 and optionally recording every signal as a batched :class:`mtlfalsify.Trace`. After its
@@ -11,7 +11,7 @@ A policy is any callable ``obs (B, 5) float32 -> actions (B, 1)`` in [-1, 1] (nu
 anything ``np.asarray`` accepts). Only the pairs still running are passed to it.
 
 >>> import numpy as np
->>> from frarl.scenarios import ScenarioSet
+>>> from frarl.car_following.scenarios import ScenarioSet
 >>> coast = lambda obs: np.zeros((len(obs), 1), dtype=np.float32)
 >>> res = rollout("ba", coast, ScenarioSet(np.zeros((2, 500)), [20.0, 30.0], [30.0, 30.0]))
 >>> res.outcome_names()
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     SIGNAL_NAMES,
     CarFollowingBatch,
@@ -34,8 +34,8 @@ from frarl.envs.dynamics import (
     Outcome,
     action_to_accel,
 )
-from frarl.envs.rewards import check_system, step_reward
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.envs.rewards import check_system, step_reward
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
 

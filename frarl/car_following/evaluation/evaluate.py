@@ -3,9 +3,9 @@
 The paper evaluates deterministic policies (section "Evaluation": "during the evaluation and
 falsification phases, deterministic policies are used") over the test split and over random
 scenarios. :func:`evaluate` rolls the policy out over every scenario at once through
-:func:`frarl.envs.rollout.rollout` (one batched simulator; the policy sees all running cars in
+:func:`frarl.car_following.envs.rollout.rollout` (one batched simulator; the policy sees all running cars in
 one forward pass per step) and reduces the episodes with
-:func:`frarl.evaluation.metrics.summarize_episodes`. With ``specs`` the traces are recorded
+:func:`frarl.car_following.evaluation.metrics.summarize_episodes`. With ``specs`` the traces are recorded
 and every spec of ``specs/frarl/<system>.mtl`` is monitored; traces are recorded in chunks of
 ``chunk`` scenarios so memory stays bounded (8 signals x 501 samples x 8 bytes per scenario).
 """
@@ -21,10 +21,10 @@ import torch
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from frarl.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
-from frarl.envs.rollout import rollout
-from frarl.evaluation.metrics import EvaluationMetrics, summarize_episodes
-from frarl.scenarios.base import ScenarioSet
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
+from frarl.car_following.envs.rollout import rollout
+from frarl.car_following.evaluation.metrics import EvaluationMetrics, summarize_episodes
+from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.resources import shipped_spec
 from mtlfalsify.spec import Spec, load_all
 
@@ -42,7 +42,7 @@ def deterministic_policy(model: Any) -> Any:
     through ``predict(obs, deterministic=True)``; anything without ``predict`` (a plain
     callable, e.g. a hand-written policy) is returned unchanged. The mean-action policy
     carries its actor-critic as ``actor_critic``, so a closed loop built from it can be
-    differentiated (:func:`frarl.envs.differentiable.closed_loop`).
+    differentiated (:func:`frarl.car_following.envs.differentiable.closed_loop`).
     """
     if not hasattr(model, "predict"):
         return model
@@ -101,7 +101,7 @@ def evaluate(
         params: World constants (e.g. ``CarFollowingParams(standstill="hold")``).
 
     Returns:
-        The metrics of :mod:`frarl.evaluation.metrics`.
+        The metrics of :mod:`frarl.car_following.evaluation.metrics`.
     """
     act = deterministic_policy(policy)
     label = name or scenarios.name

@@ -8,7 +8,7 @@ for them is the first of the new episode, the last one is in
 episode was truncated (lane end or step limit) rather than terminated. Wrap it in SB3's
 ``VecMonitor`` for episode statistics.
 
->>> from frarl.scenarios import random_scenarios
+>>> from frarl.car_following.scenarios import random_scenarios
 >>> venv = CarFollowingVecEnv(4, "ba", random_scenarios(8, seed=0), seed=0)
 >>> venv.reset().shape
 (4, 5)
@@ -29,20 +29,20 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from frarl.envs.car_following import TERMINAL, action_space, default_scenarios, observation_space
-from frarl.envs.closed_loop import ClosedLoopSystem
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.car_following import TERMINAL, action_space, default_scenarios, observation_space
+from frarl.car_following.envs.closed_loop import ClosedLoopSystem
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     CarFollowingBatch,
     CarFollowingParams,
     Outcome,
     action_to_accel,
 )
-from frarl.envs.monitoring import DENSE_SPEC, EpisodeMonitor
-from frarl.envs.rewards import check_system, training_reward
-from frarl.envs.rollout import Policy
-from frarl.scenarios.adversarial import scenarios_from_values
-from frarl.scenarios.base import MixtureSource, ScenarioSet, ScenarioSource
+from frarl.car_following.envs.monitoring import DENSE_SPEC, EpisodeMonitor
+from frarl.car_following.envs.rewards import check_system, training_reward
+from frarl.car_following.envs.rollout import Policy
+from frarl.car_following.scenarios.adversarial import scenarios_from_values
+from frarl.car_following.scenarios.base import MixtureSource, ScenarioSet, ScenarioSource
 
 
 class CarFollowingVecEnv(VecEnv):
@@ -57,13 +57,13 @@ class CarFollowingVecEnv(VecEnv):
         params: World constants.
         monitor_specs: Put each shipped spec's current robustness in ``infos[i]["robustness"]``
             (online monitors, one set per env since envs restart apart:
-            :mod:`frarl.envs.monitoring`). Not part of :meth:`episode_state`: after a restore
+            :mod:`frarl.car_following.envs.monitoring`). Not part of :meth:`episode_state`: after a restore
             the monitors go on from where they were.
         safe_distance_weight: w of the dense reward term ``w * (rho_t - rho_{t-1})`` of the
             safe-distance robustness (default 0: none).
         action_rate_weight: w of the smoothness term
-            :func:`~frarl.envs.rewards.action_rate_term` (default 0: none).
-        keep_up_bonus: b of the keep-up bonus :func:`~frarl.envs.rewards.keep_up_term`
+            :func:`~frarl.car_following.envs.rewards.action_rate_term` (default 0: none).
+        keep_up_bonus: b of the keep-up bonus :func:`~frarl.car_following.envs.rewards.keep_up_term`
             (default 0: none).
     """
 
@@ -170,7 +170,7 @@ class CarFollowingVecEnv(VecEnv):
         The FRARL hook (:class:`frarl.FrarlCallback` calls it through ``env_method``): ``pool``
         holds what the search space decodes (``gap_offset``/``gap0``, ``v_lead0``, ``a_lead``,
         batched), turned into scenarios by
-        :func:`~frarl.scenarios.adversarial.scenarios_from_values`; the other episodes come
+        :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values`; the other episodes come
         from the scenarios this env was built with. An empty pool (None) or a ratio of 0
         restores those.
         """
@@ -189,10 +189,10 @@ class CarFollowingVecEnv(VecEnv):
         """The batched closed loop of ``policy`` in this world (what FRARL falsifies).
 
         Differentiable for an SB3 actor-critic's mean action
-        (:func:`frarl.envs.differentiable.closed_loop`: ``falsification.method: gradient``).
+        (:func:`frarl.car_following.envs.differentiable.closed_loop`: ``falsification.method: gradient``).
         """
         if getattr(policy, "actor_critic", None) is not None:  # torch is there: SB3 made it
-            from frarl.envs.differentiable import closed_loop
+            from frarl.car_following.envs.differentiable import closed_loop
 
             return closed_loop(self.system, policy, self.params)
         return ClosedLoopSystem(self.system, policy, self.params)

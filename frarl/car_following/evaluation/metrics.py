@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from frarl.envs.dynamics import Outcome
+from frarl.car_following.envs.dynamics import Outcome
 from mtlfalsify.errors import ConfigError
 
 SCHEMA_VERSION = 1
@@ -135,7 +135,7 @@ def summarize_episodes(
 
     Args:
         scenarios: Name of the scenario set.
-        outcomes: Final :class:`~frarl.envs.dynamics.Outcome` code per episode, (N,).
+        outcomes: Final :class:`~frarl.car_following.envs.dynamics.Outcome` code per episode, (N,).
         returns: Episode return per episode, (N,).
         safe_violation_steps: Steps with gap < s_safe per episode, (N,).
         lengths: Episode length in steps, (N,).

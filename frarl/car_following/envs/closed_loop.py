@@ -13,7 +13,7 @@ leader's bounds. x0: ``v_lead0`` (clipped to >= 0), optional ``v_ego0`` (default
 and the initial gap either as ``gap0`` (metres, raised to ``max(s_safe, 1 m)``: the start
 rule) or as ``gap_offset`` (metres above that floor, the paper's [s_safe, s_safe + 40]
 parameterisation, which wastes no search volume). The trace has the signals of
-:data:`~frarl.envs.dynamics.SIGNAL_NAMES`, shape (B, T); after an episode ends (collision,
+:data:`~frarl.car_following.envs.dynamics.SIGNAL_NAMES`, shape (B, T); after an episode ends (collision,
 reverse, lane end) every signal holds its terminal value.
 """
 
@@ -25,14 +25,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from frarl.envs.dynamics import (
+from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
     CarFollowingBatch,
     CarFollowingParams,
     start_gap_floor,
 )
-from frarl.envs.rewards import check_system
-from frarl.envs.rollout import Policy, RolloutResult, run_closed_loop
+from frarl.car_following.envs.rewards import check_system
+from frarl.car_following.envs.rollout import Policy, RolloutResult, run_closed_loop
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.trace import Trace
 
@@ -57,7 +57,7 @@ class ClosedLoopSystem:
     ) -> None:
         self.system = check_system(system)
         if hasattr(policy, "predict"):  # an SB3 model: its deterministic action, as evaluate()
-            from frarl.evaluation.evaluate import deterministic_policy
+            from frarl.car_following.evaluation.evaluate import deterministic_policy
 
             policy = deterministic_policy(policy)
         self.policy = policy

@@ -1,9 +1,0 @@
-"""The car-following world: batched simulator, rewards, gymnasium env, SB3 VecEnv, closed loop.
-
-- :mod:`frarl.envs.dynamics`: constants, eq. (12), the batched point-mass simulator.
-- :mod:`frarl.envs.rewards`: eqs. (13) and (14).
-- :mod:`frarl.envs.car_following`: the gymnasium env (``frarl/BA-v0``, ``frarl/ACC-v0``).
-- :mod:`frarl.envs.vec_env`: a native SB3 VecEnv over the batched simulator.
-- :mod:`frarl.envs.rollout`: batched policy rollouts over scenario sets (evaluation).
-- :mod:`frarl.envs.closed_loop`: policy + environment as an ``mtlfalsify`` System.
-"""
