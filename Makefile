@@ -8,7 +8,7 @@ NUMBA_OFF_TESTS := tests/test_machine.py tests/falsify/test_chasing_cars.py \
 	tests/falsify/test_automatic_transmission.py tests/falsify/test_afc.py
 BIN := $(VENV)/bin
 
-.PHONY: setup demo test test-sides test-load lint clean
+.PHONY: setup demo test test-sides test-load typecheck lint clean
 
 setup: $(VENV)/.installed
 
@@ -39,9 +39,14 @@ test-load: setup
 	$(BIN)/python -m pytest -q -p no:cacheprovider --basetemp=$$tmp/b; b=$$?; \
 	wait $$a; a=$$?; rm -rf $$tmp; test $$a -eq 0 -a $$b -eq 0
 
-lint: setup
+# mypy, strict on the public surface (the modules [tool.mypy] in pyproject.toml lists);
+# make lint runs it first, so CI (.ci/run) does too
+typecheck: setup
+	$(BIN)/python -m mypy
+
+lint: setup typecheck
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info .mypy_cache

@@ -48,6 +48,13 @@ def test_test_extra_has_the_oracles():
     assert {"pytest", "hypothesis", "rtamt"} <= test_extra
 
 
+def test_the_packages_are_marked_typed():
+    """PEP 561 (issue 25 item 11): py.typed in both packages; tests/test_wheel.py checks the
+    wheel ships them."""
+    for package in ("mtlfalsify", "frarl"):
+        assert (importlib.resources.files(package) / "py.typed").is_file(), package
+
+
 def test_readme_quick_start_is_the_two_make_commands():
     readme = (REPOSITORY_ROOT / "README.md").read_text()
     quick_start = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
@@ -60,8 +67,11 @@ def test_ci_runs_the_readme_test_command_then_the_linter():
     commands = [line for line in lines if line and not line.startswith(("#", "set ", "cd "))]
     assert commands == ["make test", "make lint"]
     makefile = (REPOSITORY_ROOT / "Makefile").read_text()
-    lint = makefile.split("\nlint: setup\n", 1)[1].split("\n\n", 1)[0]
+    # make lint runs the type check first (issue 25 item 11), then the linter and formatter
+    lint = makefile.split("\nlint: setup typecheck\n", 1)[1].split("\n\n", 1)[0]
     assert lint.split("\n") == ["\t$(BIN)/ruff check .", "\t$(BIN)/ruff format --check ."]
+    typecheck = makefile.split("\ntypecheck: setup\n", 1)[1].split("\n\n", 1)[0]
+    assert typecheck == "\t$(BIN)/python -m mypy"
     # torch goes in first, pinned, so that nothing later pulls another build
     setup = makefile.split("$(VENV)/.installed:", 1)[1]
     assert setup.index("torch==2.13.0") < setup.index("-e '.[")

@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -152,3 +153,19 @@ def test_the_wheel_ships_the_pendulum_example(installed, tmp_path):
     assert out[0].startswith(str(installed.parent)), "imported from the checkout, not the wheel"
     assert out[1].startswith(str(installed.parent))
     assert out[2] == "True True frarl/Pendulum-v0"
+
+
+def test_the_wheel_marks_both_packages_typed(installed, tmp_path):
+    """Issue 25 item 11 (PEP 561): py.typed ships in the wheel and lands beside each package."""
+    (wheel,) = installed.parent.parent.glob("mtlfalsify-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        names = set(archive.namelist())
+    assert {"mtlfalsify/py.typed", "frarl/py.typed"} <= names
+    code = (
+        "import pathlib, frarl, mtlfalsify; "
+        "print(*(pathlib.Path(m.__file__).with_name('py.typed').is_file() "
+        "for m in (mtlfalsify, frarl))); print(mtlfalsify.__file__)"
+    )
+    out = _run([str(installed / "python"), "-c", code], tmp_path).stdout.split("\n")
+    assert out[0] == "True True"
+    assert out[1].startswith(str(installed.parent)), "imported from the checkout, not the wheel"
