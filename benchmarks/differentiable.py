@@ -2,7 +2,8 @@
 
 (a) On the committed FRARL/PPO policies (every ``results/study/runs/{ba,acc}_{frarl,ppo}/seed_*``
     unless ``--policies``; loaded by :func:`frarl.training.post.load_run_policy`, closed loop
-    differentiated by the numba adjoint of :mod:`frarl.car_following.envs.adjoint`), per policy and falsifier
+    differentiated by the numba adjoint of :mod:`frarl.car_following.envs.adjoint`), per policy and
+    falsifier
     seed: simulations and wall time to the first violation of the safety spec for ``gradient``
     (1 chain, ``--gradient-options``; a forward + backward pass and its numpy re-check count as
     one simulation) and ``cross-entropy`` (50 per round, ``--ce-budget``); then, at equal wall
@@ -139,7 +140,9 @@ def _problem(folder: str) -> tuple:
     cfg, model = load_run_policy(ROOT / folder)
     system = closed_loop_system(model, cfg.system)
     if getattr(system, "mlp", None) is None:
-        raise SystemExit(f"{folder}: the policy has no adjoint (frarl.car_following.envs.adjoint.read_mlp)")
+        raise SystemExit(
+            f"{folder}: the policy has no adjoint (frarl.car_following.envs.adjoint.read_mlp)"
+        )
     return cfg, system, search_space(cfg.falsification), spec_for(cfg)
 
 

@@ -8,8 +8,8 @@ Measures (each the best of ``--repeats`` runs, CPU only):
 - env-steps/s of the bare batched simulator (``CarFollowingBatch``) at B = 28,037;
 - the time to roll out a 64x64 tanh MLP policy (torch, 1 thread, the paper's network shape
   with random weights) over all 28,037 scenarios of the synthetic naturalistic test split
-  (``frarl.car_following.envs.rollout.rollout``: rewards, outcomes, safe-distance violations); target
-  under 10 s. A random-weight MLP crashes early, so the evaluation is also timed with the MLP
+  (``frarl.car_following.envs.rollout.rollout``: rewards, outcomes, safe-distance violations);
+  target under 10 s. A random-weight MLP crashes early, so the evaluation is also timed with the MLP
   evaluated at every step but the action taken from a gap-keeping controller, whose episodes
   last until the lane end: the cost of evaluating a policy that has learnt to drive. The
   dataset generation (first run only, then cached) is timed separately.

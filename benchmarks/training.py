@@ -4,8 +4,8 @@ Measures environment steps per second of whole PPO iterations (rollout + update)
 paper's hyper-parameters (``configs/ba_ppo.yaml``: 16 envs x 128 steps, 4 epochs, minibatch
 128, shared 64x64 tanh network, one torch thread) on BA, for
 
-- ``native``: :class:`frarl.car_following.envs.vec_env.CarFollowingVecEnv` (one batched numpy simulator),
-  with 16 envs x 128 steps and with 64 envs x 32 steps (the same 2048-step rollout);
+- ``native``: :class:`frarl.car_following.envs.vec_env.CarFollowingVecEnv` (one batched numpy
+  simulator), with 16 envs x 128 steps and with 64 envs x 32 steps (the same 2048-step rollout);
 - ``dummy``: SB3's ``make_vec_env("frarl/BA-v0", n_envs=16)`` -- a ``DummyVecEnv`` over 16
   gymnasium envs with ``Monitor`` wrappers -- the same env, the same PPO settings;
 - ``dummy-1``: SB3's out-of-the-box setup, one env and ``n_steps=2048`` (same rollout size);
@@ -36,10 +36,10 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import frarl  # noqa: F401 -- registers frarl/BA-v0
 from frarl.car_following.evaluation import evaluate
-from frarl.training.config import load_config
 from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
 from frarl.car_following.training.envs import make_vec_env as make_native_env
+from frarl.training.config import load_config
 from frarl.training.falsification import falsify_policy
 from frarl.training.ppo import make_ppo, use_one_torch_thread
 from mtlfalsify.atomic import atomic_write_text

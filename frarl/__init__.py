@@ -38,6 +38,7 @@ ENV_IDS: dict[str, str] = {
 #: Registered ids of the worked examples (not car following) -> entry point.
 EXAMPLE_IDS: dict[str, str] = {
     "frarl/Pendulum-v0": "frarl.examples.pendulum:GustyPendulumEnv",
+    "frarl/LaneKeeping-v0": "frarl.examples.lane_keeping:LaneKeepingEnv",
 }
 
 
@@ -98,5 +99,6 @@ __all__ = [
     "evaluate",
     "evaluate_policy",
     "falsify_policy",
+    "rarl",
     "train",
 ]

@@ -33,7 +33,7 @@ from mtlfalsify.errors import ConfigError, MtlError
 #: ``frarl falsify --space`` names: frarl.training.config.SEARCH_SPACES (a test checks they
 #: agree; the training package is not imported just to build the parser).
 SPACES = ("train", "rich")
-#: ``--standstill`` names: frarl.car_following.envs.dynamics.STANDSTILL_MODES (checked by the same test).
+#: ``--standstill`` names: frarl.car_following.envs.dynamics.STANDSTILL_MODES (the same test).
 STANDSTILL_MODES = ("reverse", "hold")
 
 

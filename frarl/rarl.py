@@ -3,8 +3,8 @@
 The baseline FRARL is compared with, available wherever FRARL is. Two agents: the
 protagonist acts in the env and maximises its reward; the adversary's action *is* the input
 signal of the search space (one action per input, ``[-1, 1]`` mapped onto the input's bounds,
-``0 -> 0`` when the bounds contain 0, as :func:`frarl.car_following.envs.dynamics.action_to_accel`) and it
-maximises ``-r``. Each role trains on its own VecEnv, wrapped in
+``0 -> 0`` when the bounds contain 0, as :func:`frarl.car_following.envs.dynamics.action_to_accel`)
+and it maximises ``-r``. Each role trains on its own VecEnv, wrapped in
 :class:`InputControlledVecEnv`; the frozen opponent is queried once per batched step. The env
 takes the next step's inputs through ``set_next_input({name: float})`` (a gymnasium scenario
 env) or ``set_next_inputs({name: (n_envs,)})`` (a batched VecEnv such as the car-following

@@ -4,10 +4,11 @@ For every run folder ``<system>_<label>/seed_<k>`` under ``--runs`` (runs traine
 ``frarl train configs/{ba,acc}_frarl_plus.yaml --seed K``, the control
 ``configs/study_ba_frarl_continue.yaml``, or the committed ``results/study/runs``):
 
-1. falsification, per search space (``train``, ``rich``: :data:`frarl.car_following.training.envs.SPACES`):
+1. falsification, per search space (``train``, ``rich``:
+   :data:`frarl.car_following.training.envs.SPACES`):
    ``frarl falsify RUN --runs 3 --budget 1000 --space S`` (each run stops at its first
-   counterexample; into ``RUN/falsification_<S>/``), and with ``--depth-budget B`` one
-   cross-entropy run that spends all B simulations on the lowest robustness
+   counterexample; into ``RUN/falsification_<S>/``), and with ``--depth-budget B`` one cross-entropy
+   run that spends all B simulations on the lowest robustness
    (``RUN/falsification_depth_<S>.json``);
 2. test/random collisions and reverses: the run's ``evaluation/{test,random}.json`` (written by
    ``frarl train``'s final evaluation or ``frarl evaluate``);
@@ -100,7 +101,12 @@ def deepest(run: Path, space: str, budget: int, world: str | None = None) -> dic
 
     In the standstill model ``world`` (default: the run's own).
     """
-    from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for, world_params
+    from frarl.car_following.training.envs import (
+        closed_loop_system,
+        search_space,
+        spec_for,
+        world_params,
+    )
     from frarl.training.post import load_run_policy
     from mtlfalsify.falsify.run import falsify
 

@@ -5,7 +5,8 @@ Issue 12's measurement side, no training: every final policy under ``results/stu
 :mod:`frarl.car_following.scenarios.heldout` (never drawn in training or falsification) and, with
 ``--full-sets``, on the full test and random sets, under the paper's point mass
 (``standstill: reverse``) and with holding brakes (``hold``), each plain and behind the
-safety shield of :mod:`frarl.car_following.shield` (a baseline, reported apart from FRARL's own numbers)::
+safety shield of :mod:`frarl.car_following.shield` (a baseline, reported apart from FRARL's own
+numbers)::
 
     python -m studies.heldout [--n 1000] [--full-sets] [--out results/heldout]
 

@@ -3,9 +3,9 @@
 For every finished ACC run under ``--runs`` (``acc_<label>/seed_<k>``, e.g. the committed
 ``results/study/runs`` and ``results/frarl_plus_hold/runs``) the final deterministic policy is
 rolled out over the set in the world it was trained in (``env.standstill``) and its mean
-return is split by :func:`frarl.car_following.evaluation.reward_terms.acc_reward_terms` into failures, steps
-too close and steps slower than the leader, with the share of steps in each case, the median
-speed ratio on the slow steps and the median margin ``gap - s_safe``. One row per run in
+return is split by :func:`frarl.car_following.evaluation.reward_terms.acc_reward_terms` into
+failures, steps too close and steps slower than the leader, with the share of steps in each case,
+the median speed ratio on the slow steps and the median margin ``gap - s_safe``. One row per run in
 ``per_run.csv`` and ``tables.md`` (mean over seeds per label) under ``--out``::
 
     python -m studies.reward_terms --runs results/study/runs results/frarl_plus_hold/runs

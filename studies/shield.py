@@ -1,7 +1,7 @@
 """The safety-shield baseline over the committed FRARL policies, both standstill worlds.
 
-Issue 12 asks for the shield of :mod:`frarl.car_following.shield` as a clearly labelled baseline beside
-FRARL, never mixed into FRARL's numbers. ``results/shield/measure.sh ba|acc`` runs
+Issue 12 asks for the shield of :mod:`frarl.car_following.shield` as a clearly labelled baseline
+beside FRARL, never mixed into FRARL's numbers. ``results/shield/measure.sh ba|acc`` runs
 ``frarl falsify --shield`` (3 runs, budget 1000, spaces ``train`` and ``rich``) and
 ``frarl evaluate --shield`` (``test`` and ``random``) on copies of the runs
 ``results/study/runs/{ba,acc}_frarl/seed_*`` under ``results/shield/runs/``, in the ``hold``

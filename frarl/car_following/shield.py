@@ -18,8 +18,8 @@ costs in reward. :func:`shielded` wraps a batched policy ``obs (B, 5) -> actions
   the point mass of the paper's model never reverses.
 
 The shield reads the state from the observation (paper Table I: ``gap``, ``v_ego - v_lead``,
-``v_ego`` scaled by :data:`~frarl.car_following.envs.dynamics.OBSERVATION_SCALE`), so it needs no access to
-the simulator and wraps any policy, trained or hand-written.
+``v_ego`` scaled by :data:`~frarl.car_following.envs.dynamics.OBSERVATION_SCALE`), so it needs no
+access to the simulator and wraps any policy, trained or hand-written.
 """
 
 from __future__ import annotations
@@ -60,8 +60,8 @@ def unsafe_next(
     """Whether one step at ``accel`` against a leader braking at ``a_max`` ends inside eq. (12).
 
     Both vehicles advance by the exact constant-acceleration step of
-    :func:`~frarl.car_following.envs.dynamics.advance` (stopping at v = 0), and the result is compared with
-    ``safe_distance(v_ego', v_lead') + margin``.
+    :func:`~frarl.car_following.envs.dynamics.advance` (stopping at v = 0), and the result is
+    compared with ``safe_distance(v_ego', v_lead') + margin``.
     """
     dt = params.dt
     s_ego, v_ego1 = advance(np.zeros_like(gap), v_ego, accel, dt, stop_at_zero=True)

@@ -128,7 +128,8 @@ class EnvConfig:
             imports ``module`` first (docs/frarl_library.md); ``n_envs`` copies train.
         kwargs: Keyword arguments of ``gymnasium.make(id, ...)``.
         safe_distance_weight: w of the dense safe-distance reward term
-            ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.car_following.envs.monitoring` (0: off, the paper).
+            ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.car_following.envs.monitoring` (0: off, the
+            paper).
         action_rate_weight: w of the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
             :func:`frarl.car_following.envs.rewards.action_rate_term` (0: off, the paper).
         keep_up_bonus: b of the keep-up bonus ``+b`` on the steps eq. (14) rewards with 0

@@ -5,8 +5,8 @@ the next rollout has not started. The weights, Adam state and RNGs alone would r
 env's episode on resume; these arrays let it continue each one exactly instead:
 
 - the native VecEnv's simulator arrays and pending actions
-  (:meth:`~frarl.car_following.envs.vec_env.CarFollowingVecEnv.episode_state`), or on a user's env each
-  copy's state and wrapper counters (:class:`frarl.training.gym_episodes.VecGymEpisodes`);
+  (:meth:`~frarl.car_following.envs.vec_env.CarFollowingVecEnv.episode_state`), or on a user's env
+  each copy's state and wrapper counters (:class:`frarl.training.gym_episodes.VecGymEpisodes`);
 - SB3's ``VecMonitor``: running return and length of each env's episode, episodes counted;
 - the agent: ``_last_obs`` and ``_last_episode_starts`` (SB3 would otherwise reset the env
   at ``learn``), and the ``ep_info_buffer`` / ``ep_success_buffer`` the ``rollout/*`` log
@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from frarl.rarl import InputControlledVecEnv
 from frarl.car_following.training.envs import base_env
+from frarl.rarl import InputControlledVecEnv
 from frarl.training.gym_episodes import VecGymEpisodes
 
 

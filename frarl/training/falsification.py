@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from frarl.callback import FrarlCallback
-from frarl.counterexamples import CounterexamplePool, find_counterexamples
 from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, start_gap_floor
 from frarl.car_following.scenarios.base import ScenarioSet
-from frarl.training.config import TrainConfig
 from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
+from frarl.counterexamples import CounterexamplePool, find_counterexamples
+from frarl.training.config import TrainConfig
 from frarl.training.run_folder import RunFolder
 
 

@@ -35,8 +35,8 @@ class FalsifyJob:
         method: Falsifier name.
         budget: Simulations at most.
         seed: Falsifier seed.
-        space: The named search space (:data:`frarl.car_following.training.envs.SPACES`; ``train``: the
-            run config's).
+        space: The named search space (:data:`frarl.car_following.training.envs.SPACES`; ``train``:
+            the run config's).
         shield: Falsify the policy behind the safety shield
             (:func:`frarl.training.run_policy.run_policy`).
     """

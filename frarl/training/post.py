@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from frarl.car_following.evaluation import evaluate
+from frarl.car_following.training.data import fixed_subset, scenario_set
+from frarl.car_following.training.envs import world_params
 from frarl.output_folder import staged_folder
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import TrainConfig, config_to_dict
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import world_params
 from frarl.training.falsify_jobs import FalsifyJob, run_jobs
 from frarl.training.run_folder import (
     FALSIFICATION_LAYOUT,

@@ -187,8 +187,8 @@ def run_policy(cfg: Any, model: Any, shield: bool = False) -> Any:
     """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's, or behind the shield.
 
     ``shield`` wraps a car-following run's deterministic policy in the safety shield of
-    :func:`frarl.car_following.shield.shielded`, with the run's world constants (:func:`world_params`): a
-    labelled baseline (issue 12), never FRARL's own numbers.
+    :func:`frarl.car_following.shield.shielded`, with the run's world constants
+    (:func:`world_params`): a labelled baseline (issue 12), never FRARL's own numbers.
 
     Raises:
         ConfigError: If ``shield`` is asked for a user-env run (the shield reads the
@@ -212,8 +212,8 @@ def falsification_problem(
 ) -> tuple[Any, Spec, Any]:
     """The closed loop (deterministic policy), spec and search space a run is falsified on.
 
-    Car following: :func:`frarl.car_following.training.envs.closed_loop_system` and the named search space;
-    ``shield``: the policy behind the safety shield (:func:`run_policy`). A user env:
+    Car following: :func:`frarl.car_following.training.envs.closed_loop_system` and the named search
+    space; ``shield``: the policy behind the safety shield (:func:`run_policy`). A user env:
     :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers one,
     else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and ``falsification.space``
     (the only space, ``train``).
@@ -224,7 +224,12 @@ def falsification_problem(
     """
     policy = run_policy(cfg, model, shield)
     if not is_user_env(cfg):
-        from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for, world_params
+        from frarl.car_following.training.envs import (
+            closed_loop_system,
+            search_space,
+            spec_for,
+            world_params,
+        )
 
         return (
             closed_loop_system(policy, cfg.system, world_params(cfg.env)),

@@ -39,11 +39,17 @@ from tqdm import tqdm
 
 from frarl.callback import FrarlCallback
 from frarl.car_following.evaluation import evaluate
+from frarl.car_following.training.data import fixed_subset, scenario_set
+from frarl.car_following.training.envs import (
+    env_generator,
+    keep_generator,
+    make_vec_env,
+    world_params,
+)
+from frarl.car_following.training.rarl import RarlAdversary, make_role_env
 from frarl.training import checkpoint as ckpt
 from frarl.training import episode_state
 from frarl.training.config import TrainConfig, save_config
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import env_generator, keep_generator, make_vec_env, world_params
 from frarl.training.falsification import (
     clean_streak,
     frarl_callback,
@@ -53,7 +59,6 @@ from frarl.training.falsification import (
 from frarl.training.init_model import load_initial_weights
 from frarl.training.logs import append_row, make_logger, require_tensorboard, truncate_csv
 from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
-from frarl.car_following.training.rarl import RarlAdversary, make_role_env
 from frarl.training.run_folder import (
     STATUS_FINISHED,
     STATUS_RUNNING,

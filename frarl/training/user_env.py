@@ -24,6 +24,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from frarl import rarl
 from frarl.callback import FrarlCallback
+from frarl.car_following.training.rarl import RarlAdversary
 from frarl.env_checker import check_scenario_env
 from frarl.gym_loop import unwrap_vec_env
 from frarl.scenario_env import ScenarioWrapper
@@ -33,7 +34,6 @@ from frarl.training.env_kwargs import kwargs_problem
 from frarl.training.falsification import callback_options
 from frarl.training.logs import append_row
 from frarl.training.ppo import load_ppo, make_ppo
-from frarl.car_following.training.rarl import RarlAdversary
 from frarl.training.run_policy import evaluate_user_policy
 from frarl.training.trainer import Trainer
 from mtlfalsify.atomic import write_with

@@ -81,8 +81,8 @@ def test_a_typo_in_a_portfolio_is_refused_at_step_0_naming_its_entry():
 
 def test_gradient_runs_in_a_portfolio_round_where_the_closed_loop_is_differentiable():
     from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-    from frarl.training.config import config_from_dict
     from frarl.car_following.training.data import scenario_set
+    from frarl.training.config import config_from_dict
     from frarl.training.ppo import make_ppo
     from mtlfalsify.falsify import InputSignal, SearchSpace
     from mtlfalsify.resources import shipped_spec

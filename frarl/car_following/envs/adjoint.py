@@ -1,9 +1,9 @@
 """The car-following closed loop with a hand-written reverse sweep (numba): fast gradients.
 
 :func:`simulate` steps B closed loops "SB3 mean-action MLP + the dynamics of
-:mod:`frarl.car_following.envs.dynamics`" in one numba kernel and :func:`adjoint` runs the exact reverse-mode
-sweep of the same steps: from the gradient of any scalar with respect to every recorded signal
-at every sample (``(8, B, T)``, e.g. what :class:`mtlfalsify.torch.TorchMonitor` gives back
+:mod:`frarl.car_following.envs.dynamics`" in one numba kernel and :func:`adjoint` runs the exact
+reverse-mode sweep of the same steps: from the gradient of any scalar with respect to every recorded
+signal at every sample (``(8, B, T)``, e.g. what :class:`mtlfalsify.torch.TorchMonitor` gives back
 for the robustness of eq. (9)) to the gradient with respect to the leader's command sequence and
 the initial state. :class:`ClosedLoopFunction` wraps the pair as a ``torch.autograd.Function``,
 so the differentiable decoding of the search space (pchip knots, ``mtlfalsify.torch.space``)
@@ -11,8 +11,8 @@ and the torch monitor stay what they are; only the 500-step closed loop leaves t
 step cost ~30 tiny torch operations forward and backward, ~5 s per simulation; here about
 2 ms per candidate and direction).
 
-The equations are those of :class:`~frarl.car_following.envs.dynamics.CarFollowingBatch`, operation for
-operation in float64: ``advance`` with the leader's (and, with ``standstill="hold"``, the
+The equations are those of :class:`~frarl.car_following.envs.dynamics.CarFollowingBatch`, operation
+for operation in float64: ``advance`` with the leader's (and, with ``standstill="hold"``, the
 ego's) stop at ``s + v^2 / (2 |a|)``, the held ego's effective acceleration, the clips of
 action and accelerations, the frozen terminal sample after a collision, reverse or lane end.
 The policy is the actor's layer stack read from the SB3 model (:func:`read_mlp`): float32
@@ -21,8 +21,8 @@ float32 (torch's float32 GEMM rounds its 64-term sums in another order, so an ac
 differ from the torch policy's in its last float32 bits: the traces agree with the numpy
 rollout to float tolerance, tested, not bit for bit).
 
-Derivatives. The same choices as the torch version (:mod:`frarl.car_following.envs.differentiable`), so the
-two give equal gradients: clamps pass the gradient where the value lies in the closed bounds;
+Derivatives. The same choices as the torch version (:mod:`frarl.car_following.envs.differentiable`),
+so the two give equal gradients: clamps pass the gradient where the value lies in the closed bounds;
 ``action_to_accel``'s kink at u = 0 takes the ``u >= 0`` branch; a stop inside a step
 differentiates ``s + v^2 / (-2 a)``; discrete events (which step a vehicle stops or the pair
 ends) are constants of the sweep.
@@ -39,7 +39,11 @@ import torch
 from numba import njit
 from numpy.typing import NDArray
 
-from frarl.car_following.envs.dynamics import OBSERVATION_BOUND, OBSERVATION_SCALE, CarFollowingParams
+from frarl.car_following.envs.dynamics import (
+    OBSERVATION_BOUND,
+    OBSERVATION_SCALE,
+    CarFollowingParams,
+)
 
 #: Activation codes of :class:`Mlp` layers.
 IDENTITY, TANH, RELU = 0, 1, 2

@@ -100,9 +100,9 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     :mod:`frarl.car_following.envs.monitoring`), ``safe_distance_weight`` (w: add the dense term
     ``w * (rho_t - rho_{t-1})`` of the safe-distance robustness to the reward; default 0),
     ``action_rate_weight`` (w: add the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
-    :func:`~frarl.car_following.envs.rewards.action_rate_term`; default 0), ``keep_up_bonus`` (b: add
-    ``+b`` on the steps eq. (14) rewards with 0, :func:`~frarl.car_following.envs.rewards.keep_up_term`;
-    default 0).
+    :func:`~frarl.car_following.envs.rewards.action_rate_term`; default 0), ``keep_up_bonus`` (b:
+    add ``+b`` on the steps eq. (14) rewards with 0,
+    :func:`~frarl.car_following.envs.rewards.keep_up_term`; default 0).
     ``reset(options={"scenario": Scenario |
     ScenarioSet})`` plays a given scenario; so does a mapping of what
     :func:`~frarl.car_following.envs.closed_loop.default_search_space` decodes (``gap_offset``,
@@ -261,8 +261,9 @@ class CarFollowingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Render the current state as ``render_mode`` asks (gymnasium's convention).
 
         ``"ansi"``: one line with time, gap, safe distance and both velocities;
-        ``"rgb_array"``: a ``(64, 256, 3)`` uint8 top view (:func:`frarl.car_following.envs.render.draw_frame`);
-        ``"human"``: that view in a matplotlib window (also drawn after every reset and step);
+        ``"rgb_array"``: a ``(64, 256, 3)`` uint8 top view
+        (:func:`frarl.car_following.envs.render.draw_frame`); ``"human"``: that view in a matplotlib
+        window (also drawn after every reset and step);
         None: nothing.
         """
         sim = self._sim

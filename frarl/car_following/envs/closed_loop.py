@@ -13,8 +13,8 @@ leader's bounds. x0: ``v_lead0`` (clipped to >= 0), optional ``v_ego0`` (default
 and the initial gap either as ``gap0`` (metres, raised to ``max(s_safe, 1 m)``: the start
 rule) or as ``gap_offset`` (metres above that floor, the paper's [s_safe, s_safe + 40]
 parameterisation, which wastes no search volume). The trace has the signals of
-:data:`~frarl.car_following.envs.dynamics.SIGNAL_NAMES`, shape (B, T); after an episode ends (collision,
-reverse, lane end) every signal holds its terminal value.
+:data:`~frarl.car_following.envs.dynamics.SIGNAL_NAMES`, shape (B, T); after an episode ends
+(collision, reverse, lane end) every signal holds its terminal value.
 """
 
 from __future__ import annotations

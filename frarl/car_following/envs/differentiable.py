@@ -1,19 +1,19 @@
 """The car-following closed loop on torch tensors: a differentiable mtlfalsify System.
 
-:class:`DifferentiableClosedLoop` is a :class:`~frarl.car_following.envs.closed_loop.ClosedLoopSystem`
-(its numpy ``simulate`` is unchanged) that also offers ``simulate_torch``: the same closed
-loop written with torch operations, so the robustness of a trace can be differentiated with
-respect to the leader's initial state and acceleration control points through the policy (a
-torch MLP) and the dynamics. The equations are those of :mod:`frarl.car_following.envs.dynamics`, operation
-for operation (float64 state, float32 observations, the policy's float32 action), so the
-float64 trace equals the numpy simulator's wherever the policy returns the same floats (it
-does for the same module on the same batch; BLAS may round a matmul differently when the
-numpy rollout compacts its batch, a last-ulp difference).
+:class:`DifferentiableClosedLoop` is a
+:class:`~frarl.car_following.envs.closed_loop.ClosedLoopSystem` (its numpy ``simulate`` is
+unchanged) that also offers ``simulate_torch``: the same closed loop written with torch operations,
+so the robustness of a trace can be differentiated with respect to the leader's initial state and
+acceleration control points through the policy (a torch MLP) and the dynamics. The equations are
+those of :mod:`frarl.car_following.envs.dynamics`, operation for operation (float64 state, float32
+observations, the policy's float32 action), so the float64 trace equals the numpy simulator's
+wherever the policy returns the same floats (it does for the same module on the same batch; BLAS may
+round a matmul differently when the numpy rollout compacts its batch, a last-ulp difference).
 
 Two ways to the gradient. For an SB3 actor-critic (:func:`sb3_actor`, :func:`closed_loop`)
-``simulate_torch`` runs the numba closed loop of :mod:`frarl.car_following.envs.adjoint` and its hand-written
-reverse sweep (one ``torch.autograd.Function``, milliseconds per candidate); for any other
-differentiable actor, :meth:`DifferentiableClosedLoop.simulate_autograd` steps the closed loop
+``simulate_torch`` runs the numba closed loop of :mod:`frarl.car_following.envs.adjoint` and its
+hand-written reverse sweep (one ``torch.autograd.Function``, milliseconds per candidate); for any
+other differentiable actor, :meth:`DifferentiableClosedLoop.simulate_autograd` steps the closed loop
 in torch operations and autograd differentiates it (seconds per candidate). Both make the
 choices below, and are tested to give the same gradients.
 
@@ -61,13 +61,14 @@ def closed_loop(
 ) -> ClosedLoopSystem:
     """The closed loop of a batched deterministic policy, differentiable where it can be.
 
-    A policy made by :func:`frarl.car_following.evaluation.evaluate.deterministic_policy` from an SB3
-    Gaussian actor-critic carries that actor-critic (``policy.actor_critic``): its closed
+    A policy made by :func:`frarl.car_following.evaluation.evaluate.deterministic_policy` from an
+    SB3 Gaussian actor-critic carries that actor-critic (``policy.actor_critic``): its closed
     loop is a :class:`DifferentiableClosedLoop` (``simulate`` still runs ``policy``, so the
     trace is the evaluation's; ``simulate_torch`` runs the adjoint of
-    :mod:`frarl.car_following.envs.adjoint`). Any other policy gives a plain :class:`ClosedLoopSystem`.
-    This is the one construction the training paths (``frarl.car_following.training.envs`` and the VecEnv
-    that FRARL's callback falsifies) share, so ``falsification.method: gradient`` works in both.
+    :mod:`frarl.car_following.envs.adjoint`). Any other policy gives a plain
+    :class:`ClosedLoopSystem`. This is the one construction the training paths
+    (``frarl.car_following.training.envs`` and the VecEnv that FRARL's callback falsifies) share, so
+    ``falsification.method: gradient`` works in both.
     """
     actor_critic = getattr(policy, "actor_critic", None)
     if actor_critic is None:
@@ -78,8 +79,8 @@ def closed_loop(
 def sb3_actor(model: Any) -> Actor:
     """The deterministic action of an SB3 Gaussian actor-critic as a differentiable function.
 
-    The same computation as :func:`frarl.car_following.evaluation.evaluate.deterministic_policy`: the mean
-    ``action_net(mlp_extractor.forward_actor(features(obs)))`` clamped to the action box.
+    The same computation as :func:`frarl.car_following.evaluation.evaluate.deterministic_policy`:
+    the mean ``action_net(mlp_extractor.forward_actor(features(obs)))`` clamped to the action box.
     ``model`` is the SB3 model or its ``policy`` (the actor-critic module).
 
     Raises:
@@ -155,7 +156,7 @@ class DifferentiableClosedLoop(ClosedLoopSystem):
     ) -> None:
         super().__init__(system, numpy_policy(actor) if policy is None else policy, params)
         self.actor = actor
-        #: The actor's layers for the adjoint (frarl.car_following.envs.adjoint), None: torch autograd.
+        #: The actor's layers for the adjoint (frarl.car_following.envs.adjoint); None: autograd.
         self.mlp = None
         if isinstance(actor, _MeanAction):
             net = actor.mlp_extractor.policy_net
@@ -183,7 +184,9 @@ class DifferentiableClosedLoop(ClosedLoopSystem):
         state = self._initial_state(x0, commands)
         lo_lead, hi_lead = p.lead_accel_bounds
         commands = torch.clamp(commands, lo_lead, hi_lead)
-        if self.mlp is not None:  # the numba closed loop and its adjoint (frarl.car_following.envs.adjoint)
+        if (
+            self.mlp is not None
+        ):  # the numba closed loop and its adjoint (car_following.envs.adjoint)
             out = ClosedLoopFunction.apply(
                 state["s_lead"], state["v_lead"], state["v_ego"], commands, self.mlp, p
             )
@@ -286,7 +289,7 @@ def _safe_distance(v_follow: Tensor, v_lead: Tensor, p: CarFollowingParams) -> T
 def _advance(
     s: Tensor, v: Tensor, a: Tensor, dt: float, *, stop_at_zero: bool
 ) -> tuple[Tensor, Tensor]:
-    """:func:`frarl.car_following.envs.dynamics.advance` (a stopping vehicle's denominator kept finite)."""
+    """:func:`frarl.car_following.envs.dynamics.advance` (a stopper's denominator kept finite)."""
     v1 = v + a * dt
     s1 = s + v * dt + 0.5 * a * dt * dt
     if stop_at_zero:

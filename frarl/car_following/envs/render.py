@@ -2,9 +2,9 @@
 
 :func:`draw_frame` draws the lane as seen from above, 100 m of it from 10 m behind the ego's
 front bumper: the ego (blue) and the leader (red) as 4.5 m boxes (a length for the picture
-only; the physics has point masses, :mod:`frarl.car_following.envs.dynamics`), the safe distance ahead of
-the ego as a strip that is green while the gap keeps it and orange once it does not. A leader
-beyond the view is a red mark at the right edge. Pure numpy: ``rgb_array`` needs no plotting
+only; the physics has point masses, :mod:`frarl.car_following.envs.dynamics`), the safe distance
+ahead of the ego as a strip that is green while the gap keeps it and orange once it does not. A
+leader beyond the view is a red mark at the right edge. Pure numpy: ``rgb_array`` needs no plotting
 library (SB3's ``VecVideoRecorder`` and gymnasium's ``RecordVideo`` take these frames).
 
 >>> draw_frame(10.0, 40.0, 20.0).shape

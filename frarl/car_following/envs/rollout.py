@@ -1,11 +1,12 @@
 """Batched closed-loop rollouts of a policy over many scenarios (evaluation, falsification).
 
-One loop, :func:`run_closed_loop`, steps a :class:`~frarl.car_following.envs.dynamics.CarFollowingBatch`
-with a policy until every pair's episode has ended, accumulating per-episode returns, outcomes,
-lengths and safe-distance violations (the paper's evaluation counts, section "Evaluation"),
-and optionally recording every signal as a batched :class:`mtlfalsify.Trace`. After its
-episode ends a pair is frozen: every signal holds its value at the terminal sample, so a
-collision stays visible to ``G(...)`` specifications until the end of the trace.
+One loop, :func:`run_closed_loop`, steps a
+:class:`~frarl.car_following.envs.dynamics.CarFollowingBatch` with a policy until every pair's
+episode has ended, accumulating per-episode returns, outcomes, lengths and safe-distance violations
+(the paper's evaluation counts, section "Evaluation"), and optionally recording every signal as a
+batched :class:`mtlfalsify.Trace`. After its episode ends a pair is frozen: every signal holds its
+value at the terminal sample, so a collision stays visible to ``G(...)`` specifications until the
+end of the trace.
 
 A policy is any callable ``obs (B, 5) float32 -> actions (B, 1)`` in [-1, 1] (numpy or
 anything ``np.asarray`` accepts). Only the pairs still running are passed to it.

@@ -29,7 +29,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from frarl.car_following.envs.car_following import TERMINAL, action_space, default_scenarios, observation_space
+from frarl.car_following.envs.car_following import (
+    TERMINAL,
+    action_space,
+    default_scenarios,
+    observation_space,
+)
 from frarl.car_following.envs.closed_loop import ClosedLoopSystem
 from frarl.car_following.envs.dynamics import (
     DEFAULT_PARAMS,
@@ -57,8 +62,8 @@ class CarFollowingVecEnv(VecEnv):
         params: World constants.
         monitor_specs: Put each shipped spec's current robustness in ``infos[i]["robustness"]``
             (online monitors, one set per env since envs restart apart:
-            :mod:`frarl.car_following.envs.monitoring`). Not part of :meth:`episode_state`: after a restore
-            the monitors go on from where they were.
+            :mod:`frarl.car_following.envs.monitoring`). Not part of :meth:`episode_state`: after a
+            restore the monitors go on from where they were.
         safe_distance_weight: w of the dense reward term ``w * (rho_t - rho_{t-1})`` of the
             safe-distance robustness (default 0: none).
         action_rate_weight: w of the smoothness term
@@ -170,8 +175,8 @@ class CarFollowingVecEnv(VecEnv):
         The FRARL hook (:class:`frarl.FrarlCallback` calls it through ``env_method``): ``pool``
         holds what the search space decodes (``gap_offset``/``gap0``, ``v_lead0``, ``a_lead``,
         batched), turned into scenarios by
-        :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values`; the other episodes come
-        from the scenarios this env was built with. An empty pool (None) or a ratio of 0
+        :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values`; the other episodes
+        come from the scenarios this env was built with. An empty pool (None) or a ratio of 0
         restores those.
         """
         base = self._base_scenarios if self._base_scenarios is not None else default_scenarios()
@@ -189,7 +194,8 @@ class CarFollowingVecEnv(VecEnv):
         """The batched closed loop of ``policy`` in this world (what FRARL falsifies).
 
         Differentiable for an SB3 actor-critic's mean action
-        (:func:`frarl.car_following.envs.differentiable.closed_loop`: ``falsification.method: gradient``).
+        (:func:`frarl.car_following.envs.differentiable.closed_loop`:
+        ``falsification.method: gradient``).
         """
         if getattr(policy, "actor_critic", None) is not None:  # torch is there: SB3 made it
             from frarl.car_following.envs.differentiable import closed_loop

@@ -1,7 +1,11 @@
 """Evaluation of trained policies: batched deterministic rollouts and the paper's metrics."""
 
 from frarl.car_following.evaluation.evaluate import deterministic_policy, evaluate, system_specs
-from frarl.car_following.evaluation.metrics import EvaluationMetrics, RobustnessSummary, summarize_episodes
+from frarl.car_following.evaluation.metrics import (
+    EvaluationMetrics,
+    RobustnessSummary,
+    summarize_episodes,
+)
 
 __all__ = [
     "EvaluationMetrics",

@@ -3,11 +3,11 @@
 The paper evaluates deterministic policies (section "Evaluation": "during the evaluation and
 falsification phases, deterministic policies are used") over the test split and over random
 scenarios. :func:`evaluate` rolls the policy out over every scenario at once through
-:func:`frarl.car_following.envs.rollout.rollout` (one batched simulator; the policy sees all running cars in
-one forward pass per step) and reduces the episodes with
-:func:`frarl.car_following.evaluation.metrics.summarize_episodes`. With ``specs`` the traces are recorded
-and every spec of ``specs/frarl/<system>.mtl`` is monitored; traces are recorded in chunks of
-``chunk`` scenarios so memory stays bounded (8 signals x 501 samples x 8 bytes per scenario).
+:func:`frarl.car_following.envs.rollout.rollout` (one batched simulator; the policy sees all running
+cars in one forward pass per step) and reduces the episodes with
+:func:`frarl.car_following.evaluation.metrics.summarize_episodes`. With ``specs`` the traces are
+recorded and every spec of ``specs/frarl/<system>.mtl`` is monitored; traces are recorded in chunks
+of ``chunk`` scenarios so memory stays bounded (8 signals x 501 samples x 8 bytes per scenario).
 """
 
 from __future__ import annotations

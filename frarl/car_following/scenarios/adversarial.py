@@ -3,11 +3,11 @@
 In FRARL (paper, section "Falsification-Based RARL", Algorithm 1) the falsifier proposes the
 leader's initial position and velocity x0 and its acceleration sequence u; the environment is
 re-initialised with them. :func:`adversarial_scenarios` turns such proposals into a
-:class:`~frarl.car_following.scenarios.base.ScenarioSet` that respects the physics: accelerations are clipped
-to ``lead_accel_bounds`` (braking at most a_max), leader velocities to >= 0, and the initial
-gap is raised to ``max(s_safe, min_start_gap)`` (the paper: "the leading vehicle is initially
-at least as far away from the ego vehicle as the safe distance"). :class:`ScenarioPool` keeps
-the most recent ones for training to mix in.
+:class:`~frarl.car_following.scenarios.base.ScenarioSet` that respects the physics: accelerations
+are clipped to ``lead_accel_bounds`` (braking at most a_max), leader velocities to >= 0, and the
+initial gap is raised to ``max(s_safe, min_start_gap)`` (the paper: "the leading vehicle is
+initially at least as far away from the ego vehicle as the safe distance"). :class:`ScenarioPool`
+keeps the most recent ones for training to mix in.
 """
 
 from __future__ import annotations
@@ -17,7 +17,12 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams, place_leader, start_gap_floor
+from frarl.car_following.envs.dynamics import (
+    DEFAULT_PARAMS,
+    CarFollowingParams,
+    place_leader,
+    start_gap_floor,
+)
 from frarl.car_following.scenarios.base import ScenarioSet
 from mtlfalsify.errors import ConfigError
 
@@ -66,10 +71,10 @@ def scenarios_from_values(
 
     ``values`` holds ``v_lead0`` (N,), optionally ``v_ego0`` (N,, default v_lead0), the initial
     gap as ``gap_offset`` (metres above the start floor max(s_safe, 1 m), as
-    :class:`~frarl.car_following.envs.closed_loop.ClosedLoopSystem` places the leader) or ``gap0`` (metres),
-    and ``a_lead`` (N, T): the leader's acceleration per 25 Hz step (the first ``max_steps``
-    samples are used, so an env replays a falsifier's simulation step for step). Scalars and
-    1-D ``a_lead`` count as one scenario.
+    :class:`~frarl.car_following.envs.closed_loop.ClosedLoopSystem` places the leader) or ``gap0``
+    (metres), and ``a_lead`` (N, T): the leader's acceleration per 25 Hz step (the first
+    ``max_steps`` samples are used, so an env replays a falsifier's simulation step for step).
+    Scalars and 1-D ``a_lead`` count as one scenario.
 
     Raises:
         ConfigError: If a value is missing.

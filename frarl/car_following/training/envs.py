@@ -1,7 +1,7 @@
 """The training side's view of the car-following world: envs, policies, closed loop, spec.
 
-Everything training needs from :mod:`frarl.car_following.envs` and :mod:`mtlfalsify` goes through here, so
-the trainer, the adversaries and the evaluation agree on one construction of each:
+Everything training needs from :mod:`frarl.car_following.envs` and :mod:`mtlfalsify` goes through
+here, so the trainer, the adversaries and the evaluation agree on one construction of each:
 
 - :func:`make_vec_env`: the native batched VecEnv, wrapped in SB3's ``VecMonitor`` (episode
   statistics for the ``rollout/*`` log keys);
@@ -134,8 +134,8 @@ def closed_loop_system(
     """The black box Sigma of the paper: the deterministic policy in the car-following loop.
 
     For an SB3 actor-critic the system is also differentiable (``simulate_torch``, see
-    :mod:`frarl.car_following.envs.differentiable`), so ``falsification.method: gradient`` can attack it;
-    its numpy ``simulate`` is the same either way. ``params``: the world (e.g. the run's
+    :mod:`frarl.car_following.envs.differentiable`), so ``falsification.method: gradient`` can
+    attack it; its numpy ``simulate`` is the same either way. ``params``: the world (e.g. the run's
     :func:`world_params`).
     """
     from frarl.car_following.envs.differentiable import closed_loop
@@ -148,8 +148,8 @@ def candidates_to_scenarios(
 ) -> ScenarioSet:
     """Turn falsifier candidates (closed-loop x0 and inputs, batched) into env scenarios.
 
-    :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values` on their union: the leader is
-    placed exactly as :class:`ClosedLoopSystem` places it, and the first ``max_steps`` input
-    samples are the per-step accelerations, so the env replays the falsifier's simulation.
+    :func:`~frarl.car_following.scenarios.adversarial.scenarios_from_values` on their union: the
+    leader is placed exactly as :class:`ClosedLoopSystem` places it, and the first ``max_steps``
+    input samples are the per-step accelerations, so the env replays the falsifier's simulation.
     """
     return scenarios_from_values({**x0, **inputs})

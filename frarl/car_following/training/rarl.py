@@ -31,8 +31,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from frarl import rarl
 from frarl.car_following.scenarios.base import ScenarioSet
-from frarl.training.config import TrainConfig
 from frarl.car_following.training.envs import env_generator, keep_generator, make_vec_env
+from frarl.training.config import TrainConfig
 from frarl.training.ppo import load_ppo, make_ppo
 
 if TYPE_CHECKING:

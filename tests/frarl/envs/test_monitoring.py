@@ -132,7 +132,11 @@ def test_the_dense_term_alone_monitors_only_its_spec_and_rewards_the_same(system
 
 
 def test_lockstep_state_formula_monitors_equal_the_offline_prefix_at_every_step():
-    from frarl.car_following.envs.monitoring import EpisodeMonitor, is_state_formula, monitored_formulas
+    from frarl.car_following.envs.monitoring import (
+        EpisodeMonitor,
+        is_state_formula,
+        monitored_formulas,
+    )
 
     specs = _specs("ba")
     assert all(is_state_formula(f.child) for f, _ in monitored_formulas("ba").values())

@@ -7,16 +7,16 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
 
-from frarl.counterexamples import find_counterexamples
 from frarl.car_following.envs.closed_loop import ClosedLoopSystem
 from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-from frarl.rarl import InputControlledVecEnv
 from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import base_env, make_vec_env, spec_for
+from frarl.car_following.training.rarl import RarlAdversary, make_role_env
+from frarl.counterexamples import find_counterexamples
+from frarl.rarl import InputControlledVecEnv
 from frarl.training.falsification import falsify_policy, frarl_callback, pool_scenarios
 from frarl.training.ppo import make_ppo
-from frarl.car_following.training.rarl import RarlAdversary, make_role_env
 
 
 def accelerate(obs):

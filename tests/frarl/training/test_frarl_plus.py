@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from frarl.callback import FrarlCallback
+from frarl.car_following.training.envs import search_space
 from frarl.counterexamples import CounterexamplePool
 from frarl.replay import perturb, replay_set, space_bounds, worst_rows
 from frarl.reporting import curve_values, steps_label
 from frarl.training.config import SEARCH_SPACES, config_from_dict, load_config
-from frarl.car_following.training.envs import search_space
 from frarl.training.init_model import initial_model_path, load_initial_weights
 from frarl.training.schedules import LogStdSchedule, log_std_cap
 from mtlfalsify.errors import ConfigError
@@ -48,8 +48,8 @@ def test_unknown_space_is_a_located_config_error(tmp_path):
 
 
 def test_cli_space_names_are_the_configs():
-    from frarl.cli import SPACES, STANDSTILL_MODES
     from frarl.car_following.envs.dynamics import STANDSTILL_MODES as MODES
+    from frarl.cli import SPACES, STANDSTILL_MODES
 
     assert SPACES == SEARCH_SPACES
     assert STANDSTILL_MODES == MODES

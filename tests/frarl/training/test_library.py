@@ -14,10 +14,10 @@ import frarl
 from frarl.car_following.envs.car_following import CarFollowingEnv
 from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_search_space
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-from frarl.examples import pendulum
-from frarl.gym_loop import GymClosedLoop
 from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import base_env
+from frarl.examples import pendulum
+from frarl.gym_loop import GymClosedLoop
 from frarl.training.falsification import pool_scenarios
 from frarl.training.ppo import make_ppo
 from frarl.training.run_folder import RunFolder

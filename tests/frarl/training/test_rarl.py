@@ -18,8 +18,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from frarl import rarl
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-from frarl.examples import pendulum
 from frarl.car_following.training.data import scenario_set
+from frarl.examples import pendulum
 from frarl.training.ppo import make_ppo, use_one_torch_thread
 from frarl.training.run_folder import RunFolder
 from frarl.training.trainer import resume, train

@@ -1,8 +1,8 @@
 """``frarl falsify --shield`` and ``frarl evaluate --shield``: the shield baseline on a run.
 
 The policy is a planted reckless one (full throttle whatever it sees), so the plain policy is
-falsified at once and collides, while behind the safety shield of :mod:`frarl.car_following.shield` it is
-neither; the shielded results are saved apart from the policy's own.
+falsified at once and collides, while behind the safety shield of :mod:`frarl.car_following.shield`
+it is neither; the shielded results are saved apart from the policy's own.
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ import json
 import pytest
 import torch
 
-from frarl.cli import main
 from frarl.car_following.evaluation import evaluate
 from frarl.car_following.shield import shielded
 from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import world_params
+from frarl.cli import main
 from frarl.training.post import evaluate_run, load_run_policy
 from frarl.training.run_policy import run_policy
 

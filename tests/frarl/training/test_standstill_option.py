@@ -13,11 +13,16 @@ import json
 import numpy as np
 import pytest
 
-from frarl.cli import main
 from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
-from frarl.training.config import load_config
 from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import base_env, closed_loop_system, make_vec_env, world_params
+from frarl.car_following.training.envs import (
+    base_env,
+    closed_loop_system,
+    make_vec_env,
+    world_params,
+)
+from frarl.cli import main
+from frarl.training.config import load_config
 from mtlfalsify.errors import ConfigError
 
 

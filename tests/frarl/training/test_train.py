@@ -172,9 +172,9 @@ def test_tensorboard_without_the_package_is_a_clear_error(tiny, tmp_path, monkey
 
 
 def test_resume_restores_the_falsified_pool_into_the_env(tiny, tmp_path):
+    from frarl.car_following.training.envs import base_env
     from frarl.counterexamples import CounterexamplePool
     from frarl.training.config import load_config
-    from frarl.car_following.training.envs import base_env
     from frarl.training.falsification import pool_scenarios
     from frarl.training.trainer import Trainer
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from frarl.cli import main
 from frarl.car_following.evaluation.evaluate import deterministic_policy
+from frarl.cli import main
 from frarl.examples import pendulum
 from frarl.scenario_env import scenario_row
 from frarl.training.post import load_run_policy
