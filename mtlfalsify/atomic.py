@@ -118,8 +118,12 @@ def atomic_write(
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write mode must be 'w' or 'wb', not {mode!r}")
-    text = {} if "b" in mode else {"encoding": encoding, "newline": newline}
-    with _staged(Path(path), ".tmp", overwrite) as (fd, _), os.fdopen(fd, mode, **text) as handle:
+    binary = "b" in mode  # binary files take no encoding and no newline translation
+    encoding, newline = (None, None) if binary else (encoding, newline)
+    with (
+        _staged(Path(path), ".tmp", overwrite) as (fd, _),
+        os.fdopen(fd, mode, encoding=encoding, newline=newline) as handle,
+    ):
         yield handle
 
 

@@ -397,7 +397,7 @@ class RowParser:
         self._pending, self._open = text, len(partial)
         if len(partial.rstrip(b"\r")) > MAX_LINE_BYTES:
             if self._blank:  # the held blank line is a row now, and the earlier error
-                self._parse(text, self._line, self._previous)
+                self._parse(_Body(text), self._line, self._previous)
             raise _long_line(len(partial), self.where, self._line + self._blank, ended=False)
 
     def _parse(self, body: _Body, first: int, previous: tuple[float, int] | None) -> FloatArray:
@@ -457,7 +457,7 @@ class RowParser:
                 body.text().decode("utf-8")
             except UnicodeDecodeError as exc:
                 starts = _line_bounds(body)[0]
-                line = first + int(np.searchsorted(starts, exc.start, side="right")) - 1
+                line: int | None = first + int(np.searchsorted(starts, exc.start, side="right")) - 1
             else:  # pragma: no cover - pandas decodes in chunks; the text as a whole is fine
                 line = None
             raise _LineError(
@@ -803,6 +803,7 @@ def _judge_cells(
         for chunk in rows:
             values, bad = _judge_chunk(chunk, names, where, first + offset)
             if bad is not None:
+                assert bad.row is not None  # _judge_chunk locates the cell it judges bad
                 parts.append(values[: bad.row - first - offset])
                 return np.concatenate(parts), bad
             parts.append(values)

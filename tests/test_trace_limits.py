@@ -225,3 +225,15 @@ def test_a_quoted_cell_with_commas_is_shown_cut(tmp_path):
         read_trace(path)
     assert info.value.message.endswith("... (10000 characters)")
     assert len(str(info.value)) < 200
+
+
+def test_a_held_blank_line_before_an_endless_line_is_the_error(monkeypatch):
+    # a piece ends on a blank line, the next brings a line over the limit: the blank line is
+    # the earlier error (csv_io passed the bytes, not a _Body, and raised AttributeError)
+    monkeypatch.setattr(csv_io, "MAX_CELL_BYTES", 50)
+    monkeypatch.setattr(csv_io, "MAX_LINE_BYTES", 100)
+    parser = csv_io.RowParser("tr.csv")
+    parser.feed(b"time,x\n0,1\n")
+    parser.feed(b"1,2\n\n")
+    with pytest.raises(TraceError, match=r"^tr\.csv: line 4: error: row without any value"):
+        parser.feed(b"2," + b"3" * 200)
