@@ -34,6 +34,7 @@ SYSTEMS: dict[str, str] = {
     "chasing-cars": "mtlfalsify.systems.chasing_cars:ChasingCars",
     "at": "mtlfalsify.systems.automatic_transmission:AutomaticTransmission",
     "afc": "mtlfalsify.systems.afc:AbstractFuelControl",
+    "f16": "mtlfalsify.systems.f16:F16",
 }
 
 #: Built-in systems that also simulate on torch tensors, by the same names: the same
