@@ -115,6 +115,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--instance", type=int, help="the system's input instance (chasing-cars: 1 or 2, default 2)"
     )
+    corners = parser.add_mutually_exclusive_group()
+    corners.add_argument(
+        "--corners",
+        type=int,
+        metavar="N",
+        help="simulate N structured extremes of the input box first (signal corners: every "
+        "input held at a bound; faces: one input at a bound, the others at mid; then random "
+        "vertices), inside the budget; default: 2^m corners + 2m faces + 2^m vertices for m "
+        "inputs and initial states",
+    )
+    corners.add_argument(
+        "--no-corners",
+        dest="corners",
+        action="store_const",
+        const=0,
+        help="no corner phase: the falsifier proposes from the first simulation",
+    )
     parser.add_argument(
         "--keep-searching",
         action="store_true",
@@ -185,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
             options=options,
             stop_on_falsification=not args.keep_searching,
             max_time=args.max_time,
+            corners=args.corners,
         )
         for i in range(args.runs)
     ]
@@ -226,6 +244,12 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise ConfigError(
             f"--seed must be a non-negative integer with --seed + --runs - 1 at most 2**63 - 1, "
             f"got {args.seed}"
+        )
+    from mtlfalsify.falsify.corners import MAX_CORNERS
+
+    if args.corners is not None and not 0 <= args.corners <= MAX_CORNERS:
+        raise ConfigError(
+            f"--corners must be an integer in [0, {MAX_CORNERS:,}], got {args.corners}"
         )
     if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
         raise ConfigError(

@@ -151,9 +151,10 @@ class FalsificationResult:
     ``falsified`` is ``robustness < 0`` (never set for robustness >= 0). ``simulations`` counts
     every simulated candidate; ``simulations_to_falsification`` is the 1-based position of the
     first falsifying candidate in proposal order (what a one-at-a-time run of the same
-    falsifier would have used), None when not falsified. ``simulation_time`` is spent in
-    ``System.simulate``, ``robustness_time`` in the monitor, ``falsifier_time`` in everything
-    else (proposals, decoding, bookkeeping).
+    falsifier would have used), None when not falsified. ``corners`` is the length of the
+    corner phase (:mod:`mtlfalsify.falsify.corners`), the first round's proposals.
+    ``simulation_time`` is spent in ``System.simulate``, ``robustness_time`` in the monitor,
+    ``falsifier_time`` in everything else (proposals, decoding, bookkeeping).
     """
 
     falsified: bool
@@ -175,6 +176,7 @@ class FalsificationResult:
     spec_name: str = ""
     spec_text: str = ""
     input_names: tuple[str, ...] = ()
+    corners: int = 0
 
     @property
     def inputs(self) -> dict[str, FloatArray]:
@@ -204,6 +206,7 @@ class FalsificationResult:
             "input_names": list(self.input_names),
             "simulations": self.simulations,
             "simulations_to_falsification": self.simulations_to_falsification,
+            "corners": self.corners,
             "wall_time": self.wall_time,
             "simulation_time": self.simulation_time,
             "robustness_time": self.robustness_time,
@@ -324,6 +327,7 @@ class FalsificationResult:
             spec_name=data["spec_name"],
             spec_text=data["spec_text"],
             input_names=tuple(data["input_names"]),
+            corners=data.get("corners", 0),  # results written before the corner phase: none
         )
 
 

@@ -26,6 +26,14 @@ falsifiable within budget (measurements in ``docs/falsification.md``).
 Defaults differ from S-TaLiRo's in two places, both measured on the chasing-cars benchmark
 (``docs/falsification.md``): smoothing 0.3 instead of 0.5, and elitism on.
 
+Restarts (``patience``): when the least robustness found has not improved for ``patience``
+rounds in a row, the search has stalled (the Gaussian's deviations at their floor, the cells'
+mass on a few cells, the elite unchanged): the distribution and the elite are reset to the
+first round's, and the search continues from the generator's current state, a new stream of
+samples. The best point found stays the run's result (:func:`~mtlfalsify.falsify.falsify`
+keeps it), so a restart only spends the rest of the budget elsewhere. ``patience=0`` never
+restarts (the method as published).
+
 The first round is uniform in every family (the piecewise family starts uniform; the Gaussian
 starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
 """
@@ -51,6 +59,8 @@ FAMILIES = ("piecewise", "gaussian", "mixed")
 
 #: The most cells per coordinate of the piecewise family (a (d, cells) table of floats).
 MAX_CELLS = 10_000
+#: The largest ``patience`` (rounds), far beyond any budget's round count.
+MAX_PATIENCE = 1_000_000
 
 
 class CrossEntropy(Falsifier):
@@ -67,6 +77,8 @@ class CrossEntropy(Falsifier):
         truncate: Resample (instead of clip) Gaussian coordinates outside [0, 1].
         keep_elite: Select the elite from this round and the previous elite together
             (elitist cross-entropy), instead of from this round alone.
+        patience: Rounds without a new least robustness after which the search restarts
+            from the first round's distribution (0: never).
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
     """
 
@@ -84,6 +96,7 @@ class CrossEntropy(Falsifier):
         min_std: float = 0.02,
         truncate: bool = False,
         keep_elite: bool = True,
+        patience: int = 10,
         seed: Seed = 0,
     ) -> None:
         super().__init__(seed=seed)
@@ -96,6 +109,7 @@ class CrossEntropy(Falsifier):
         self.min_std = min_std
         self.truncate = truncate
         self.keep_elite = keep_elite
+        self.patience = patience
 
     @property
     def batch_size(self) -> int:
@@ -109,6 +123,7 @@ class CrossEntropy(Falsifier):
             )
         check_count("cross-entropy", "samples", self.samples, 1, MAX_POINTS_PER_ROUND)
         check_count("cross-entropy", "cells", self.cells, 1, MAX_CELLS)
+        check_count("cross-entropy", "patience", self.patience, 0, MAX_PATIENCE)
         for name in ("elite_fraction", "mixture_weight"):
             if not 0 < getattr(self, name) <= 1:
                 raise ConfigError(f"cross-entropy: {name} must lie in (0, 1]")
@@ -116,6 +131,15 @@ class CrossEntropy(Falsifier):
             raise ConfigError("cross-entropy: smoothing must lie in [0, 1)")
         if not self.min_std > 0:
             raise ConfigError("cross-entropy: min_std must be positive")
+        self._best = math.inf
+        self._stalled = 0
+        #: Rounds at which the search restarted (1-based, counting every told round).
+        self.restart_rounds: list[int] = []
+        self._told_rounds = 0
+        self._restart()
+
+    def _restart(self) -> None:
+        """The first round's state: uniform families, no elite."""
         self.probabilities = np.full((self.dim, self.cells), 1.0 / self.cells)
         self.mean = np.full(self.dim, 0.5)
         self.std = np.full(self.dim, 1.0 / math.sqrt(12.0))
@@ -154,8 +178,16 @@ class CrossEntropy(Falsifier):
         return np.clip(points, 0.0, 1.0)
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
-        """Fit both families to the elite of this round and smooth toward the old fit."""
+        """Fit both families to the elite of this round and smooth toward the old fit.
+
+        After the fit, a round that leaves the least robustness where it was counts toward
+        ``patience``; at ``patience`` such rounds in a row the search restarts.
+        """
         p, rho = check_told(points, robustness, self.dim)
+        self._told_rounds += 1
+        round_best = float(rho.min())
+        improved = round_best < self._best
+        self._best = min(self._best, round_best)
         n_elite = max(1, math.ceil(self.elite_fraction * len(rho)))
         if self.keep_elite:
             p = np.concatenate([self._elite, p])
@@ -172,3 +204,8 @@ class CrossEntropy(Falsifier):
         elite_std = elite.std(axis=0) if n_elite > 1 else np.zeros(self.dim)
         self.std = np.maximum(a * self.std + (1 - a) * elite_std, self.min_std)
         self._first_round = False
+        self._stalled = 0 if improved else self._stalled + 1
+        if self.patience and self._stalled >= self.patience:
+            self.restart_rounds.append(self._told_rounds)
+            self._stalled = 0
+            self._restart()

@@ -29,6 +29,7 @@ import numpy as np
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.base import FalsificationResult, Falsifier, FloatArray, RoundRecord, Seed
 from mtlfalsify.falsify.candidates import RoundCallback, RoundCandidates
+from mtlfalsify.falsify.corners import check_corner_count, corner_points, default_corner_count
 from mtlfalsify.falsify.registry import make_falsifier
 from mtlfalsify.falsify.space import SearchSpace
 from mtlfalsify.falsify.system import System
@@ -97,13 +98,17 @@ def falsify(
     on_round: RoundCallback | None = None,
     max_time: float | None = None,
     runs: int | None = None,
+    corners: int | None = None,
 ) -> FalsificationResult | list[FalsificationResult]:
     """Search ``space`` for an initial state and input that minimise ``spec``'s robustness.
 
     Solves ``min_{x0, u} rho(phi, y(x0, u), 0)`` (the paper's eq. (7)) by black-box search:
     each round the falsifier proposes a batch of unit-box points, they are decoded by
     ``space``, simulated in one ``system.simulate`` call and monitored, and their robustness
-    is told back. The run stops after ``budget`` simulations, after the round during which
+    is told back. The first round is the corner phase
+    (:mod:`~mtlfalsify.falsify.corners`): the box's signal corners, faces and random vertices,
+    simulated before the falsifier's first proposal, counted in the budget and not told to the
+    falsifier. The run stops after ``budget`` simulations, after the round during which
     ``max_time`` seconds of wall time have passed, or at the first round with a robustness < 0
     when ``stop_on_falsification``.
 
@@ -126,6 +131,10 @@ def falsify(
             so a run may overshoot it by one round); None: no limit.
         runs: None for one run; an integer ``n`` for ``n`` independent runs with the seeds
             ``seed, seed + 1, ...`` (``seed`` must be an int), returned as a list.
+        corners: Length of the corner phase (at most ``budget`` of it is simulated); None:
+            :func:`~mtlfalsify.falsify.corners.default_corner_count` (``2^m`` signal corners
+            for ``m`` inputs and initial states, ``2 m`` faces, ``2^m`` random vertices);
+            0: none, the falsifier proposes from the start.
 
     Returns:
         The :class:`FalsificationResult` (a list of ``runs`` of them with ``runs``);
@@ -153,6 +162,7 @@ def falsify(
                 stop_on_falsification=stop_on_falsification,
                 on_round=on_round,
                 max_time=max_time,
+                corners=corners,
             )
             for i in range(runs)
         ]
@@ -160,15 +170,18 @@ def falsify(
         raise ConfigError(f"budget must be a positive number of simulations, got {budget!r}")
     if max_time is not None and not (isinstance(max_time, (int, float)) and max_time > 0):
         raise ConfigError(f"max_time must be a positive number of seconds, got {max_time!r}")
+    count = default_corner_count(space) if corners is None else check_corner_count(corners)
     start = time.perf_counter()
     falsifier = prepare_falsifier(system, spec, space, method, seed, options)
+    phase = corner_points(space, min(count, int(budget)), seed)
     simulation_time = robustness_time = 0.0
     best_rho, best_point, best_trace = math.inf, None, None
     first_falsifying: int | None = None
     history: list[RoundRecord] = []
     used = 0
     while used < budget:
-        points = falsifier.ask(min(falsifier.batch_size, budget - used))
+        in_phase = used == 0 and len(phase) > 0
+        points = phase if in_phase else falsifier.ask(min(falsifier.batch_size, budget - used))
         x0, inputs = space.decode(points)
         tick = time.perf_counter()
         traces = system.simulate(x0, inputs, space.times)
@@ -176,7 +189,8 @@ def falsify(
         rho = _robustness(spec, traces, len(points))
         simulation_time += tock - tick
         robustness_time += time.perf_counter() - tock
-        falsifier.tell(points, rho)
+        if not in_phase:
+            falsifier.tell(points, rho)
         i = int(np.argmin(rho))
         if best_point is None or rho[i] < best_rho:
             best_rho, best_point = float(rho[i]), points[i].copy()
@@ -222,6 +236,7 @@ def falsify(
         spec_name=str(getattr(spec, "name", "")),
         spec_text=str(getattr(spec, "text", "")),
         input_names=tuple(space.inputs),
+        corners=len(phase),
     )
 
 

@@ -318,7 +318,8 @@ class SearchSpace:
     ) -> tuple[dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]]:
         """Map unit-box points ``(B, d)`` to ``x0`` and control points.
 
-        Values map affinely, ``lo + u (hi - lo)``. Control times are the knot times
+        Values map affinely, ``lo + u (hi - lo)`` (clipped to ``[lo, hi]``, which only
+        removes rounding). Control times are the knot times
         (``linear``/``pchip``: ``linspace(0, H, k)``) or segment start times (``constant``:
         equal segments, or the dwell-respecting stick-breaking map of the module docstring).
 
@@ -330,13 +331,14 @@ class SearchSpace:
         x0 = {}
         col = 0
         for name, (lo, hi) in self.initial.items():
-            x0[name] = lo + p[:, col] * (hi - lo)
+            # the clip removes rounding only: lo + 1 * (hi - lo) can exceed hi by an ulp
+            x0[name] = np.clip(lo + p[:, col] * (hi - lo), lo, hi)
             col += 1
         controls = {}
         for name, sig in self.inputs.items():
             k = sig.control_points
             lo, hi = sig.bounds
-            values = lo + p[:, col : col + k] * (hi - lo)
+            values = np.clip(lo + p[:, col : col + k] * (hi - lo), lo, hi)
             col += k
             if sig.min_dwell is not None:
                 starts = self._switch_times(p[:, col : col + k - 1], sig)

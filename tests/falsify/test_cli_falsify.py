@@ -131,6 +131,22 @@ def test_existing_output_needs_force(tmp_path, capsys):
         (["--system", "mtlfalsify.trace:Trace", "--spec", f"{ARCH}/CC1.mtl"], "without arguments"),
         (["--system", "json:JSONDecoder", "--spec", f"{ARCH}/CC1.mtl"], "no simulate"),
         (["--spec", f"{ARCH}/CC1.mtl"], ""),
+        (
+            ["--system", "chasing-cars", "--spec", f"{ARCH}/CC1.mtl", "--corners", "-1"],
+            "--corners must be an integer in [0, 100,000], got -1",
+        ),
+        (
+            ["--system", "chasing-cars", "--spec", f"{ARCH}/CC1.mtl", "--corners", "100001"],
+            "--corners must be an integer in [0, 100,000]",
+        ),
+        (
+            ["--system", "chasing-cars", "--spec", f"{ARCH}/CC1.mtl", "--corners", "two"],
+            "argument --corners: invalid int value",
+        ),
+        (
+            ["--system", "at", "--spec", f"{ARCH}/AT1.mtl", "--corners", "4", "--no-corners"],
+            "not allowed with argument --corners",
+        ),
     ],
 )
 def test_bad_input_exits_2(argv, message, capsys):
@@ -177,3 +193,19 @@ def test_help_names_every_built_in_falsifier(capsys):
     assert cli.main(["falsify", "--help"]) == 0
     shown = " ".join(capsys.readouterr().out.split())  # argparse wraps the help
     assert all(name in shown for name in BUILTIN_FALSIFIERS)
+
+
+def test_corner_phase_from_the_command_line(tmp_path, capsys):
+    """AT1's counterexample (full throttle, no brake) is signal corner 3; --no-corners misses it."""
+    common = ["--system", "at", "--spec", f"{ARCH}/AT1.mtl", "--budget", "60"]
+    assert main(*common, "--out", str(tmp_path / "on")) == 1
+    saved = json.loads((tmp_path / "on" / "result.json").read_text())
+    assert saved["corners"] == 4 + 4 + 4
+    assert saved["simulations_to_falsification"] == 3
+    assert main(*common, "--no-corners", "--out", str(tmp_path / "off")) == 0
+    assert json.loads((tmp_path / "off" / "result.json").read_text())["corners"] == 0
+    assert main(*common, "--corners", "2", "--out", str(tmp_path / "two")) == 0  # 00, 01 only
+    assert cli.main(["falsify", "--help"]) == 0
+    shown = " ".join(capsys.readouterr().out.split())
+    assert "--corners N" in shown
+    assert "--no-corners no corner phase" in shown

@@ -428,7 +428,7 @@ def test_an_error_in_simulate_torch_is_exit_2_located(tmp_path, monkeypatch, spe
     """
     module = _module(tmp_path, monkeypatch, body)
     argv = ["--system", f"{module}:Torch", "--spec", spec, "--budget", "4", "--method", "gradient"]
-    assert falsify(*argv) == 2
+    assert falsify(*argv, "--no-corners") == 2  # (the corner phase would spend the 4 sims)
     err = capsys.readouterr().err
     assert "simulate_torch() raised ValueError: no gradient here" in err
     assert f"{module}.py:{_line_of(tmp_path, module, 'FAILS HERE')}:" in err

@@ -138,7 +138,9 @@ def test_stop_on_falsification_false_spends_the_budget(bowl_problem):
     assert full.simulations == 400
     assert full.robustness <= first.robustness
     assert full.simulations_to_falsification == first.simulations_to_falsification
-    assert [r.simulations for r in full.history] == list(range(50, 401, 50))
+    # round 1 is the corner phase: m = 5 groups (4 initial states, u) give 2^5 signal corners,
+    # 2 * 5 faces and 2^5 random vertices; then rounds of 50 and a partial last one
+    assert [r.simulations for r in full.history] == [74, *range(124, 400, 50), 400]
     assert all(
         a.best_robustness >= b.best_robustness
         for a, b in zip(full.history, full.history[1:], strict=False)
@@ -157,7 +159,7 @@ def test_progress_callback_and_timing(bowl_problem):
         seed=0,
         progress=lambda n, b: calls.append((n, b)),
     )
-    assert [n for n, _ in calls] == [50, 100, 120]
+    assert [n for n, _ in calls] == [74, 120]  # the corner phase (74), then 46 of uniform's 50
     assert calls[-1][1] == result.robustness
     assert result.wall_time >= result.simulation_time + result.robustness_time
     assert result.falsifier_time >= 0
@@ -173,6 +175,24 @@ def test_cross_entropy_concentrates_on_the_elite():
     assert opt.probabilities[0].argmax() == 22
     assert opt.probabilities[1].argmax() == 2
     np.testing.assert_allclose(opt.probabilities.sum(axis=1), 1.0)
+
+
+def test_cross_entropy_restarts_after_patience_rounds_without_progress():
+    opt = CrossEntropy(patience=3, seed=0)
+    opt.reset(dim=2)
+    for _ in range(10):  # flat: round 1 sets the best, every later round stalls
+        pts = opt.ask(opt.batch_size)
+        opt.tell(pts, np.ones(len(pts)))
+    assert opt.restart_rounds == [4, 7, 10]
+    np.testing.assert_array_equal(opt.probabilities, 1 / 25)  # the first round's families
+    assert opt._elite.size == 0
+    for patience in (0, 3):  # steady progress, or patience 0: never
+        opt = CrossEntropy(patience=patience, seed=0)
+        opt.reset(dim=2)
+        for i in range(10):
+            pts = opt.ask(opt.batch_size)
+            opt.tell(pts, np.full(len(pts), 1.0 - i if patience else 1.0))
+        assert opt.restart_rounds == []
 
 
 def test_montecarlo_accepts_downhill_and_adapts():
@@ -201,6 +221,9 @@ def test_montecarlo_accepts_downhill_and_adapts():
         (CrossEntropy, {"family": "beta"}, "unknown family"),
         (CrossEntropy, {"smoothing": 1.0}, "smoothing"),
         (CrossEntropy, {"elite_fraction": 0.0}, "elite_fraction"),
+        (CrossEntropy, {"patience": -1}, "patience must be an integer"),
+        (CrossEntropy, {"patience": 2.5}, "patience must be an integer"),
+        (CrossEntropy, {"patience": True}, "patience must be an integer"),
     ],
 )
 def test_bad_parameters_fail_at_reset_not_in_the_constructor(cls, kwargs, message):
