@@ -367,7 +367,7 @@ class FrarlCallback(BaseCallback):
         ``log_csv`` at the checkpoint's step; the portfolio's state is a function of that log
         (:meth:`frarl.portfolio.Portfolio.replay`).
         """
-        if self.rounds == 0 or sum(self.portfolio.pulls) or self.log_csv is None:
+        if self.rounds == 0 or any(self.portfolio.pulls) or self.log_csv is None:
             return
         if self.log_csv.is_file():
             import csv

@@ -282,7 +282,10 @@ class CounterexamplePool:
 
     def save(self, path: str | Path) -> None:
         """Write the pool to an ``.npz`` file (read back with :meth:`load`)."""
-        arrays = {**self.arrays, ROBUSTNESS_KEY: self.robustness} if self.arrays else {}
+        # Any: np.savez's stub types its **kwds beside its allow_pickle: bool keyword
+        arrays: dict[str, Any] = (
+            {**self.arrays, ROBUSTNESS_KEY: self.robustness} if self.arrays else {}
+        )
         write_with(Path(path), lambda temporary: np.savez(temporary, **arrays), overwrite=True)
 
     @classmethod

@@ -71,7 +71,7 @@ class ScenarioEnvError(ConfigError):
     """A scenario env, its search space, its spec and its policy do not fit together."""
 
 
-class ReadLog(dict):
+class ReadLog(dict[str, Any]):
     """A scenario dict that records which names the env read (``[]``, ``get``, copies).
 
     Iterating or testing membership reads nothing; copying it (``dict(s)``, ``{**s}``) reads
@@ -116,7 +116,7 @@ class ReadLog(dict):
         return super().pop(key, *default)
 
 
-def idle_policy(action_space: gym.Space) -> Callable[[Any], np.ndarray]:
+def idle_policy(action_space: gym.Space[Any]) -> Callable[[Any], np.ndarray]:
     """A batched policy that always takes one fixed action, for checking an env without a model.
 
     The action is 0 clipped into a Box, a Discrete space's first element, or one seeded
@@ -302,7 +302,7 @@ def _unread(read: set[str], names: list[str], who: str, label: str) -> None:
 
 def _check_names_read(
     copies: Callable[[], gym.Env],
-    action_space: gym.Space,
+    action_space: gym.Space[Any],
     x0: Mapping[str, np.ndarray],
     inputs: Mapping[str, np.ndarray],
     space: SearchSpace,
@@ -356,7 +356,7 @@ def _simulate(
     label: str,
 ) -> Trace:
     try:
-        return system.simulate(x0, inputs, space.times)
+        trace: Trace = system.simulate(x0, inputs, space.times)
     except TraceError as exc:
         raise ScenarioEnvError(
             f"the closed loop's trace of a candidate of {label} is not a valid trace ({exc}): "
@@ -369,6 +369,7 @@ def _simulate(
             f"simulating a candidate of {label} in the closed loop raised "
             f"{type(exc).__name__}: {exc}"
         ) from exc
+    return trace
 
 
 def _check_signals(trace: Trace, spec: Any, label: str) -> None:
@@ -409,7 +410,9 @@ def _check_training_reset(
     except Exception:  # an env holding a window, a socket, ...: the check is skipped
         return
     row = scenario_row(scenario, 0)
-    starts = {"options['scenario']": lambda: twin.reset(seed=seed, options={"scenario": row})}
+    starts: dict[str, Callable[[], Any]] = {
+        "options['scenario']": lambda: twin.reset(seed=seed, options={"scenario": row})
+    }
     try:
         hook = twin.get_wrapper_attr("set_scenario_pool")
     except AttributeError:

@@ -100,7 +100,7 @@ class ScenarioWrapper(gym.Wrapper):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         chosen = dict(options or {})
-        due = "scenario" not in chosen and self._pool is not None and self._n > 0
-        if due and self._rng.random() < self._ratio:
+        due = "scenario" not in chosen and self._n > 0
+        if due and self._pool is not None and self._rng.random() < self._ratio:
             chosen["scenario"] = scenario_row(self._pool, int(self._rng.integers(self._n)))
         return self.env.reset(seed=seed, options=chosen or None)
