@@ -18,13 +18,17 @@ from mtlfalsify import machine
 from mtlfalsify.systems.afc import AbstractFuelControl
 from mtlfalsify.systems.automatic_transmission import AutomaticTransmission
 from mtlfalsify.systems.chasing_cars import ChasingCars
+from mtlfalsify.systems.f16 import F16
 
 out = {"numba": machine.numba_enabled()}
-systems = (("cc", ChasingCars()), ("at", AutomaticTransmission()), ("afc", AbstractFuelControl()))
+systems = (("cc", ChasingCars()), ("at", AutomaticTransmission()), ("afc", AbstractFuelControl()),
+           ("f16", F16()))
 for name, system in systems:
     space = system.default_search_space()
     x0, inputs = space.decode(np.random.default_rng(3).random((2, space.dim)))
     times = space.times[: 1 + len(space.times) // 20]  # a short horizon: plain Python is slow
+    if name == "f16":  # 10 s: through the GCAS's roll, pull and level modes
+        times = space.times[:1001]
     inputs = {k: v[:, : times.size] for k, v in inputs.items()}
     trace = system.simulate(x0, inputs, times)
     out[name] = {k: trace[k].tolist() for k in trace.names}
@@ -45,7 +49,7 @@ def test_systems_give_the_same_outputs_with_numba_and_as_plain_python():
     compiled, plain = _simulate("auto"), _simulate("off")
     assert compiled.pop("numba") is True
     assert plain.pop("numba") is False
-    assert compiled.keys() == plain.keys() == {"cc", "at", "afc"}
+    assert compiled.keys() == plain.keys() == {"cc", "at", "afc", "f16"}
     for name in compiled:
         assert compiled[name].keys() == plain[name].keys()
         for signal, values in compiled[name].items():
