@@ -10,6 +10,7 @@ spec, space)`` works whether ``mtlfalsify.falsify`` names this package or the fu
 
 import sys
 import types
+from typing import Any
 
 from mtlfalsify.falsify.adapters import CallableSystem
 from mtlfalsify.falsify.base import FalsificationResult, Falsifier, RoundRecord
@@ -46,8 +47,11 @@ __all__ = [
 class _CallablePackage(types.ModuleType):
     """This package's module type: calling the package calls :func:`falsify`."""
 
-    def __call__(self, *args, **kwargs):
-        return falsify(*args, **kwargs)
+    def __call__(
+        self, *args: Any, **kwargs: Any
+    ) -> FalsificationResult | list[FalsificationResult]:
+        result: FalsificationResult | list[FalsificationResult] = falsify(*args, **kwargs)
+        return result
 
 
 sys.modules[__name__].__class__ = _CallablePackage

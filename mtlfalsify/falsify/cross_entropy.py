@@ -164,7 +164,8 @@ class CrossEntropy(Falsifier):
         u = self.rng.random((n, self.dim))
         cell = (u[:, :, None] * cdf[None, :, -1:] >= cdf[None, :, :]).sum(axis=2)
         cell = np.minimum(cell, self.cells - 1)
-        return (cell + self.rng.random((n, self.dim))) / self.cells
+        points: FloatArray = (cell + self.rng.random((n, self.dim))) / self.cells
+        return points
 
     def _sample_gaussian(self, n: int) -> FloatArray:
         points = self.mean + self.std * self.rng.standard_normal((n, self.dim))
@@ -175,7 +176,8 @@ class CrossEntropy(Falsifier):
                     break
                 redraw = self.mean + self.std * self.rng.standard_normal((n, self.dim))
                 points = np.where(outside, redraw, points)
-        return np.clip(points, 0.0, 1.0)
+        clipped: FloatArray = np.clip(points, 0.0, 1.0)
+        return clipped
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
         """Fit both families to the elite of this round and smooth toward the old fit.

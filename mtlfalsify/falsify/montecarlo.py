@@ -106,7 +106,8 @@ class SimulatedAnnealing(Falsifier):
         t_min = np.maximum(t_min, -self._step)
         t_max = np.minimum(t_max, self._step)
         t = t_min + self.rng.random(len(x)) * (t_max - t_min)
-        return np.clip(x + t[:, None] * d, 0.0, 1.0)
+        moved: FloatArray = np.clip(x + t[:, None] * d, 0.0, 1.0)
+        return moved
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
         """Seed the chains, or apply the Metropolis rule and retune every ``adapt_every``."""
@@ -118,6 +119,7 @@ class SimulatedAnnealing(Falsifier):
                 self._beta = _initial_beta(self._rho)
             return
         chains = self._asked_chains[: len(rho)]
+        assert self._beta is not None  # set with the initial population, before any proposal
         with np.errstate(invalid="ignore"):
             uphill = rho - self._rho[chains]
         uphill = np.nan_to_num(uphill, nan=0.0)  # inf - inf: no information, accept
@@ -131,6 +133,7 @@ class SimulatedAnnealing(Falsifier):
             self._retune(self._window_accepted / self._window_trials)
 
     def _retune(self, rate: float) -> None:
+        assert self._beta is not None  # retuned only after the initial population (tell)
         if rate > self.target_acceptance + 0.05:
             self._beta *= self.adapt_factor
             self._step = min(self._step * self.adapt_factor, math.sqrt(self.dim))

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from typing import Any, Protocol
+from typing import Any, Protocol, overload
 
 import numpy as np
 
@@ -82,6 +82,45 @@ def prepare_falsifier(
     if callable(bind):  # falsifiers that use the system itself (gradient) receive it here
         bind(system, spec, space)
     return falsifier
+
+
+# without runs one result, with runs a list of them (the type checker tells the two apart)
+@overload
+def falsify(
+    system: System,
+    spec: RobustnessSpec,
+    space: SearchSpace,
+    method: str | Falsifier = ...,
+    budget: int = ...,
+    seed: Seed = ...,
+    options: Mapping[str, Any] | None = ...,
+    progress: ProgressCallback | None = ...,
+    *,
+    stop_on_falsification: bool = ...,
+    on_round: RoundCallback | None = ...,
+    max_time: float | None = ...,
+    runs: None = ...,
+    corners: int | None = ...,
+) -> FalsificationResult: ...
+
+
+@overload
+def falsify(
+    system: System,
+    spec: RobustnessSpec,
+    space: SearchSpace,
+    method: str | Falsifier = ...,
+    budget: int = ...,
+    seed: Seed = ...,
+    options: Mapping[str, Any] | None = ...,
+    progress: ProgressCallback | None = ...,
+    *,
+    stop_on_falsification: bool = ...,
+    on_round: RoundCallback | None = ...,
+    max_time: float | None = ...,
+    runs: int,
+    corners: int | None = ...,
+) -> list[FalsificationResult]: ...
 
 
 def falsify(
@@ -212,6 +251,8 @@ def falsify(
         if max_time is not None and elapsed >= max_time:
             break
     wall = time.perf_counter() - start
+    assert best_point is not None  # budget >= 1: a round ran
+    assert best_trace is not None
     x0_best, controls = space.decode_controls(best_point)
     return FalsificationResult(
         falsified=best_rho < 0,

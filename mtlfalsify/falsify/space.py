@@ -31,9 +31,9 @@ segments at least ``d`` long is reachable, none other is, and a uniform point of
 from __future__ import annotations
 
 import numbers
-from collections.abc import Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -100,11 +100,11 @@ def _mapping(what: str, value: object) -> Mapping[Any, Any]:
 
 def _pair(what: str, value: object) -> tuple[float, float]:
     """``[lo, hi]`` of numbers."""
-    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__"):
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Collection):
         raise ConfigError(f"{what} must be a pair [lo, hi], got {value!r}")
-    if len(value) != 2:  # type: ignore[arg-type]
-        raise ConfigError(f"{what} must be a pair [lo, hi], got {len(value)} values")  # type: ignore[arg-type]
-    lo, hi = value  # type: ignore[misc]
+    if len(value) != 2:
+        raise ConfigError(f"{what} must be a pair [lo, hi], got {len(value)} values")
+    lo, hi = value
     return _number(what, lo), _number(what, hi)
 
 
@@ -137,7 +137,8 @@ def _input_from_dict(what: str, data: object) -> InputSignal:
 
 def _check_bounds(what: str, bounds: object) -> tuple[float, float]:
     try:
-        lo, hi = (float(b) for b in bounds)  # type: ignore[union-attr]
+        # bounds not iterable, or not of two numbers: TypeError or ValueError, caught below
+        lo, hi = (float(b) for b in cast("Iterable[Any]", bounds))
     except (TypeError, ValueError):
         raise ConfigError(f"{what}: bounds must be a pair (lo, hi), got {bounds!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
