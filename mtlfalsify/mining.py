@@ -387,7 +387,7 @@ _SIGN = 0x8000_0000_0000_0000
 
 def _ordered(value: float) -> int:
     """The float's rank among the floats: monotone, adjacent floats differ by 1 (0 = +-0)."""
-    (bits,) = struct.unpack("<Q", struct.pack("<d", value))
+    bits: int = struct.unpack("<Q", struct.pack("<d", value))[0]
     return -(bits ^ _SIGN) if bits & _SIGN else bits
 
 
@@ -754,7 +754,7 @@ def plot_front(result: MiningResult) -> Figure:
     if points:
         xs, ys = zip(*points, strict=True)
         # from tight to loose in the first parameter; each b holds up to the next sample
-        step = "post" if first.polarity > 0 else "pre"
+        step: Literal["post", "pre"] = "post" if first.polarity > 0 else "pre"
         order = np.argsort(xs)
         x, y = np.asarray(xs)[order], np.asarray(ys)[order]
         axes.step(x, y, where=step, color="C0", label="tightest pairs (sampled)")
