@@ -26,6 +26,7 @@ import re
 import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,10 +34,14 @@ from numpy.typing import ArrayLike, NDArray
 from mtlfalsify.errors import ConfigError, SpecSemanticError, TraceError, did_you_mean
 from mtlfalsify.online import fast as fast_path
 from mtlfalsify.online.compile import build_nodes, future_horizon
+from mtlfalsify.online.kept import KeptSamples
 from mtlfalsify.online.nodes import Atom, Node, Stream
 from mtlfalsify.semantics._common import check_until_variant
 from mtlfalsify.semantics.plan import Plan, UnsupportedKind, lower
 from mtlfalsify.syntax import ast
+
+if TYPE_CHECKING:
+    from mtlfalsify.online.stepper import Stepper
 
 __all__ = ["OnlineMonitor", "RobustnessInterval", "Verdicts"]
 
@@ -52,6 +57,13 @@ SYNC_BLOCK_BATCH = 512
 MAX_BLOCK = 1_000_000
 MAX_BATCH = 1_000_000
 MAX_STAGE = 10_000_000
+
+#: The classes of a time or value that the compiled per-sample path takes as they are (a
+#: memoryview of float64 slots converts each as ``np.asarray(value, np.float64)`` does); any
+#: other takes the checked path (:func:`_real`), which refuses or converts it.
+_NUMBERS = frozenset(
+    (int, np.float64, np.float32, np.float16, *(np.dtype(code).type for code in "bhilqBHILQ"))
+)
 
 #: What :meth:`OnlineMonitor.status` answers.
 STATUSES = ("violated", "satisfied", "open")
@@ -175,7 +187,8 @@ class OnlineMonitor:
         self._readers = [(node, self._parents[id(node)]) for node in self._nodes]
         self._stream = Stream(rows)
         self._emitted = 0
-        self._delivered = 0  # root verdicts returned so far (by either path)
+        # root verdicts returned so far (by any path; the compiled step counts its own)
+        self._counts = np.zeros(1, np.int64)
         self._first: FloatArray | None = None  # root value at sample 0, once final
         self._last_time = -math.inf
         # update() stages samples and evaluates them ``block`` at a time
@@ -186,29 +199,34 @@ class OnlineMonitor:
             self._fast = _fast_engine(plan, rows, self.until, batch is not None)
         self._sync_block = SYNC_BLOCK if batch is None else SYNC_BLOCK_BATCH
         # lazy: a formula without past operators reads no sample before its pending ones, so
-        # the chunk engine can start late from the samples [_kept_base, n) (at absolute index
+        # the chunk engine can start late from the samples [_kept.base, n) (at absolute index
         # _offset); until then the fast path runs alone and keeps only those samples
         self._lazy = self._fast is not None and not plan.reads_past
         self._offset = 0
-        self._kept_base = 0
-        self._kept_limit = self._sync_block
-        # the samples the fast path took, for the chunk engine: a head of arrays (chunks the
-        # compiled engine took) followed by a tail of lists (single samples)
-        self._kept_head_times = np.empty(0)
-        self._kept_head: dict[str, FloatArray] = {name: np.empty(0) for name in self.signals}
-        self._kept_times: list[float] = []
-        self._kept: dict[str, list] = {name: [] for name in self.signals}
-        self._fast_last = -math.inf
+        # the samples the fast path took, for the chunk engine (from absolute sample base)
+        self._kept = KeptSamples(self.signals, rows, self._sync_block)
+        self._fast_last = -math.inf  # (the Python nodes'; the compiled engine knows its own)
+        # the compiled engine's per-sample call (made at its first sample or chunk)
+        self._stepper: Stepper | None = None
         self._staged = 0
         self._stage_times = np.empty(block)
         self._stage = {name: np.empty((rows, block)) for name in self.signals}
-        self._pending = self._nothing()  # verdicts of a flush not yet returned
         self._empty = self._nothing()
         for array in (self._empty.times, self._empty.robustness):
             array.flags.writeable = False
+        self._pending = self._empty  # verdicts of a flush not yet returned (else _empty)
 
     def __repr__(self) -> str:
         return f"OnlineMonitor({self.name!r}, batch={self.batch!r}, until={self.until!r})"
+
+    @property
+    def _delivered(self) -> int:
+        """Root verdicts returned so far, by any path."""
+        return int(self._counts[0])
+
+    @_delivered.setter
+    def _delivered(self, count: int) -> None:
+        self._counts[0] = count
 
     # ------------------------------------------------------------------ feeding
 
@@ -223,8 +241,10 @@ class OnlineMonitor:
         """
         fast = self._fast
         if fast is not None:
-            if fast.compiled:
-                return self._update_compiled(time, signals)
+            if fast.compiled:  # (the first sample, or a caller holding this bound method)
+                if self._stepper is None:
+                    return self._update_converted(time, signals)
+                return self.__dict__["update"](time, **signals)
             if self.batch is None:
                 return self._update_scalar(time, signals)
             return self._update_fast(time, signals)
@@ -295,9 +315,7 @@ class OnlineMonitor:
             return self._update_slow(time, signals)
         fast.sample = sample
         # ---- valid: keep it for the chunk engine, then step the fast nodes
-        for name, values in self._kept.items():
-            values.append(sample[name])
-        self._kept_times.append(t)
+        self._kept.append(t, sample)
         self._fast_last = t
         out = fast.step(t)
         verdicts = self._fast_verdicts(out) if out else self._empty
@@ -319,9 +337,7 @@ class OnlineMonitor:
         except TraceError:
             return self._update_slow(time, signals)
         fast.sample = signals
-        for name, values in self._kept.items():
-            values.append(signals[name])
-        self._kept_times.append(t)
+        self._kept.append(t, signals)
         self._fast_last = t
         out = fast.step(t)
         verdicts = self._empty
@@ -337,62 +353,91 @@ class OnlineMonitor:
                 verdicts = self._fast_verdicts(out)
         return self._after_fast_step(verdicts)
 
-    def _update_compiled(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
-        """:meth:`_update_scalar` on the compiled engine (:mod:`mtlfalsify.online.compiled`).
+    def _update_converted(self, time: object, signals: Mapping[str, object]) -> Verdicts:
+        """:meth:`update` on the compiled engine, for a sample its inline path did not take.
 
-        Python floats only, written straight into the engine's signal slots, then the values
-        of its arithmetic atoms into their derived slots; anything else takes
-        :meth:`_update_fast` (which validates, converts, or raises), a sample an atom rejects
-        :meth:`_update_slow` (the located error, nothing taken). A lone steady-state
-        verdict is a :class:`_Single`, whose arrays are built when read.
+        (A time or value of another type, a missing signal, an int too large, or the first
+        sample: validated as the chunk path does -- a bad one raises the located error and
+        nothing is taken -- then taken as floats.)
         """
+        stepper = self._compiled_stepper()
+        t, sample = self._sample(time, signals, stepper.last_time())
+        return self.update(t, **sample)
+
+    def _compiled_stepper(self) -> Stepper:
+        """The compiled engine's per-sample call, made on first use (it loads numba).
+
+        From then on :meth:`update` is :func:`_compiled_update`'s function for this monitor.
+        """
+        if self._stepper is None:
+            from mtlfalsify.online.stepper import Stepper  # (numba: a compiled formula's)
+
+            self._enter_compiled(Stepper(self._fast, self._kept, self._counts))
+        return self._stepper
+
+    def _enter_compiled(self, stepper: Stepper) -> None:
+        self._stepper = stepper
+        self.update = _compiled_update(self, stepper)  # (shadows the method: see there)
+
+    def _other_verdicts(self, count: int) -> Verdicts:
+        """The verdicts of the compiled step's ``count`` new root values (not the steady state)."""
         fast = self._fast
-        if time.__class__ is not float or not time > self._fast_last or time - time != 0.0:
-            return self._update_fast(time, signals)
-        slots = fast.slots
-        for j, name in fast.named_slots:
-            value = signals.get(name)
-            if value.__class__ is not float or value - value != 0.0:
-                return self._update_fast(time, signals)
-            slots[j] = value
-        for j, compute in fast.derived:  # arithmetic atoms (None: offline rejects the sample)
+        self._stepper.settle()
+        return self._fast_verdicts(fast.values_between(fast.done - count, fast.done))
+
+    def _derive(self, stepper: Stepper, signals: Mapping[str, object], mixed: bool) -> bool:
+        """Write the arithmetic atoms' values into their slots (over the floats of the slots).
+
+        Returns:
+            False where an atom's value is not finite there (the sample offline rejects).
+        """
+        slots = stepper.slots
+        if mixed:  # (ints or numpy numbers: the atoms compute over the floats they became)
+            signals = {name: slots[j] for j, name in stepper.named}
+        for j, compute in stepper.derived:
             value = compute(signals)
             if value is None:
-                return self._update_slow(time, signals)
+                return False
             slots[j] = value
-        count, at, value = fast.take(time)
-        for name, values in self._kept.items():
-            values.append(signals[name])
-        self._kept_times.append(time)
-        self._fast_last = time
-        verdicts = self._empty
-        if count:
-            first = fast.done - count
-            if count == 1 and first >= self._delivered and first:  # the steady state
-                self._delivered = first + 1
-                verdicts = _new(_Single)
-                _TIMES.__set__(verdicts, at)  # (floats until read: see _Single)
-                _ROBUSTNESS.__set__(verdicts, value)
+        return True
+
+    def _step_refused(self, code: int, time: float, signals: Mapping[str, object]) -> Verdicts:
+        """The compiled step took nothing (``code``): make room and take it, or raise.
+
+        Raises:
+            TraceError: The sample is invalid (a time not after the last, a non-finite
+                value): the located error, nothing taken.
+        """
+        stepper = self._stepper
+        if code == stepper.GROW:
+            stepper.grow()
+        elif code == stepper.KEPT_FULL:
+            kept = self._kept
+            if not kept.due:  # (the table is full before the limit: it doubles)
+                kept.reserve(1)
+            elif self._lazy:
+                self._forget_kept()
             else:
-                verdicts = self._fast_verdicts(fast.values_between(first, fast.done))
-        if len(self._kept_times) >= self._kept_limit:
-            self._forget_kept() if self._lazy else self._flush()
-        if self._pending.times.size:
-            return self._deliver(verdicts)
-        return verdicts
+                self._flush()
+        else:  # (INVALID: the validation raises the located error)
+            self._sample(time, signals, stepper.last_time())
+            return self._update_slow(time, signals)
+        return self.update(time, **signals)
 
     def _after_fast_step(self, verdicts: Verdicts) -> Verdicts:
         """Trim the fast nodes, hand kept samples to the chunk engine when due, deliver."""
         self._fast.maybe_trim()
-        if len(self._kept_times) >= self._kept_limit:
+        if self._kept.due:
             self._forget_kept() if self._lazy else self._flush()
-        if self._pending.times.size:
+        if self._pending is not self._empty:
             return self._deliver(verdicts)
         return verdicts
 
     def _fast_verdicts(self, out: list) -> Verdicts:
         """The verdicts of the fast path's new values ``out`` not returned yet."""
         fast = self._fast
+        if self._stepper is not None:
+            self._stepper.settle()
         count = len(out)
         first = fast.root.done - count
         if first < self._delivered:  # (already returned by the chunk engine)
@@ -409,40 +454,19 @@ class OnlineMonitor:
 
     def _forget_kept(self) -> None:
         """Lazy mode: drop the kept samples before the first pending one (amortised O(1))."""
-        drop = self._delivered - self._kept_base
-        if drop > 0:
-            head = min(drop, self._kept_head_times.size)
-            if head:
-                self._kept_head_times = self._kept_head_times[head:]
-                for name, values in self._kept_head.items():
-                    self._kept_head[name] = values[head:]
-            if drop > head:
-                del self._kept_times[: drop - head]
-                for values in self._kept.values():
-                    del values[: drop - head]
-            self._kept_base += drop
-        self._kept_limit = len(self._kept_times) + self._sync_block
-
-    def _kept_count(self) -> int:
-        return self._kept_head_times.size + len(self._kept_times)
+        self._kept.forget(self._delivered, self._sync_block)
 
     def _sync(self) -> None:
         """Feed the samples the fast path kept to the chunk engine, as one chunk."""
-        times = np.array(self._kept_times)
-        kept = self._kept
-        if self.batch is None:
-            chunk = {name: np.array(values) for name, values in kept.items()}
-        else:
-            chunk = {name: np.stack(values, axis=1) for name, values in kept.items()}
-        if self._kept_head_times.size:  # (one stream only: the compiled engine's chunks)
-            times = np.concatenate([self._kept_head_times, times])
-            chunk = {name: np.concatenate([self._kept_head[name], chunk[name]]) for name in kept}
-            self._kept_head_times = np.empty(0)
-            self._kept_head = {name: np.empty(0) for name in kept}
-        self._kept_times.clear()
-        for values in kept.values():
-            values.clear()
+        times, chunk = self._kept.take(self._sync_block)
         self._pending = _joined(self._pending, self._ingest(times, chunk))
+
+    def _leave_fast(self) -> None:
+        """The per-sample engines stop (the chunk engine has every sample, or the stream ended)."""
+        if self._stepper is not None:
+            self._fast_last = self._stepper.last_time()
+            del self.update  # (the method again)
+        self._fast = self._stepper = None
 
     def _update_slow(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
         """One sample on the chunk path, after syncing the chunk engine.
@@ -452,11 +476,14 @@ class OnlineMonitor:
         """
         self._check_open()
         self._flush()
-        fast, self._fast = self._fast, None
+        fast, stepper = self._fast, self._stepper
+        self._leave_fast()
         try:
             out = self.update(time, **signals)
         except BaseException:  # (a TraceError; anything else must not lose the fast path)
             self._fast = fast
+            if stepper is not None:
+                self._enter_compiled(stepper)
             raise
         return out
 
@@ -530,8 +557,8 @@ class OnlineMonitor:
         """
         if self._lazy:  # start the chunk engine at the first kept sample
             self._lazy = False
-            self._offset = self._kept_base
-        if self._kept_count():
+            self._offset = self._kept.base
+        if self._kept.count:
             self._sync()
         count, self._staged = self._staged, 0
         if not count:
@@ -550,7 +577,7 @@ class OnlineMonitor:
 
     def _deliver(self, verdicts: Verdicts) -> Verdicts:
         """``verdicts`` preceded by any that an earlier flush left pending."""
-        pending, self._pending = self._pending, self._nothing()
+        pending, self._pending = self._pending, self._empty
         return _joined(pending, verdicts)
 
     def _nothing(self) -> Verdicts:
@@ -579,7 +606,7 @@ class OnlineMonitor:
         if fast is not None and fast.compiled and self.delay < math.inf:
             return self._update_many_compiled(times, signals)
         self._flush()
-        self._fast = None  # chunks go to the chunk engine from now on (it is in step)
+        self._leave_fast()  # chunks go to the chunk engine from now on (it is in step)
         return self._deliver(self._ingest(times, signals))
 
     def _update_many_compiled(self, times: FloatArray, signals: Mapping[str, ArrayLike]):
@@ -588,7 +615,9 @@ class OnlineMonitor:
         The chunk is validated as the chunk engine would (nothing taken on error) and kept
         for it, as the per-sample path keeps its samples (lazily: only those not returned).
         """
-        fast = self._fast
+        fast, stepper = self._fast, self._compiled_stepper()
+        stepper.settle()
+        last = stepper.last_time()
         chunk = {}
         for name in fast.signals:  # the common case in one compiled pass (fast.valid_chunk)
             values = signals.get(name)
@@ -601,8 +630,8 @@ class OnlineMonitor:
                 break
             chunk[name] = values
         stacked = np.stack(list(chunk.values())) if len(chunk) == len(fast.signals) else None
-        if stacked is None or not fast.valid_chunk(times, self._fast_last, stacked):
-            chunk = self._validate(times, signals, self._fast_last)  # (raises, located)
+        if stacked is None or not fast.valid_chunk(times, last, stacked):
+            chunk = self._validate(times, signals, last)  # (raises, located)
             stacked = np.stack([chunk[name] for name in fast.signals])
         if not times.size:
             return self._deliver(self._empty)
@@ -611,29 +640,16 @@ class OnlineMonitor:
             stacked = np.concatenate([stacked, *derived])
         before = fast.done
         out_times, out_values = fast.take_many(times, stacked)
-        self._fast_last = float(times[-1])
+        stepper.publish()  # (the rings may have grown)
         skip = max(0, self._delivered - before)  # (the chunk engine returned those)
         if before == 0 and out_times.size:
             self._first = out_values[:1].copy()
         self._delivered = max(self._delivered, fast.done)
         verdicts = _verdicts(out_times[skip:], out_values[skip:])
-        start = 0
+        self._kept.extend(times, chunk)
         if self._lazy:  # keep the samples from the first one not returned
-            arrived = self._kept_base + self._kept_count()
-            self._forget_kept()  # (the kept samples are then [_kept_base, arrived), or none)
-            start = max(0, self._kept_base - arrived)
-        # head, tail, chunk -> the head (copies: the caller may reuse its arrays)
-        self._kept_head_times = np.concatenate(
-            [self._kept_head_times, self._kept_times, times[start:]]
-        )
-        for name, kept in self._kept.items():
-            head = self._kept_head[name]
-            self._kept_head[name] = np.concatenate([head, kept, chunk[name][start:]])
-            kept.clear()
-        self._kept_times.clear()
-        if self._lazy:
-            self._kept_limit = self._sync_block
-        elif self._kept_count() >= self._kept_limit:
+            self._forget_kept()
+        elif self._kept.due:
             self._flush()
         return self._deliver(verdicts)
 
@@ -657,13 +673,15 @@ class OnlineMonitor:
         """End the stream: every pending verdict is final, windows truncated at the end."""
         self._check_open()
         if self._lazy:  # the fast nodes end the stream themselves
+            if self._stepper is not None:
+                self._stepper.settle()
             self._stream.closed = True
             out = self._fast.finish()
             verdicts = self._fast_verdicts(out) if out else self._empty
-            self._fast = None  # (update() after the end: the chunk path's error)
+            self._leave_fast()  # (update() after the end: the chunk path's error)
             return self._deliver(verdicts)
-        self._fast = None
         self._flush()
+        self._leave_fast()
         self._stream.closed = True
         return self._deliver(self._step())
 
@@ -718,14 +736,15 @@ class OnlineMonitor:
         """The time of the latest sample taken (``-inf`` before the first)."""
         if self._staged:
             return float(self._stage_times[self._staged - 1])
-        return max(self._fast_last, self._last_time)  # (the fast path's, or the chunk engine's)
+        fast = self._fast_last if self._stepper is None else self._stepper.last_time()
+        return max(fast, self._last_time)  # (the fast path's, or the chunk engine's)
 
     @property
     def samples(self) -> int:
         """How many samples have arrived."""
         if self._lazy:
-            return self._kept_base + self._kept_count()
-        return self._offset + self._stream.n + self._staged + self._kept_count()
+            return self._kept.base + self._kept.count
+        return self._offset + self._stream.n + self._staged + self._kept.count
 
     # ------------------------------------------------------------------ internals
 
@@ -855,7 +874,7 @@ def _coded(values: FloatArray) -> FloatArray:
 
 
 def _refused(plan: Plan, error: UnsupportedKind, name: str) -> SpecSemanticError:
-    """A spec the chunk engine cannot run (``next``), located at the operator's first use."""
+    """A spec the chunk engine cannot run, located at the operator's first use."""
     spans = [n.formula.span for n in plan.nodes if n.kind == error.kind and n.formula.span]
     span = min(spans, key=lambda s: (s.line, s.column), default=None)
     reason = ""
@@ -1098,9 +1117,10 @@ def _verdicts(times: FloatArray, robustness: FloatArray) -> Verdicts:
 class _Single(Verdicts):
     """One verdict whose ``times`` and ``robustness`` arrays are built when first read.
 
-    The per-sample path returns one of these per final verdict: the two slots of
-    :class:`Verdicts` hold the time and the value as floats until read (then the ``(1,)``
-    array, kept). No ``__dict__``: one small object per verdict for the garbage collector,
+    The compiled per-sample path returns one of these per steady-state verdict: the
+    ``times`` slot of :class:`Verdicts` holds the compiled step's result ``(code, 1, time,
+    value)`` until either array is read (then both ``(1,)`` arrays, kept). One object and
+    one slot write per verdict; no ``__dict__``: a small object for the garbage collector,
     which a caller keeping every verdict otherwise pays for in full collections.
     """
 
@@ -1115,27 +1135,105 @@ class _Single(Verdicts):
     @property
     def times(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        return _as_array(self, _TIMES)
+        _as_arrays(self)
+        return _TIMES.__get__(self, Verdicts)
 
     @property
     def robustness(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        return _as_array(self, _ROBUSTNESS)
+        _as_arrays(self)
+        return _ROBUSTNESS.__get__(self, Verdicts)
 
 
 #: The slots of :class:`Verdicts` (set directly: it is frozen).
 _TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness
+_set_result = _TIMES.__set__  # (a _Single's step result, bound once: one call per verdict)
 
 
-def _as_array(verdicts: _Single, slot) -> FloatArray:
-    """The ``(1,)`` array of a :class:`_Single` slot, made from its float on first read."""
-    value = slot.__get__(verdicts, Verdicts)
-    if value.__class__ is float:
-        array = np.empty(1)
-        array[0] = value
-        slot.__set__(verdicts, array)
-        return array
-    return value
+def _as_arrays(verdicts: _Single) -> None:
+    """Make a :class:`_Single`'s two ``(1,)`` arrays from its step result, on first read."""
+    result = _TIMES.__get__(verdicts, Verdicts)
+    if result.__class__ is tuple:
+        times, values = np.empty(1), np.empty(1)
+        times[0], values[0] = result[2], result[3]
+        _TIMES.__set__(verdicts, times)
+        _ROBUSTNESS.__set__(verdicts, values)
+
+
+def _compiled_update(monitor: OnlineMonitor, stepper: Stepper):
+    """:meth:`OnlineMonitor.update` for a monitor on the compiled engine, written for its signals.
+
+    Straight-line code, one block per signal, with everything it reads bound in its
+    closure: a float, an int or a numpy number (:data:`_NUMBERS`) goes into its slot as it
+    is, then one call of the compiled step (:mod:`mtlfalsify.online.stepper`), and the
+    verdict of the steady state is one :class:`_Single`. Anything else takes the method's
+    paths: :meth:`~OnlineMonitor._update_converted` (another type, a missing signal: the
+    located error or the converted floats), :meth:`~OnlineMonitor._update_slow` (arithmetic
+    offline rejects), :meth:`~OnlineMonitor._step_refused` (the step took nothing), the
+    general verdicts. The monitor binds the function as its ``update`` (an instance
+    attribute, which shadows the method) while the compiled engine runs.
+    """
+    named = [f"_name{k}" for k in range(len(stepper.named))]
+    lines = ["def update(time, **signals):"]
+    derived = bool(stepper.derived)
+    if derived:
+        lines.append("    mixed = False")
+    lines.append("    try:")
+    for (j, _), name in zip(stepper.named, named, strict=True):
+        lines += [
+            f"        value = signals[{name}]",
+            "        if value.__class__ is not float:",
+            "            if value.__class__ not in _NUMBERS:",
+            "                raise TypeError",
+            *(["            mixed = True"] if derived else []),
+            f"        slots[{j}] = value",
+        ]
+    lines += [
+        "        if time.__class__ is not float:",
+        "            if time.__class__ not in _NUMBERS:",
+        "                raise TypeError",
+        "            time = float(time)",
+        "    except (KeyError, TypeError, ValueError, OverflowError):",
+        "        return monitor._update_converted(time, signals)",
+    ]
+    if derived:
+        lines += [
+            "    if not monitor._derive(stepper, signals, mixed):",
+            "        return monitor._update_slow(time, signals)",
+        ]
+    lines += [
+        "    result = call(address, time)",
+        "    code = result[0]",
+        f"    if code == {stepper.NEXT}:",
+        "        verdicts = _new(_Single)",
+        "        _set_result(verdicts, result)",
+        "    elif not code:",
+        "        verdicts = empty",
+        "    elif code > 0:",
+        "        verdicts = monitor._other_verdicts(result[1])",
+        "    else:",
+        "        return monitor._step_refused(code, time, signals)",
+        "    if monitor._pending is not empty:",
+        "        return monitor._deliver(verdicts)",
+        "    return verdicts",
+    ]
+    namespace = {
+        "monitor": monitor,
+        "stepper": stepper,
+        "slots": stepper.slots,
+        "call": stepper.call,
+        "address": stepper.address,
+        "empty": monitor._empty,
+        "_NUMBERS": _NUMBERS,
+        "_new": _new,
+        "_Single": _Single,
+        "_set_result": _set_result,
+        **{name: signal for (_, signal), name in zip(stepper.named, named, strict=True)},
+    }
+    exec("\n".join(lines), namespace)  # (our own code, over our own names)
+    update = namespace["update"]
+    update.__doc__ = OnlineMonitor.update.__doc__
+    return update
 
 
 def _joined(first: Verdicts, second: Verdicts) -> Verdicts:

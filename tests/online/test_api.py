@@ -184,7 +184,8 @@ def test_compiled_engine_memory_is_bounded_by_the_window(chunk):
                 times, {"x": x[first : first + chunk], "y": y[first : first + chunk]}
             )
     assert monitor._fast.rings.shape[1] <= 4_096
-    assert len(monitor._kept_times) <= chunk + 4_096 + 60
+    assert monitor._kept.count <= chunk + 4_096 + 60
+    assert monitor._kept.table.shape[0] <= 2 * (chunk + 4_096 + 60)
 
 
 def test_spec_online_uses_the_spec_until_unless_given_and_is_exported():

@@ -1,0 +1,132 @@
+"""ARCH-COMP F16 (ground collision avoidance, G[0, 15] altitude > 0) falsification, in pure Python.
+
+The ARCH-COMP protocol on ``mtlfalsify.systems.F16``: per falsifier, independent runs (seeds
+0, 1, ...) with a budget of simulations each, stopping at the first falsifying initial
+attitude, over the benchmark's box (roll in [0.2, 0.2833] pi, pitch in [-0.4, -0.35] pi, yaw in
+[-0.375, -0.125] pi). Reported per row: the falsification rate, the mean and median simulations
+of the successful runs (a run's count is the position of its first falsifying candidate), the
+best robustness (the lowest altitude found, ft) and the wall milliseconds per simulation.
+
+The peer figure printed beside the table, Moonlight + TuRBO's 21.0 mean simulations (10/10
+falsified), was measured on another model: the Simulink ``AeroBenchSim_2019a`` (Morelli's
+polynomial aerodynamics, an always-on GCAS) from 2338 ft (``MoonLightSuite/
+arch-comp-benchmarks``, ``models/F16``); ours is the MATLAB-script harness (Stevens & Lewis
+tables, the GCAS that waits 2 s) from 4040 ft. ``--altitude 2338`` runs our model from
+Moonlight's altitude, which is not their model either.
+
+    .venv/bin/python benchmarks/arch_f16.py                       # 10 runs x 1500
+    .venv/bin/python benchmarks/arch_f16.py --runs 3 --methods uniform --out f16.json
+
+The table goes to stdout with the command that reruns it; the JSON goes where ``--out`` says
+(default ``benchmarks/results/arch_f16.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shlex
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from mtlfalsify.atomic import atomic_write_text
+from mtlfalsify.falsify import falsify
+from mtlfalsify.resources import SPECS_DIR
+from mtlfalsify.spec import load_all
+from mtlfalsify.systems.f16 import F16
+
+RESULTS = Path(__file__).parent / "results"
+PEER = "Moonlight + TuRBO: 21.0 mean simulations, 10/10 (AeroBenchSim_2019a from 2338 ft)"
+HEADER = (
+    f"{'altitude':>8} {'method':<14} {'rate':>5} {'mean':>7} {'median':>7} {'best rho':>10} "
+    f"{'sim ms':>7} {'mon ms':>7}"
+)
+
+
+def run_row(altitude, method, runs, budget):
+    """``runs`` seeded runs of ``method`` from ``altitude`` ft: one table row as a dict."""
+    system = F16(altitude=altitude)
+    space = system.default_search_space()
+    spec = load_all(SPECS_DIR / "arch" / "f16.mtl")["F16"]
+    results = [
+        falsify(system, spec, space, method=method, budget=budget, seed=seed)
+        for seed in range(runs)
+    ]
+    hits = [r.simulations_to_falsification for r in results if r.falsified]
+    simulations = sum(r.simulations for r in results)
+    return {
+        "altitude": altitude,
+        "method": method,
+        "runs": runs,
+        "falsified": len(hits),
+        "mean_simulations": statistics.fmean(hits) if hits else None,
+        "median_simulations": statistics.median(hits) if hits else None,
+        "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
+        "robustness_per_run": [r.robustness for r in results],
+        "ms_per_simulation": {
+            "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
+            "monitor": 1e3 * sum(r.robustness_time for r in results) / simulations,
+        },
+        "wall_time_s": sum(r.wall_time for r in results),
+    }
+
+
+def print_row(row):
+    """One line of the table."""
+
+    def fmt(value):
+        return "-" if value is None else f"{value:.1f}"
+
+    ms = row["ms_per_simulation"]
+    print(
+        f"{row['altitude']:>8.0f} {row['method']:<14} {row['falsified']:>2}/{row['runs']:<2} "
+        f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
+        f"{min(row['robustness_per_run']):>10.3f} {ms['simulator']:>7.2f} {ms['monitor']:>7.2f}",
+        flush=True,
+    )
+
+
+def main(argv=None):
+    """Run the protocol, print the table and the rerun command, write the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=1500)
+    parser.add_argument("--altitude", type=float, nargs="+", default=[4040.0])
+    parser.add_argument("--methods", nargs="+", default=["cross-entropy"])
+    parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
+    args = parser.parse_args(argv)
+    rerun = shlex.join(["python", "benchmarks/arch_f16.py", *(argv or sys.argv[1:])])
+    print(f"ARCH-COMP F16, {args.runs} runs x budget {args.budget}; peer: {PEER}")
+    print("ms: wall milliseconds per simulation in the simulator and the monitor")
+    print(HEADER)
+    start = time.perf_counter()
+    rows = []
+    for altitude in args.altitude:
+        for method in args.methods:
+            rows.append(run_row(altitude, method, args.runs, args.budget))
+            print_row(rows[-1])
+    total = time.perf_counter() - start
+    print(f"total wall time {total:.1f} s")
+    path = Path(args.out) if args.out else RESULTS / "arch_f16.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        "runs": args.runs,
+        "budget": args.budget,
+        "peer": PEER,
+        "wall_time_s": total,
+        "rows": rows,
+    }
+    atomic_write_text(path, json.dumps(payload, indent=2) + "\n", overwrite=True)
+    print(f"wrote {path}", file=sys.stderr)
+    print(f"rerun: {rerun}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,194 @@
+"""One sample into the compiled engine for a fraction of a microsecond: a call with no arrays.
+
+A numba call costs little once inside; getting there is the cost. The dispatcher of
+:func:`mtlfalsify.online.compiled_kernels.step_kernel` types its four array arguments on
+every call and unboxes each (about 0.5 us a sample, most of a sample's cost); the engine's
+arrays do not change between calls, only when a ring or the kept table grows. So
+:class:`Stepper` writes their addresses and shapes once into an int64 *header* and calls
+:func:`_step` -- the compiled entry point of its one signature, not the dispatcher -- with
+two scalars: the header's address and the sample's time. :func:`_step` rebuilds the arrays
+from the header (:func:`numba.carray`, no copies), checks the sample, runs the engine's
+:func:`~mtlfalsify.online.compiled_kernels._advance` (the same node rules and floats as
+every other path) and keeps the sample for the chunk engine (:mod:`mtlfalsify.online.kept`).
+
+The sample's signal values are written before the call into the engine's slots through a
+memoryview of ``params[0]`` (:attr:`Stepper.slots`): a float, an int or a numpy integer or
+floating scalar becomes the same float64 as ``np.asarray(value, np.float64)`` gives (the
+chunk path's conversion), at the cost of a list store.
+
+Safety: the arrays whose addresses the header holds are referenced by the engine and the
+kept table; every place that replaces one (:meth:`Stepper.grow`, after a chunk,
+:meth:`~mtlfalsify.online.kept.KeptSamples.reserve`) rewrites the header before the next call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import carray, njit, types
+from numba.extending import intrinsic
+from numpy.typing import NDArray
+
+from mtlfalsify.online import compiled_kernels
+from mtlfalsify.online.compiled import DONE, MASK, ROOT, ROW, CompiledEngine, N
+from mtlfalsify.online.kept import COUNT, LIMIT, KeptSamples
+
+# header slots: (address, shape...) of each array
+RINGS, WEDGES, STATE, PARAMS, KEPT = 0, 3, 6, 9, 12
+META, SCRATCH, DELIVERED, NAMED, SLOTS = 15, 16, 17, 18, 19
+HEADER = 20
+#: What :func:`_step` returns first: it took the sample and no root value became final, or
+#: one did, the first not returned yet (the steady state: counted as returned), or other
+#: new root values; or it took nothing: a ring must grow, the sample is invalid, the kept
+#: table is at its limit.
+NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL = 0, 1, 2, -1, -2, -3
+
+
+@intrinsic
+def _float_pointer(typingctx, address):  # pragma: no cover - compiled
+    """A ``float64*`` from an int64 address."""
+    signature = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(sig.return_type))
+
+    return signature, codegen
+
+
+@intrinsic
+def _int_pointer(typingctx, address):  # pragma: no cover - compiled
+    """An ``int64*`` from an int64 address."""
+    signature = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(sig.return_type))
+
+    return signature, codegen
+
+
+@njit("Tuple((int64, int64, float64, float64))(int64, float64)", cache=True)
+def _step(address, time):  # pragma: no cover - compiled
+    """Take the sample at ``time`` whose values are in ``params[0]``; keep it.
+
+    Returns ``(code, count, time, value)``: :data:`NOTHING`, :data:`NEXT` (one root value
+    became final, the first the monitor has not returned, and not the first of the stream:
+    the time and value are its, and the header's ``DELIVERED`` counts it) or :data:`OTHER`
+    (``count`` new root values, the time and value of the first); or, taking nothing,
+    :data:`INVALID` (a time not finite or not after the last one, a value not finite: the
+    monitor's validation names it), :data:`GROW` (a ring must grow first) or
+    :data:`KEPT_FULL` (the kept table is at its limit or full).
+    """
+    header = carray(_int_pointer(address), HEADER)
+    rings = carray(_float_pointer(header[RINGS]), (header[RINGS + 1], header[RINGS + 2]))
+    wedges = carray(_int_pointer(header[WEDGES]), (header[WEDGES + 1], header[WEDGES + 2]))
+    state = carray(_int_pointer(header[STATE]), (header[STATE + 1], header[STATE + 2]))
+    params = carray(_float_pointer(header[PARAMS]), (header[PARAMS + 1], header[PARAMS + 2]))
+    kept = carray(_float_pointer(header[KEPT]), (header[KEPT + 1], header[KEPT + 2]))
+    meta = carray(_int_pointer(header[META]), 2)
+    times = carray(_float_pointer(header[SCRATCH]), 1)
+    n = state[0, N]
+    if time - time != 0.0 or (n and not time > rings[0, (n - 1) & state[0, MASK]]):
+        return INVALID, 0, 0.0, 0.0
+    for j in range(header[SLOTS]):
+        value = params[0, j]
+        if value - value != 0.0:  # NaN or an infinity
+            return INVALID, 0, 0.0, 0.0
+    count = meta[COUNT]
+    if count >= meta[LIMIT] or count >= kept.shape[0]:
+        return KEPT_FULL, 0, 0.0, 0.0
+    times[0] = time
+    new = compiled_kernels._advance(rings, wedges, state, params, times, params[:1].T)
+    if new < 0:
+        return GROW, 0, 0.0, 0.0
+    kept[count, 0] = time
+    for j in range(header[NAMED]):
+        kept[count, 1 + j] = params[0, j]
+    meta[COUNT] = count + 1
+    if new == 0:
+        return NOTHING, 0, 0.0, 0.0
+    root = state[0, ROOT]
+    first = state[root, DONE] - new
+    at = first & state[0, MASK]
+    delivered = carray(_int_pointer(header[DELIVERED]), 1)
+    if new == 1 and first >= delivered[0] and first:
+        delivered[0] = first + 1
+        return NEXT, 1, rings[0, at], rings[state[root, ROW], at]
+    return OTHER, new, rings[0, at], rings[state[root, ROW], at]
+
+
+class Stepper:
+    """The address-based call of one compiled engine, and the header it reads.
+
+    Args:
+        engine: The compiled engine.
+        kept: Its monitor's kept samples (one stream, the engine's signals in order).
+        delivered: The monitor's count of root values returned, ``(1,)`` int64.
+
+    Attributes:
+        call: The compiled ``(address, time) -> (count, time, value)`` (:func:`_step`).
+        address: The header's address.
+        slots: A memoryview of the engine's slots (signals, then derived values).
+        named: ``(slot, signal)`` of each signal.
+        derived: ``(slot, compiled function)`` of each arithmetic atom.
+    """
+
+    NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL = NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL
+
+    def __init__(
+        self, engine: CompiledEngine, kept: KeptSamples, delivered: NDArray[np.int64]
+    ) -> None:
+        self.engine = engine
+        self.kept = kept
+        self.header = np.zeros(HEADER, np.int64)
+        self._scratch = np.zeros(1)
+        self.header[META] = kept.meta.ctypes.data
+        self.header[SCRATCH] = self._scratch.ctypes.data
+        self.header[DELIVERED] = delivered.ctypes.data
+        self._delivered = delivered  # (alive while the header points at it)
+        self.header[NAMED] = len(engine.signals)
+        self.header[SLOTS] = len(engine.signals) + len(engine.derived)
+        kept.header, kept.slot = self.header, KEPT
+        self.publish()
+        self.address = self.header.ctypes.data
+        self.slots = memoryview(engine.params[0])
+        self.named = engine.named_slots
+        self.derived = engine.derived
+        self.call = _entry_point(_step)
+
+    def publish(self) -> None:
+        """Write the current arrays' addresses and shapes into the header."""
+        engine, header = self.engine, self.header
+        for slot, array in (
+            (RINGS, engine.rings),
+            (WEDGES, engine.wedges),
+            (STATE, engine.state),
+            (PARAMS, engine.params),
+        ):
+            header[slot : slot + 3] = (array.ctypes.data, *array.shape)
+        self.kept.publish()
+
+    def grow(self) -> None:
+        """Grow the engine's rings after :data:`GROW` (then call again)."""
+        self.engine._grow()
+        self.publish()
+
+    def settle(self) -> None:
+        """Bring the engine's root count up to date (the compiled step does not write it)."""
+        engine = self.engine
+        engine.done = int(engine.state[engine.state[0, ROOT], DONE])
+
+    def last_time(self) -> float:
+        """The time of the engine's latest sample (``-inf`` before the first)."""
+        engine = self.engine
+        n = engine.taken()
+        return float(engine.rings[0, (n - 1) & engine._mask()]) if n else -math.inf
+
+
+def _entry_point(dispatcher):
+    """The compiled function of a one-signature numba dispatcher, without the dispatch.
+
+    (Calling it skips the argument typing; the arguments must be of that signature.)
+    """
+    (compiled,) = dispatcher.overloads.values()
+    return compiled.entry_point
