@@ -47,8 +47,8 @@ def child(setting: str, steps: int) -> dict[str, object]:
 
     import frarl
     from frarl import gym_loop
-    from frarl.car_following.evaluation import deterministic_policy
     from frarl.examples import pendulum
+    from frarl.policy import deterministic_policy
     from mtlfalsify import parse
 
     default = torch.get_num_threads()

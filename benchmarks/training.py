@@ -39,8 +39,8 @@ from frarl.car_following.evaluation import evaluate
 from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
 from frarl.car_following.training.envs import make_vec_env as make_native_env
+from frarl.car_following.training.falsification import falsify_policy
 from frarl.training.config import load_config
-from frarl.training.falsification import falsify_policy
 from frarl.training.ppo import make_ppo, use_one_torch_thread
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify.run import falsify

@@ -1,4 +1,4 @@
-"""frarl: falsification-based robust adversarial RL on car-following environments.
+"""frarl: falsification-based robust adversarial RL, on any scenario env and on car following.
 
 Importing the package registers the gymnasium environments (the STYLE's longer names are
 aliases of the same environments)::
@@ -7,10 +7,16 @@ aliases of the same environments)::
     frarl/ACC-v0   frarl/AdaptiveCruiseControl-v0     adaptive cruise control, reward eq. (14)
     frarl/Pendulum-v0                                 a gusty inverted pendulum (an example)
 
-``gymnasium.make("frarl:frarl/ACC-v0")`` imports this package first.
+``gymnasium.make("frarl:frarl/ACC-v0")`` imports this package first. The ids are plain
+entry-point strings (:mod:`frarl.registration`): importing frarl imports none of the envs.
 
-The library API: ``frarl.train(config, out)`` (PPO, RARL or FRARL, resumable) and
-``frarl.evaluate(policy, scenarios)`` (the paper's metrics in one batched rollout); both load
+Two layers (docs/architecture.md): the core (every module but the two below) is generic over
+any scenario env; :mod:`frarl.car_following` (the paper's study) and :mod:`frarl.examples` (the
+pendulum) are its clients, and the core imports neither.
+
+The library API: ``frarl.train(config, out)`` (PPO, RARL or FRARL, resumable, on a config's
+``env.id`` or car-following ``system``) and ``frarl.evaluate(policy, scenarios)`` (the paper's
+car-following metrics in one batched rollout, :mod:`frarl.car_following.evaluation`); both load
 torch and stable-baselines3 on first use, so importing frarl for its scenarios stays light.
 
 FRARL on any environment (docs/frarl_library.md): ``frarl.FrarlCallback`` (an SB3 callback),
@@ -24,46 +30,17 @@ from __future__ import annotations
 
 import importlib
 
+from frarl import registration
+
 __version__ = "0.1.0"
 
-#: Registered environment id -> system name.
-ENV_IDS: dict[str, str] = {
-    "frarl/BA-v0": "ba",
-    "frarl/BrakingAssist-v0": "ba",
-    "frarl/ACC-v0": "acc",
-    "frarl/AdaptiveCruiseControl-v0": "acc",
-}
-
+#: Registered car-following environment id -> system name (:mod:`frarl.registration`'s).
+ENV_IDS = registration.ENV_IDS
 
 #: Registered ids of the worked examples (not car following) -> entry point.
-EXAMPLE_IDS: dict[str, str] = {
-    "frarl/Pendulum-v0": "frarl.examples.pendulum:GustyPendulumEnv",
-    "frarl/LaneKeeping-v0": "frarl.examples.lane_keeping:LaneKeepingEnv",
-}
+EXAMPLE_IDS = registration.EXAMPLE_IDS
 
-
-def _register_envs() -> None:
-    """Register :data:`ENV_IDS` with gymnasium (skipped when gymnasium is not installed)."""
-    try:
-        import gymnasium
-    except ImportError:  # the scenario and simulator modules work without the rl extra
-        return
-    from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
-
-    for env_id, system in ENV_IDS.items():
-        if env_id not in gymnasium.registry:  # re-import must not warn "overriding"
-            gymnasium.register(
-                id=env_id,
-                entry_point="frarl.car_following.envs.car_following:CarFollowingEnv",
-                max_episode_steps=DEFAULT_PARAMS.max_steps,
-                kwargs={"system": system},
-            )
-    for env_id, entry_point in EXAMPLE_IDS.items():
-        if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point, max_episode_steps=100)
-
-
-_register_envs()
+registration.register_envs()
 
 _LAZY_MEMBERS = {
     "evaluate": "frarl.car_following.evaluation",

@@ -27,14 +27,13 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
+from frarl.registration import STANDSTILL_MODES
 from mtlfalsify.cli import silence_stdout
 from mtlfalsify.errors import ConfigError, MtlError
 
 #: ``frarl falsify --space`` names: frarl.training.config.SEARCH_SPACES (a test checks they
 #: agree; the training package is not imported just to build the parser).
 SPACES = ("train", "rich")
-#: ``--standstill`` names: frarl.car_following.envs.dynamics.STANDSTILL_MODES (the same test).
-STANDSTILL_MODES = ("reverse", "hold")
 
 
 def _at_least(lo: int) -> Callable[[str], int]:
@@ -182,8 +181,8 @@ def _train(args: argparse.Namespace) -> int:
     from frarl.training.config import load_config, override
     from frarl.training.post import evaluate_run
     from frarl.training.run_folder import RunFolder
-    from frarl.training.run_policy import evaluation_sets
     from frarl.training.trainer import resume, train
+    from frarl.training.world import world_of
 
     progress = not args.no_progress
     if args.resume:
@@ -202,7 +201,8 @@ def _train(args: argparse.Namespace) -> int:
         )
         out = train(cfg, args.out, force=args.force, progress=progress)
     if not args.no_final_eval:  # the run's own sets (a user env: test, where it can be tested)
-        for scenarios in evaluation_sets(load_config(RunFolder(out).config)):
+        saved = load_config(RunFolder(out).config)
+        for scenarios in world_of(saved).evaluation_sets(saved):
             metrics = evaluate_run(out, scenarios)
             print(_metrics_line(scenarios, metrics))
     print(f"run folder: {out}")
@@ -211,7 +211,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _metrics_line(scenarios: str, m: dict) -> str:
     """One human-readable line of evaluation metrics (a car-following or a user-env run's)."""
-    if "violation_rate" in m:  # frarl.training.run_policy.evaluate_user_policy
+    if "violation_rate" in m:  # a scenario env's (frarl.training.world.World.evaluate)
         return (
             f"{scenarios:>6}: {m['n_episodes']} episodes, {m['spec']} violated in "
             f"{100 * m['violation_rate']:.3f}%, robustness mean {m['mean_robustness']:.4g} "

@@ -12,7 +12,7 @@ trained SB3 model:
   ``VecVideoRecorder``, :class:`frarl.rarl.InputControlledVecEnv`) are skipped, and any other
   wrapper is refused unless it says what it does (``closed_loop_observation(obs)``);
 - **how it acts** (:func:`model_policy`): the mean action of a Gaussian actor-critic on Box
-  observations (:func:`frarl.car_following.evaluation.deterministic_policy`), ``predict(obs,
+  observations (:func:`frarl.policy.deterministic_policy`), ``predict(obs,
   deterministic=True)`` for any other policy (Dict observations go through the policy's own
   preprocessing), and for a recurrent policy (sb3-contrib's ``RecurrentPPO``) ``predict`` with
   its LSTM state carried through each simulated episode from ``episode_start``.
@@ -294,13 +294,13 @@ def model_policy(model: Any) -> Policy:
     """``model``'s deterministic action as a batched policy (stateless models only).
 
     The mean action of a Gaussian actor-critic on Box observations
-    (:func:`frarl.car_following.evaluation.deterministic_policy`, differentiable); ``predict(obs,
+    (:func:`frarl.policy.deterministic_policy`, differentiable); ``predict(obs,
     deterministic=True)`` otherwise (Dict or image observations through the policy's own
     preprocessing); a plain callable as it is.
     """
     from gymnasium import spaces
 
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
+    from frarl.policy import deterministic_policy
 
     if not hasattr(model, "predict"):
         return model

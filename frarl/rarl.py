@@ -3,7 +3,7 @@
 The baseline FRARL is compared with, available wherever FRARL is. Two agents: the
 protagonist acts in the env and maximises its reward; the adversary's action *is* the input
 signal of the search space (one action per input, ``[-1, 1]`` mapped onto the input's bounds,
-``0 -> 0`` when the bounds contain 0, as :func:`frarl.car_following.envs.dynamics.action_to_accel`)
+``0 -> 0`` when the bounds contain 0, as :func:`frarl.actions.action_to_bounds`)
 and it maximises ``-r``. Each role trains on its own VecEnv, wrapped in
 :class:`InputControlledVecEnv`; the frozen opponent is queried once per batched step. The env
 takes the next step's inputs through ``set_next_input({name: float})`` (a gymnasium scenario
@@ -29,7 +29,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from frarl.car_following.envs.dynamics import action_to_accel
+from frarl.actions import action_to_bounds
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import SearchSpace
 
@@ -40,7 +40,7 @@ def action_to_input(action: np.ndarray, bounds: tuple[float, float]) -> np.ndarr
     """Map adversary actions in [-1, 1] onto an input's bounds (0 -> 0 if 0 is inside)."""
     lo, hi = bounds
     if lo < 0.0 < hi:
-        return action_to_accel(action, bounds)
+        return action_to_bounds(action, bounds)
     u = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
     return lo + (u + 1.0) / 2.0 * (hi - lo)
 

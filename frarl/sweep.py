@@ -55,6 +55,7 @@ from frarl.training.config import (
     config_from_dict,
     config_to_dict,
     override,
+    run_label,
 )
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError, MtlError, did_you_mean
@@ -188,13 +189,13 @@ def plan_sweep(
 def run_task(task: SweepTask) -> dict[str, Any]:
     """Train (or resume, or skip if finished) one cell, then evaluate it; return its metrics.
 
-    The evaluation sets are ``frarl train``'s (:func:`frarl.training.run_policy.evaluation_sets`:
-    test and random for car following, test for a user env with a spec and a search space).
+    The evaluation sets are ``frarl train``'s (the World's ``evaluation_sets``: test and random
+    for car following, test for a scenario env with a spec and a search space).
     Runs in a worker process; imports the training stack lazily so spawning is cheap.
     """
     from frarl.training.post import evaluate_run, saved_evaluation
-    from frarl.training.run_policy import evaluation_sets
     from frarl.training.trainer import train
+    from frarl.training.world import world_of
 
     cfg = config_from_dict(task.config)
     # force: a cell's folder without status.json (empty, or killed before it wrote one)
@@ -202,10 +203,10 @@ def run_task(task: SweepTask) -> dict[str, Any]:
     train(cfg, task.out, resume_if_exists=True, force=True, progress=False)
     metrics = {
         name: saved_evaluation(task.out, name) or evaluate_run(task.out, name)
-        for name in evaluation_sets(cfg)
+        for name in world_of(cfg).evaluation_sets(cfg)
     }
     return {
-        "system": cfg.env.id or cfg.system,
+        "system": run_label(cfg),
         "method": cfg.method,
         "seed": cfg.seed,
         "out": task.out,

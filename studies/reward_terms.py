@@ -22,10 +22,10 @@ from pathlib import Path
 import pandas as pd
 
 from frarl.car_following.envs.rollout import rollout
-from frarl.car_following.evaluation.evaluate import deterministic_policy
 from frarl.car_following.evaluation.reward_terms import AccRewardTerms, acc_reward_terms
 from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.car_following.training.envs import world_params
+from frarl.policy import deterministic_policy
 from frarl.training.post import load_run_policy
 from mtlfalsify.atomic import atomic_write_text
 from studies.tables import run_folders, run_key

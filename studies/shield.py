@@ -25,8 +25,8 @@ from pathlib import Path
 import pandas as pd
 
 from frarl.car_following.envs.dynamics import STANDSTILL_MODES
+from frarl.car_following.training.world import evaluation_name
 from frarl.training.config import load_config
-from frarl.training.post import evaluation_name
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
 from studies.tables import run_key

@@ -38,7 +38,7 @@ from frarl.car_following.envs.dynamics import (
     advance,
     safe_distance,
 )
-from frarl.car_following.evaluation.evaluate import deterministic_policy
+from frarl.policy import deterministic_policy
 
 Policy = Callable[[np.ndarray], np.ndarray]
 

@@ -44,17 +44,19 @@ import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from frarl.car_following.scenarios.base import ScenarioSet
 from frarl.training.legacy_rng import read_legacy_rng
 from frarl.training.logs import PENDING, pending_values
 from frarl.training.run_folder import RunFolder, read_bytes, read_json
 from mtlfalsify.atomic import atomic_write_text, write_with
 from mtlfalsify.errors import ConfigError, WriteError
+
+if TYPE_CHECKING:
+    from frarl.counterexamples import CounterexamplePool
 
 FORMAT = 2
 MANIFEST = "manifest.json"
@@ -140,7 +142,7 @@ def save_checkpoint(
     *,
     model: Any,
     adversary: Any | None,
-    pool: ScenarioSet | None,
+    pool: CounterexamplePool | None,
     generators: dict[str, np.random.Generator],
     episodes: Mapping[str, np.ndarray],
     keep: int,
@@ -152,7 +154,7 @@ def save_checkpoint(
         state: The schedule counters.
         model: The protagonist PPO agent.
         adversary: The RARL adversary PPO agent, or None.
-        pool: The FRARL scenario pool, or None.
+        pool: The FRARL callback's pool, or None.
         generators: The trainer's numpy Generators, saved with the global RNG states.
         episodes: The in-flight episode arrays (:func:`frarl.training.episode_state.capture`).
         keep: How many checkpoints to keep.
@@ -439,21 +441,3 @@ def load_episodes(folder: Path) -> dict[str, np.ndarray] | None:
             return {k: data[k] for k in data.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"{path}: cannot read the episode state: {exc}") from None
-
-
-def load_pool(folder: Path) -> ScenarioSet | None:
-    """Read the scenario pool of a checkpoint, or None if it has none.
-
-    Raises:
-        ConfigError: If ``pool.npz`` is not plain arrays (an object array, a damaged file).
-    """
-    path = folder / "pool.npz"
-    if not path.is_file():
-        return None
-    problem = _npz_problem(path)
-    if problem is not None:
-        raise ConfigError(f"{folder}: {problem}")
-    try:
-        return ScenarioSet.load(path)
-    except (KeyError, ValueError) as exc:
-        raise ConfigError(f"{path}: not a scenario set ({type(exc).__name__}: {exc})") from None

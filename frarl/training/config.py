@@ -36,7 +36,7 @@ from typing import Any
 
 import yaml
 
-from frarl.car_following.envs.dynamics import STANDSTILL_MODES
+from frarl.registration import STANDSTILL_MODES, SYSTEM_WORLDS
 from frarl.training.config_ranges import (  # RANGES and the bounds: importable here too
     _FINITE,
     MAX_LAYERS,
@@ -60,7 +60,8 @@ from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError, did_you_mean
 
 METHODS = ("ppo", "rarl", "frarl")
-SYSTEMS = ("ba", "acc")
+#: The built-in systems a config may name (the car-following client, frarl.registration).
+SYSTEMS = tuple(SYSTEM_WORLDS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -892,6 +893,14 @@ def resolve_paths(
     return dataclasses.replace(
         cfg, **{s: dataclasses.replace(getattr(cfg, s), **c) for s, c in sections.items()}
     )
+
+
+def run_label(cfg: TrainConfig) -> str:
+    """What a run trains on, as status files, progress bars and reports name it.
+
+    The scenario env's ``env.id``, else the built-in ``system``.
+    """
+    return cfg.env.id or cfg.system
 
 
 def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:

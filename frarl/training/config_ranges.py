@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
+from frarl.registration import CAR_FOLLOWING_MAX_STEPS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +82,7 @@ MAX_LAYERS = 16
 #: Largest synthetic data set [93,454]: 2 KB of float32 leader accelerations per trajectory.
 MAX_TRAJECTORIES = 10**6
 #: Most leader-acceleration control points: one per sample of the 20 s horizon at 25 Hz [11].
-MAX_CONTROL_POINTS = DEFAULT_PARAMS.max_steps + 1
+MAX_CONTROL_POINTS = CAR_FOLLOWING_MAX_STEPS + 1
 #: Most scenarios held at once: a falsification round's, the pool, its perturbations, an
 #: evaluation subset [10, 10, 0, 1,000]; each is a whole 20 s episode.
 MAX_SCENARIOS = MAX_TRAJECTORIES

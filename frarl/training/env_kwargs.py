@@ -6,7 +6,7 @@ env from the keys of ``env`` itself, and would silently ignore them: there, any 
 error naming the ``env`` keys, with the closest one. For ``env.id``, the keywords are those of
 ``gymnasium.make`` and of the registered entry point's signature (unless it takes
 ``**kwargs``); a ``module:Env-v0`` id is checked only when its module is imported to make the
-env (:func:`frarl.training.user_env.user_vec_env`), never while a config loads.
+env (:func:`frarl.training.world.user_vec_env`), never while a config loads.
 
 >>> kwargs_problem("frarl/Pendulum-v0", {"max_torq": 2.0}, import_modules=False)[0]
 'max_torq'

@@ -23,17 +23,23 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from frarl.car_following.training.envs import base_env
 from frarl.rarl import InputControlledVecEnv
 from frarl.training.gym_episodes import VecGymEpisodes
 
 
 def _simulator(env: VecEnv) -> Any:
-    """What holds the episodes' state: the native VecEnv, or a user env's copies (or None)."""
-    try:
-        return base_env(env)
-    except TypeError:  # a user's scenario env (env.id)
-        return VecGymEpisodes.of(env)
+    """What holds the episodes' state: a batched VecEnv with the hooks, or the env's copies.
+
+    The VecEnv under the SB3 wrappers if its class offers ``episode_state`` and
+    ``restore_episode_state`` (a batched simulator such as the car-following one), else the
+    gymnasium copies under it if every one does (:class:`VecGymEpisodes`), else None.
+    """
+    inner = env
+    while isinstance(inner, VecEnvWrapper):
+        inner = inner.venv
+    if all(hasattr(type(inner), hook) for hook in ("episode_state", "restore_episode_state")):
+        return inner
+    return VecGymEpisodes.of(env)
 
 
 def _monitor(env: VecEnv) -> VecMonitor | None:

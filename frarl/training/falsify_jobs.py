@@ -38,7 +38,7 @@ class FalsifyJob:
         space: The named search space (:data:`frarl.car_following.training.envs.SPACES`; ``train``:
             the run config's).
         shield: Falsify the policy behind the safety shield
-            (:func:`frarl.training.run_policy.run_policy`).
+            (the World's ``policy``).
     """
 
     config: dict[str, Any]
@@ -54,18 +54,19 @@ def run_job(job: FalsifyJob) -> FalsificationResult:
     """Run one falsifier run (it stops at its first counterexample) of the job's policy.
 
     The system and spec are the run config's, as in training; the search space is the job's
-    named one of the run config (:func:`frarl.training.run_policy.falsification_problem`, for
-    car-following and user-env runs alike), the policy behind the shield if the job asks.
+    named one of the run config (the run's World, :mod:`frarl.training.world`, for every kind
+    of run), the policy behind the shield if the job asks.
     """
-    from frarl.training.run_policy import falsification_problem, load_policy
+    from frarl.training.world import world_of
     from mtlfalsify.falsify.run import falsify
 
     cfg = config_from_dict(job.config)
+    world = world_of(cfg)
     with tempfile.TemporaryDirectory(prefix="frarl-policy-") as tmp:
         path = Path(tmp) / "model.zip"  # SB3 loads from a path; a private scratch copy
         path.write_bytes(job.model)
-        model = load_policy(path, cfg)
-    system, spec, space = falsification_problem(cfg, model, job.space, job.shield)
+        model = world.load_policy(path, cfg)
+    system, spec, space = world.falsification_problem(cfg, model, job.space, job.shield)
     return falsify(
         system,
         spec,

@@ -2,7 +2,7 @@
 
 A run on a user's scenario env (``env: {id: ...}``) trains on SB3's ``DummyVecEnv`` of
 ``ScenarioWrapper(Monitor(gymnasium.make(id)))`` copies
-(:func:`frarl.training.user_env.user_vec_env`).
+(:func:`frarl.training.world.user_vec_env`).
 What a checkpoint needs of each copy to continue its episode, beside the agent's part
 (:mod:`frarl.training.episode_state`):
 

@@ -36,7 +36,8 @@ def load_initial_weights(model: Any, cfg: TrainConfig) -> None:
     if not path.is_file():
         raise ConfigError(f"init_model: {path} is not a file (a run's model.zip)")
     check_policy_file(path)  # an absurd n_steps would exhaust memory while loading
-    source = load_ppo(path, cfg.ppo, None, device=cfg.ppo.device)
+    spaces = (model.observation_space, model.action_space)  # the run's own env's
+    source = load_ppo(path, cfg.ppo, None, device=cfg.ppo.device, spaces=spaces)
     try:
         model.policy.load_state_dict(source.policy.state_dict())
     except RuntimeError as exc:

@@ -1,8 +1,9 @@
 """Commands on a finished (or checkpointed) run: evaluate its policy, falsify its policy.
 
 Both use the run's final policy (``model.zip``, else the latest checkpoint's) with
-deterministic actions, as the paper does for evaluation and falsification, on car-following
-runs and user-env runs (``env: {id: ...}``) alike (:mod:`frarl.training.run_policy`).
+deterministic actions, as the paper does for evaluation and falsification, on any run: what
+differs between a scenario env (``env: {id: ...}``) and a client's system is the run's World
+(:mod:`frarl.training.world`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from frarl.car_following.evaluation import evaluate
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import world_params
 from frarl.output_folder import staged_folder
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import TrainConfig, config_to_dict
@@ -26,13 +24,7 @@ from frarl.training.run_folder import (
     read_json,
     write_json,
 )
-from frarl.training.run_policy import (
-    evaluate_user_policy,
-    falsification_problem,
-    is_user_env,
-    load_policy,
-    run_policy,
-)
+from frarl.training.world import world_of
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
 
@@ -51,26 +43,10 @@ def load_run_policy(out: str | Path, standstill: str | None = None) -> tuple[Tra
     run = RunFolder(Path(out))
     run.read_status()  # refuses a folder with a link in it, and a damaged status
     cfg = run.read_config()
+    world = world_of(cfg)
     if standstill is not None:
-        cfg = with_standstill(cfg, standstill)
-    return cfg, load_policy(policy_file(run), cfg)
-
-
-def with_standstill(cfg: TrainConfig, standstill: str) -> TrainConfig:
-    """``cfg`` with ``env.standstill`` replaced (car-following runs only).
-
-    Raises:
-        ConfigError: On a user-env run or an unknown standstill model.
-    """
-    from frarl.car_following.envs.dynamics import STANDSTILL_MODES
-
-    if is_user_env(cfg):
-        raise ConfigError(f"--standstill: a run on env.id {cfg.env.id} has no standstill model")
-    if standstill not in STANDSTILL_MODES:
-        raise ConfigError(
-            f"--standstill must be one of {', '.join(STANDSTILL_MODES)}, got {standstill!r}"
-        )
-    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, standstill=standstill))
+        cfg = world.with_standstill(cfg, standstill)
+    return cfg, world.load_policy(policy_file(run), cfg)
 
 
 def policy_file(run: RunFolder) -> Path:
@@ -91,15 +67,16 @@ def evaluate_run(
     With the full set (``n`` None) the metrics are also written to
     ``evaluation/<scenarios>.json``, so reports only ever show full-set numbers; ``n`` draws a
     fixed subset (``evaluation.seed``). ``standstill`` evaluates a car-following policy in the
-    other standstill world (:func:`with_standstill`); unless it is the run's own, the full-set
-    metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead. ``shield`` evaluates
-    the car-following policy behind the safety shield (a labelled baseline,
-    :func:`frarl.training.run_policy.run_policy`): the metrics record ``"shield": true`` and
-    are saved with ``_shield`` appended to the name (``evaluation/test_shield.json``,
-    ``evaluation/test_hold_shield.json``), never as the policy's own.
+    other standstill world (the World's ``with_standstill``); unless it is the run's own, the
+    full-set metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead. ``shield``
+    evaluates the car-following policy behind the safety shield (a labelled baseline,
+    :meth:`frarl.car_following.training.world.CarFollowingWorld.policy`): the metrics record
+    ``"shield": true`` and are saved with ``_shield`` appended to the name
+    (``evaluation/test_shield.json``, ``evaluation/test_hold_shield.json``), never as the policy's
+    own.
 
     A user-env run has one set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded
-    draws from its search space (:func:`frarl.training.run_policy.evaluate_user_policy`);
+    draws from its search space (:meth:`frarl.training.world.World.evaluate`);
     with ``n`` None the metrics of that set are saved as ``evaluation/test.json``, as above.
 
     Raises:
@@ -107,43 +84,14 @@ def evaluate_run(
             user-env run.
     """
     cfg, model = load_run_policy(out, standstill)
-    policy = run_policy(cfg, model, shield)
-    if is_user_env(cfg):
-        if scenarios != "test":
-            raise ConfigError(
-                f"--scenarios {scenarios}: a run on env.id {cfg.env.id} has one evaluation set "
-                "(test: seeded draws from falsification.space)"
-            )
-        metrics = {**evaluate_user_policy(cfg, model, n), "steps": int(model.num_timesteps)}
-        if n is None:
-            write_json(RunFolder(Path(out)).evaluation(scenarios), metrics)
-        return metrics
-    data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
-    params = world_params(cfg.env)
-    metrics = evaluate(policy, data, system=cfg.system, name=scenarios, params=params).to_dict()
+    world = world_of(cfg)
+    metrics = world.evaluate(cfg, model, scenarios, n=n, shield=shield)
     metrics["steps"] = int(model.num_timesteps)
-    metrics["standstill"] = params.standstill
-    if shield:
-        metrics["shield"] = True
     if n is None:
         run = RunFolder(Path(out))
-        name = evaluation_name(run.read_config(), scenarios, standstill, shield)
+        name = world.evaluation_name(run.read_config(), scenarios, standstill, shield)
         write_json(run.evaluation(name), metrics)
     return metrics
-
-
-def evaluation_name(
-    cfg: TrainConfig, scenarios: str, standstill: str | None = None, shield: bool = False
-) -> str:
-    """The name :func:`evaluate_run` saves a car-following run's full-set metrics under.
-
-    ``<scenarios>`` in the run's own world (``cfg``'s ``env.standstill``; ``standstill`` None
-    or the same), else ``<scenarios>_<standstill>``; ``_shield`` appended for the shielded
-    policy: ``evaluation/<name>.json`` in the run folder.
-    """
-    own = standstill in (None, cfg.env.standstill)
-    name = scenarios if own else f"{scenarios}_{standstill}"
-    return f"{name}_shield" if shield else name
 
 
 def saved_evaluation(out: str | Path, scenarios: str) -> dict[str, Any] | None:
@@ -191,10 +139,10 @@ def falsify_run(
     ``spec.mtl``: ``mtlfalsify check trace.csv spec.mtl`` confirms a counterexample) and
     ``<folder>/summary.json``; ``folder`` defaults to the run's ``falsification/``.
     ``standstill`` falsifies a car-following policy in the other standstill world
-    (:func:`with_standstill`; the summary records the one used). ``shield`` falsifies the
+    (the World's ``with_standstill``; the summary records the one used). ``shield`` falsifies the
     car-following policy behind the safety shield (a labelled baseline,
-    :func:`frarl.training.run_policy.run_policy`): ``folder`` then defaults to the run's
-    ``falsification_shield/`` and the summary records ``"shield": true``.
+    :meth:`frarl.car_following.training.world.CarFollowingWorld.policy`): ``folder`` defaults to the
+    run's ``falsification_shield/`` and the summary records ``"shield": true``.
 
     Returns:
         The summary: n_runs, n_falsified, min_robustness, simulations (total), wall time.
@@ -221,7 +169,7 @@ def falsify_run(
     default = run.root / "falsification_shield" if shield else run.falsification_dir
     target = Path(folder) if folder is not None else default
     # a bad space (or a shield on a user env) fails before any work
-    _, spec, _ = falsification_problem(cfg, model, space, shield)
+    _, spec, _ = world_of(cfg).falsification_problem(cfg, model, space, shield)
     job = FalsifyJob(
         config_to_dict(cfg),
         policy_file(run).read_bytes(),
@@ -245,7 +193,7 @@ def falsify_run(
             "budget": budget,
             "spec": spec.name,
             "space": space,
-            **({} if is_user_env(cfg) else {"standstill": cfg.env.standstill}),
+            **world_of(cfg).summary_fields(cfg),
             **({"shield": True} if shield else {}),
             "n_runs": runs,
             "n_falsified": sum(r.falsified for r in results),

@@ -27,7 +27,6 @@ from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from frarl.car_following.envs.car_following import action_space, observation_space
 from frarl.training.config import PPOConfig
 from mtlfalsify.errors import ConfigError
 
@@ -124,14 +123,14 @@ def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | N
     )
 
 
-def _pickled_overrides(cfg: PPOConfig, env: VecEnv | None) -> dict[str, Any]:
+def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> dict[str, Any]:
     """What replaces each entry of a PPO zip's ``data`` that SB3 stores cloudpickled.
 
-    Rebuilt from our config (schedules, architecture) and the env (spaces); None for the
-    rollout state, which a resume restores from the checkpoint's own files.
+    Rebuilt from our config (schedules, architecture) and the env's (observation, action)
+    spaces; None for the rollout state, which a resume restores from the checkpoint's own
+    files.
     """
-    obs_space = env.observation_space if env is not None else observation_space()
-    act_space = env.action_space if env is not None else action_space()
+    obs_space, act_space = spaces
     return {
         "policy_class": PPO.policy_aliases["MlpPolicy"],
         "policy_kwargs": policy_kwargs(cfg),
@@ -206,13 +205,15 @@ def _zip_entries(path: str) -> dict[str, Any]:
     return data
 
 
-def _custom_objects(path: str, cfg: PPOConfig, env: VecEnv | None) -> dict[str, Any]:
+def _custom_objects(
+    path: str, cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]
+) -> dict[str, Any]:
     """Replacements for every entry of ``path``'s data that SB3 would otherwise unpickle.
 
     Raises:
         ValueError: If the zip holds an entry we neither know as plain data nor replace.
     """
-    overrides = _pickled_overrides(cfg, env)
+    overrides = _pickled_overrides(cfg, spaces)
     for key, value in _zip_entries(path).items():
         pickled = isinstance(value, dict) and ":serialized:" in value
         if key in overrides:
@@ -224,7 +225,14 @@ def _custom_objects(path: str, cfg: PPOConfig, env: VecEnv | None) -> dict[str, 
     return overrides
 
 
-def load_ppo(path: str | Path, cfg: PPOConfig, env: VecEnv | None, *, device: str = "cpu") -> PPO:
+def load_ppo(
+    path: str | Path,
+    cfg: PPOConfig,
+    env: VecEnv | None,
+    *,
+    device: str = "cpu",
+    spaces: tuple[gym.Space, gym.Space] | None = None,
+) -> PPO:
     """Load a saved PPO agent (policy and Adam state) without unpickling anything from it.
 
     SB3's ``PPO.load`` would cloudpickle-load the zip's schedules, spaces, policy class and
@@ -236,16 +244,22 @@ def load_ppo(path: str | Path, cfg: PPOConfig, env: VecEnv | None, *, device: st
     Args:
         path: An SB3 ``.zip`` (ours, or another PPO zip with the same architecture).
         cfg: The PPO config the agent was trained with (architecture, clip range, lr).
-        env: The env to attach, or None for inference only (car-following spaces).
+        env: The env to attach, or None for inference only (then ``spaces`` gives the
+            observation and action spaces, e.g. those of one copy of the env).
         device: Torch device.
+        spaces: The (observation, action) spaces when ``env`` is None.
 
     Raises:
         ConfigError: If the file is missing, damaged, not a PPO zip of ``cfg``'s architecture,
             or holds entries that would need unpickling.
     """
     use_one_torch_thread()
+    if env is not None:
+        spaces = (env.observation_space, env.action_space)
+    if spaces is None:
+        raise TypeError("load_ppo needs the env or its (observation, action) spaces")
     try:
-        custom = _custom_objects(str(path), cfg, env)
+        custom = _custom_objects(str(path), cfg, spaces)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's "could not deserialize" never applies here
             return PPO.load(path, env=env, device=device, custom_objects=custom)

@@ -1,39 +1,19 @@
-"""A run's policy and the falsification problem it is tested on, for every kind of run.
+"""A run's saved policy file, checked before SB3 reads it, and a scenario env's spec and space.
 
-A car-following run (``system: ba|acc``) and a user-env run (``env: {id: ...}``) differ only
-here: where the policy's spaces come from, which closed loop it drives, and which spec and
-search space apply. ``frarl evaluate`` and ``frarl falsify`` (:mod:`frarl.training.post`,
-:mod:`frarl.training.falsify_jobs`) go through these functions for both.
+:func:`check_policy_file` refuses an SB3 zip whose plain entries SB3 could not use as they
+are (any run's); :func:`user_spec`, :func:`user_space`, :func:`make_user_env` and
+:func:`evaluate_user_policy` are what a run on a scenario env (``env.id``) is tested with
+(:class:`frarl.training.world.World`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import SearchSpace
 from mtlfalsify.spec import Spec
-
-
-def is_user_env(cfg: Any) -> bool:
-    """Whether the run trains on a user's scenario env (``env.id``) rather than car following."""
-    return cfg.env.id is not None
-
-
-def evaluation_sets(cfg: Any) -> tuple[str, ...]:
-    """The scenario sets ``frarl evaluate`` (and ``frarl train`` at the end) measures a run on.
-
-    Car following: ``test`` and ``random``. A user env: ``test`` (seeded draws from
-    ``falsification.space``, :func:`evaluate_user_policy`) where the config has a spec and a
-    search space, else none.
-    """
-    if not is_user_env(cfg):
-        return ("test", "random")
-    f = cfg.falsification
-    return ("test",) if f.spec is not None and f.space else ()
-
 
 #: The plain entries of an SB3 PPO zip's ``data`` (``frarl.training.ppo.PLAIN_ENTRIES``) and
 #: the JSON types each may have; SB3 uses them as they are (buffer sizes, loop counts).
@@ -127,28 +107,6 @@ def check_policy_file(path: str | Path) -> None:
         )
 
 
-def load_policy(path: str | Path, cfg: Any) -> Any:
-    """The PPO agent saved at ``path`` by a run of ``cfg``, loaded without unpickling.
-
-    A user-env run's observation and action spaces come from one copy of its env
-    (``env.id`` with ``env.kwargs``), a car-following run's from the car-following env.
-    The zip's plain entries are checked first (:func:`check_policy_file`).
-
-    Raises:
-        ConfigError: If the file cannot be loaded or the user's env cannot be made.
-    """
-    from frarl.training.ppo import load_ppo
-
-    check_policy_file(path)
-    env = None
-    if is_user_env(cfg):
-        from frarl.training.user_env import user_vec_env
-
-        one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=1))
-        env = user_vec_env(one, cfg.seed)
-    return load_ppo(path, cfg.ppo, env, device=cfg.ppo.device)
-
-
 def user_space(cfg: Any, what: str) -> SearchSpace:
     """A user-env run's search space (``falsification.space``).
 
@@ -183,76 +141,6 @@ def make_user_env(cfg: Any) -> Any:
     return lambda: gym.make(cfg.env.id, **kwargs)
 
 
-def run_policy(cfg: Any, model: Any, shield: bool = False) -> Any:
-    """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's, or behind the shield.
-
-    ``shield`` wraps a car-following run's deterministic policy in the safety shield of
-    :func:`frarl.car_following.shield.shielded`, with the run's world constants
-    (:func:`world_params`): a labelled baseline (issue 12), never FRARL's own numbers.
-
-    Raises:
-        ConfigError: If ``shield`` is asked for a user-env run (the shield reads the
-            car-following observation).
-    """
-    if not shield:
-        return model
-    if is_user_env(cfg):
-        raise ConfigError(
-            f"--shield: a run on env.id {cfg.env.id} has no safety shield (it guards "
-            "car-following policies only)"
-        )
-    from frarl.car_following.shield import shielded
-    from frarl.car_following.training.envs import world_params
-
-    return shielded(model, params=world_params(cfg.env))
-
-
-def falsification_problem(
-    cfg: Any, model: Any, space: str = "train", shield: bool = False
-) -> tuple[Any, Spec, Any]:
-    """The closed loop (deterministic policy), spec and search space a run is falsified on.
-
-    Car following: :func:`frarl.car_following.training.envs.closed_loop_system` and the named search
-    space; ``shield``: the policy behind the safety shield (:func:`run_policy`). A user env:
-    :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers one,
-    else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and ``falsification.space``
-    (the only space, ``train``).
-
-    Raises:
-        ConfigError: On an unknown space name, a user-env run without spec or space, or
-            ``shield`` on a user-env run.
-    """
-    policy = run_policy(cfg, model, shield)
-    if not is_user_env(cfg):
-        from frarl.car_following.training.envs import (
-            closed_loop_system,
-            search_space,
-            spec_for,
-            world_params,
-        )
-
-        return (
-            closed_loop_system(policy, cfg.system, world_params(cfg.env)),
-            spec_for(cfg),
-            search_space(cfg.falsification, space),
-        )
-    if space != "train":
-        raise ConfigError(
-            f"--space {space}: a run on env.id {cfg.env.id} has only its config's search "
-            "space (train)"
-        )
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
-    from frarl.gym_loop import closed_loop_of
-    from frarl.training.user_env import user_vec_env
-
-    spec, search = user_spec(cfg), user_space(cfg, "falsify")  # config errors before any work
-    one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=1))
-    system = closed_loop_of(
-        user_vec_env(one, cfg.seed), deterministic_policy(model), make_user_env(cfg)
-    )
-    return system, spec, search
-
-
 def evaluate_user_policy(cfg: Any, model: Any, n: int | None = None) -> dict[str, Any]:
     """A user-env run's deterministic policy on a fixed set of scenarios from its search space.
 
@@ -270,8 +158,8 @@ def evaluate_user_policy(cfg: Any, model: Any, n: int | None = None) -> dict[str
     """
     import numpy as np
 
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
     from frarl.gym_loop import GymClosedLoop
+    from frarl.policy import deterministic_policy
 
     spec, space = user_spec(cfg), user_space(cfg, "evaluate")
     n = cfg.evaluation.n_scenarios if n is None else n

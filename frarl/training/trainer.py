@@ -1,4 +1,4 @@
-"""Training runs: PPO, RARL and FRARL on the native VecEnv, with checkpoints and resume.
+"""Training runs: PPO, RARL and FRARL on any scenario env, with checkpoints and resume.
 
 All three methods share one loop structure. PPO iterations (a rollout of ``n_steps * n_envs``
 steps, then ``n_epochs`` of minibatch updates) are the unit of time; at every iteration
@@ -21,9 +21,12 @@ it, truncates the logs to step n and continues with ``learn(..., reset_num_times
 The episodes in flight at the checkpoint continue where they were
 (:mod:`frarl.training.episode_state`), so a resumed run ends bit for bit like an uninterrupted one.
 
-A run on a user's scenario env (``env: {id: ...}``) trains in this same loop:
-:func:`trainer_class` picks :class:`frarl.training.user_env.UserEnvTrainer`, a subclass that
-replaces only the world (:meth:`Trainer.build_world` and the methods after it).
+:class:`Trainer` trains on a gymnasium scenario env (``env: {id: ..., kwargs: ...}``), built
+from the public API only (:mod:`frarl.training.world`); a client specialises it by replacing
+the world (:meth:`Trainer.build_world` and the methods after it): the car-following runs
+(``system: ba|acc``) are :class:`frarl.car_following.training.trainer.CarFollowingTrainer`,
+on the native batched VecEnv. :func:`train` and :func:`resume` take the config's trainer from
+its World (:func:`frarl.training.world.world_of`).
 """
 
 from __future__ import annotations
@@ -37,25 +40,15 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm import tqdm
 
+from frarl import rarl
 from frarl.callback import FrarlCallback
-from frarl.car_following.evaluation import evaluate
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import (
-    env_generator,
-    keep_generator,
-    make_vec_env,
-    world_params,
-)
-from frarl.car_following.training.rarl import RarlAdversary, make_role_env
+from frarl.counterexamples import CounterexamplePool
+from frarl.env_checker import check_scenario_env
+from frarl.gym_loop import unwrap_vec_env
 from frarl.training import checkpoint as ckpt
-from frarl.training import episode_state
-from frarl.training.config import TrainConfig, save_config
-from frarl.training.falsification import (
-    clean_streak,
-    frarl_callback,
-    load_checkpoint_pool,
-    pool_scenarios,
-)
+from frarl.training import episode_state, gym_episodes
+from frarl.training.config import TrainConfig, run_label, save_config
+from frarl.training.falsification import callback_options, clean_streak
 from frarl.training.init_model import load_initial_weights
 from frarl.training.logs import append_row, make_logger, require_tensorboard, truncate_csv
 from frarl.training.ppo import load_ppo, make_ppo, use_one_torch_thread
@@ -67,9 +60,19 @@ from frarl.training.run_folder import (
     create_run_folder,
     remove_run,
 )
+from frarl.training.run_policy import evaluate_user_policy
 from frarl.training.schedules import LogStdSchedule
+from frarl.training.world import (
+    CURVE_COLUMNS,
+    KEY,
+    RarlAdversary,
+    spec_name,
+    user_vec_env,
+    world_of,
+)
 from mtlfalsify.atomic import write_with
 from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify.space import SearchSpace
 
 
 class _BoundaryCallback(BaseCallback):
@@ -153,46 +156,79 @@ class Trainer:
             unit="step",
             file=sys.stderr,
             disable=not progress or None,
-            desc=f"{cfg.env.id or cfg.system}/{cfg.method}",
+            desc=f"{run_label(cfg)}/{cfg.method}",
         )
 
-    # -- the world: car following here, a user's env in frarl.training.user_env ----------
+    # -- the world: a scenario env here, a client's in its subclass ---------------------
     def build_world(self) -> None:
-        """The training env (``self.env``) and the learning-curve scenario sets."""
+        """The training env (``self.env``; in RARL's input control for ``rarl``)."""
         cfg = self.cfg
-        self.train_set = scenario_set(cfg.env, "train")
-        ev = cfg.evaluation
-        self.curve_sets = {
-            name: fixed_subset(scenario_set(cfg.env, name), ev.n_scenarios, ev.seed)
-            for name in ("test", "random")
-        }
+        f = cfg.falsification
+        self.space = SearchSpace.from_dict(f.space, KEY) if f.space else None
+        self.env = user_vec_env(cfg, cfg.seed)
+        if self.space is not None and cfg.method != "frarl":  # FrarlCallback checks its own
+            check_scenario_env(self.env, self.space, f.spec, spec_name=spec_name(f))
         if cfg.method == "rarl":
-            self.env = make_role_env(cfg, self.train_set, seed=cfg.seed, role="protagonist")
-        else:
-            self.env = make_vec_env(cfg, self.train_set, seed=cfg.seed)
+            assert self.space is not None  # USER_ENV_NEEDS in the config checks
+            self.env = rarl.InputControlledVecEnv(self.env, self.space, "protagonist")
+        self.curves = bool(cfg.evaluation.every_steps) and None not in (f.spec, f.space)
+        if cfg.evaluation.every_steps and not self.curves:
+            print(
+                f"frarl: no learning curves for env.id {cfg.env.id}: they need "
+                "falsification.spec and falsification.space (or set evaluation.every_steps: 0)",
+                file=sys.stderr,
+            )
 
     def make_frarl(self) -> FrarlCallback:
-        """The run's FRARL callback (the public one, :mod:`frarl.callback`)."""
-        return frarl_callback(self.cfg, self.run)
+        """The public callback with the config's spec file and search space."""
+        f = self.cfg.falsification
+        return FrarlCallback(
+            f.spec,
+            self.space,
+            spec_name=spec_name(f),
+            **callback_options(self.cfg, self.run.falsification_log),
+        )
 
     def make_adversary(self) -> RarlAdversary:
-        """The run's RARL adversary (agent and env)."""
-        return RarlAdversary(self.cfg, self.model, self.train_set)
+        """RARL's adversary on its own copies of the env, acting on the space's inputs."""
+        assert self.space is not None
+        env = user_vec_env(self.cfg, self.cfg.seed + 1)
+        adversary_env = rarl.InputControlledVecEnv(env, self.space, "adversary")
+        return RarlAdversary(self.cfg, self.model, adversary_env)
 
     def env_generators(self) -> dict[str, np.random.Generator]:
-        """The training env's numpy Generators (saved in checkpoints)."""
-        return {"env": env_generator(self.env)}
+        """The Generators of every copy of the env (:func:`gym_episodes.generators`)."""
+        return gym_episodes.generators(self.env)
 
     def keep_env_generators(self) -> None:
-        """Keep the restored Generator states through the reseed ``PPO.load`` schedules."""
-        keep_generator(self.env)
+        """Drop the reseed ``PPO.load`` schedules (it would apply at a reset of the VecEnv)."""
+        unwrap_vec_env(self.env)._reset_seeds()
+        if gym_episodes.VecGymEpisodes.of(self.env) is None:
+            print(
+                f"frarl: env.id {self.cfg.env.id} has no episode_state()/"
+                "restore_episode_state(): the resumed run starts new episodes",
+                file=sys.stderr,
+            )
+
+    def load_pool(self, path: Path) -> CounterexamplePool:
+        """A checkpoint's ``pool.npz``: the callback's pool (what the search space decodes)."""
+        return CounterexamplePool.load(path, self.cfg.falsification.pool_size)
+
+    def evaluate_curves(self) -> None:
+        """The deterministic policy on the fixed ``test`` draw; a row of ``curves.csv``."""
+        if not self.curves:
+            return
+        step = self.model.num_timesteps
+        m = evaluate_user_policy(self.cfg, self.model)
+        row = {"step": step, "scenarios": "test", **{k: m[k] for k in CURVE_COLUMNS}}
+        append_row(self.run.curves_csv, row)
+        for key in CURVE_COLUMNS:
+            self.model.logger.record(f"eval_test/{key}", m[key])
 
     def save_final_pool(self) -> None:
-        """Write the FRARL pool as ``falsified_pool.npz`` (the scenarios the env plays)."""
+        """Write the FRARL pool (what the search space decodes) as ``falsified_pool.npz``."""
         assert self.frarl is not None
-        scenarios = pool_scenarios(self.frarl.pool.arrays)
-        assert scenarios is not None
-        write_with(self.run.pool, scenarios.save, overwrite=True)
+        write_with(self.run.pool, self.frarl.pool.save, overwrite=True)
 
     # -- hooks ---------------------------------------------------------------------------
     def restore_frarl(self, checkpoint: Path) -> None:
@@ -200,7 +236,7 @@ class Trainer:
         assert self.frarl is not None
         path = checkpoint / "pool.npz"
         if path.is_file():
-            self.frarl.pool = load_checkpoint_pool(path, self.cfg.falsification.pool_size)
+            self.frarl.pool = self.load_pool(path)
         self.frarl.rounds = self.state.falsification_rounds
         self.frarl.clean_rounds = clean_streak(self.run.falsification_log)
         self.frarl.last_step = self.state.last_boundary_step
@@ -266,35 +302,6 @@ class Trainer:
             if step > 0:
                 self.save_checkpoint()
 
-    def evaluate_curves(self) -> None:
-        """Evaluate the deterministic policy on the fixed subsets; append to curves.csv."""
-        step = self.model.num_timesteps
-        for name, scenarios in self.curve_sets.items():
-            m = evaluate(
-                self.model,
-                scenarios,
-                system=self.cfg.system,
-                name=name,
-                specs=False,
-                params=world_params(self.cfg.env),
-            )
-            append_row(
-                self.run.curves_csv,
-                {
-                    "step": step,
-                    "scenarios": name,
-                    "mean_reward": m.mean_reward,
-                    "mean_safe_distance_violations": m.mean_safe_distance_violations,
-                    "collision_rate": m.collision_rate,
-                    "reverse_rate": m.reverse_rate,
-                },
-            )
-            self.model.logger.record(f"eval_{name}/mean_reward", m.mean_reward)
-            self.model.logger.record(f"eval_{name}/collision_rate", m.collision_rate)
-            self.model.logger.record(
-                f"eval_{name}/safe_distance_violations", m.mean_safe_distance_violations
-            )
-
     def save_checkpoint(self) -> Path:
         """Write a checkpoint at the current step."""
         self.state.steps = self.model.num_timesteps
@@ -325,8 +332,8 @@ class Trainer:
     # -- the loop ------------------------------------------------------------------------
     def fit(self) -> bool:
         """Train to ``total_steps`` (or ``stop_at``); return True if the run finished."""
-        system = self.cfg.env.id or self.cfg.system
-        self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=system)
+        label = run_label(self.cfg)
+        self.run.write_status(state=STATUS_RUNNING, method=self.cfg.method, system=label)
         started = time.perf_counter()
         try:
             boundary = _BoundaryCallback(self)
@@ -373,18 +380,6 @@ class Trainer:
         )
 
 
-def trainer_class(cfg: TrainConfig) -> type[Trainer]:
-    """The trainer of a config: :class:`Trainer`, or for a user's env (``env.id``) its subclass.
-
-    :class:`frarl.training.user_env.UserEnvTrainer` runs the same loop, hooks and checkpoints.
-    """
-    if cfg.env.id is None:
-        return Trainer
-    from frarl.training.user_env import UserEnvTrainer
-
-    return UserEnvTrainer
-
-
 def train(
     cfg: TrainConfig,
     out: str | Path,
@@ -424,9 +419,9 @@ def train(
         trainer: Trainer | None = None
         try:
             save_config(cfg, run.config)
-            system = cfg.env.id or cfg.system
-            run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=system)
-            trainer = trainer_class(cfg)(cfg, run, progress=progress, stop_at=stop_at)
+            label = run_label(cfg)
+            run.write_status(state=STATUS_RUNNING, steps=0, method=cfg.method, system=label)
+            trainer = world_of(cfg).trainer()(cfg, run, progress=progress, stop_at=stop_at)
             trainer.fit()
         except BaseException:
             if trainer is None or trainer.model.num_timesteps == 0:
@@ -458,5 +453,6 @@ def resume(out: str | Path, *, progress: bool = True, stop_at: int | None = None
         cfg = run.read_config()
         folder = ckpt.latest_checkpoint(run)
         run.mark()  # runs from before the marker: a later --force may clear them
-        trainer_class(cfg)(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
+        trainer = world_of(cfg).trainer()
+        trainer(cfg, run, checkpoint=folder, progress=progress, stop_at=stop_at).fit()
     return run.root

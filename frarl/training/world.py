@@ -1,50 +1,59 @@
-"""``frarl train`` on a user's scenario env (``env: {id: ..., kwargs: ...}`` in the config).
+"""What a run trains and is tested on: a scenario env by id (the core's), or a client's system.
 
-The run is built from the public API: SB3's ``make_vec_env`` over the gymnasium id with
-:class:`frarl.ScenarioWrapper`, the paper's PPO (:func:`frarl.training.ppo.make_ppo`), and
-:class:`frarl.FrarlCallback` (``frarl``) or :mod:`frarl.rarl` (``rarl``) with the config's spec
-file and search space (:meth:`mtlfalsify.SearchSpace.from_dict`). It trains in the
-car-following runs' loop (:class:`UserEnvTrainer` is a
-:class:`~frarl.training.trainer.Trainer`), so it gets the same
-run folder: learning curves (``curves.csv``), checkpoints every ``checkpoint.every_steps``,
-``frarl train --resume`` (bit for bit where the env offers the resume hooks of
-:mod:`frarl.training.gym_episodes`), the run lock, ``progress.csv``,
-``falsification_log.csv``, ``model.zip`` (and ``adversary.zip``, ``falsified_pool.npz``).
+A run config names either a gymnasium scenario env (``env: {id: ..., kwargs: ...}``) or a
+built-in system (``system: ba|acc``, :data:`frarl.registration.SYSTEM_WORLDS`).
+:func:`world_of` picks its :class:`World`. Everything that differs between the two (the
+trainer, the policy's spaces, the closed loop, spec and search space a run is falsified on,
+its evaluation sets and metrics) is a method of the World, so the trainer, ``frarl evaluate``
+and ``frarl falsify`` (:mod:`frarl.training.post`, :mod:`frarl.training.falsify_jobs`), the
+sweep and the CLI have one code path for both.
+
+:class:`World` is a scenario env's, built from the public API only: SB3's ``make_vec_env``
+over the gymnasium id with :class:`frarl.ScenarioWrapper`, :class:`frarl.FrarlCallback` with
+the config's spec file and ``falsification.space`` (:meth:`mtlfalsify.SearchSpace.from_dict`),
+:mod:`frarl.rarl` with the space's inputs as the adversary's actions, and
+:class:`frarl.gym_loop.GymClosedLoop` (or the env's own batched closed loop) for evaluation
+and falsification. The car-following client specialises it
+(:class:`frarl.car_following.training.world.CarFollowingWorld`); the core imports no client.
 """
 
 from __future__ import annotations
 
-import sys
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
 from frarl import rarl
-from frarl.callback import FrarlCallback
-from frarl.car_following.training.rarl import RarlAdversary
-from frarl.env_checker import check_scenario_env
 from frarl.gym_loop import unwrap_vec_env
+from frarl.registration import system_world
 from frarl.scenario_env import ScenarioWrapper
 from frarl.training import gym_episodes
 from frarl.training.config import TrainConfig
 from frarl.training.env_kwargs import kwargs_problem
-from frarl.training.falsification import callback_options
-from frarl.training.logs import append_row
 from frarl.training.ppo import load_ppo, make_ppo
-from frarl.training.run_policy import evaluate_user_policy
-from frarl.training.trainer import Trainer
-from mtlfalsify.atomic import write_with
+from frarl.training.run_policy import (
+    check_policy_file,
+    evaluate_user_policy,
+    make_user_env,
+    user_space,
+    user_spec,
+)
 from mtlfalsify.errors import ConfigError
-from mtlfalsify.falsify.space import SearchSpace
+from mtlfalsify.spec import Spec
 
 KEY = "falsification.space"
 
+#: The learning-curve columns of a scenario-env run (keys of ``evaluate_user_policy``'s metrics).
+CURVE_COLUMNS = ("mean_return", "violation_rate", "mean_robustness", "min_robustness")
+
 
 def user_vec_env(cfg: TrainConfig, seed: int) -> VecEnv:
-    """``cfg.env.n_envs`` copies of the user's env, each in a :class:`ScenarioWrapper`.
+    """``cfg.env.n_envs`` copies of the config's env, each in a :class:`ScenarioWrapper`.
 
     Raises:
         ConfigError: If gymnasium cannot make ``env.id``, or ``env.kwargs`` names a keyword
@@ -68,116 +77,169 @@ def user_vec_env(cfg: TrainConfig, seed: int) -> VecEnv:
         raise ConfigError(f"env.id: cannot make '{cfg.env.id}': {exc}") from None
 
 
-class UserEnvTrainer(Trainer):
-    """A run of PPO, RARL or FRARL on a user's env: :class:`Trainer` with the user's world.
-
-    The loop, the iteration-boundary hooks, the checkpoints, the resume, the logs and the run
-    lock are the car-following run's; only the world differs: the training env
-    (:func:`user_vec_env`), the FRARL callback (the config's spec file and
-    ``falsification.space``), the RARL adversary (:class:`UserEnvAdversary`), the learning
-    curves (:func:`frarl.training.run_policy.evaluate_user_policy` on the fixed ``test`` draw,
-    every ``evaluation.every_steps``), and the episode state and Generators a checkpoint
-    carries (:mod:`frarl.training.gym_episodes`).
-    """
-
-    def build_world(self) -> None:
-        """The user's env (in RARL's input control for ``rarl``); no car-following data."""
-        cfg = self.cfg
-        f = cfg.falsification
-        self.space = SearchSpace.from_dict(f.space, KEY) if f.space else None
-        self.train_set = None
-        self.curve_sets = {}
-        self.env = user_vec_env(cfg, cfg.seed)
-        if self.space is not None and cfg.method != "frarl":  # FrarlCallback checks its own
-            check_scenario_env(self.env, self.space, f.spec, spec_name=_spec_name(f))
-        if cfg.method == "rarl":
-            assert self.space is not None  # USER_ENV_NEEDS in the config checks
-            self.env = rarl.InputControlledVecEnv(self.env, self.space, "protagonist")
-        f = cfg.falsification
-        self.curves = bool(cfg.evaluation.every_steps) and None not in (f.spec, f.space)
-        if cfg.evaluation.every_steps and not self.curves:
-            print(
-                f"frarl: no learning curves for env.id {cfg.env.id}: they need "
-                "falsification.spec and falsification.space (or set evaluation.every_steps: 0)",
-                file=sys.stderr,
-            )
-
-    def make_frarl(self) -> FrarlCallback:
-        """The public callback with the config's spec file and search space."""
-        f = self.cfg.falsification
-        return FrarlCallback(
-            f.spec,
-            self.space,
-            spec_name=_spec_name(f),
-            **callback_options(self.cfg, self.run.falsification_log),
-        )
-
-    def make_adversary(self) -> UserEnvAdversary:
-        """RARL's adversary on its own copies of the user's env."""
-        return UserEnvAdversary(self.cfg, self.model, self.space)
-
-    def env_generators(self) -> dict[str, np.random.Generator]:
-        """The Generators of every copy of the env (:func:`gym_episodes.generators`)."""
-        return gym_episodes.generators(self.env)
-
-    def keep_env_generators(self) -> None:
-        """Drop the reseed ``PPO.load`` schedules (it would apply at a reset of the VecEnv)."""
-        unwrap_vec_env(self.env)._reset_seeds()
-        if gym_episodes.VecGymEpisodes.of(self.env) is None:
-            print(
-                f"frarl: env.id {self.cfg.env.id} has no episode_state()/"
-                "restore_episode_state(): the resumed run starts new episodes",
-                file=sys.stderr,
-            )
-
-    def evaluate_curves(self) -> None:
-        """The deterministic policy on the fixed ``test`` draw; a row of ``curves.csv``."""
-        if not self.curves:
-            return
-        step = self.model.num_timesteps
-        m = evaluate_user_policy(self.cfg, self.model)
-        row = {"step": step, "scenarios": "test", **{k: m[k] for k in CURVE_COLUMNS}}
-        append_row(self.run.curves_csv, row)
-        for key in CURVE_COLUMNS:
-            self.model.logger.record(f"eval_test/{key}", m[key])
-
-    def save_final_pool(self) -> None:
-        """Write the FRARL pool (what the search space decodes) as ``falsified_pool.npz``."""
-        assert self.frarl is not None
-        write_with(self.run.pool, self.frarl.pool.save, overwrite=True)
-
-
-def _spec_name(falsification: Any) -> str | None:
+def spec_name(falsification: Any) -> str | None:
     """The spec to take from the file: the config's name, or None for the file's own."""
     return falsification.spec_name if falsification.spec_name != "safety" else None
 
 
-#: The learning-curve columns of a user-env run (keys of ``evaluate_user_policy``'s metrics).
-CURVE_COLUMNS = ("mean_return", "violation_rate", "mean_robustness", "min_robustness")
-
-
-class UserEnvAdversary(RarlAdversary):
-    """The RARL adversary of a user-env run: the input signals of ``falsification.space``.
+class RarlAdversary:
+    """A run's RARL adversary: a PPO agent whose actions are the inputs of its env.
 
     Args:
-        cfg: The run config.
-        protagonist: The protagonist PPO agent (on ``InputControlledVecEnv``, protagonist).
-        space: The search space whose inputs the adversary's actions are.
+        cfg: The run config (``rarl`` section, ``warmup_steps``, ``ppo``).
+        protagonist: The protagonist PPO agent (on an ``InputControlledVecEnv``, protagonist).
+        env: The adversary's own env (an ``InputControlledVecEnv`` in role ``adversary``).
     """
 
-    def __init__(self, cfg: TrainConfig, protagonist: Any, space: SearchSpace | None) -> None:
-        assert space is not None
-        self.cfg, self.protagonist = cfg, protagonist
-        self.env = rarl.InputControlledVecEnv(user_vec_env(cfg, cfg.seed + 1), space, "adversary")
-        self.model = make_ppo(cfg.ppo, self.env, seed=cfg.seed + 1)
+    def __init__(self, cfg: TrainConfig, protagonist: Any, env: VecEnv) -> None:
+        self.cfg, self.protagonist, self.env = cfg, protagonist, env
+        self.model = make_ppo(cfg.ppo, env, seed=cfg.seed + 1)
 
     def generators(self) -> dict[str, np.random.Generator]:
-        """The Generators of the adversary's copies of the env."""
+        """The Generators of the adversary's env (their states go into checkpoints)."""
         return {f"adversary_{k}": g for k, g in gym_episodes.generators(self.env).items()}
 
+    def keep_generators(self) -> None:
+        """Keep the restored Generator states through the reseed ``PPO.load`` schedules."""
+        unwrap_vec_env(self.env)._reset_seeds()
+
     def load(self, folder: Path) -> None:
-        """Restore the adversary agent from a checkpoint."""
+        """Restore the adversary agent (weights, Adam state, step count) from a checkpoint."""
         path = folder / "adversary.zip"
         if path.is_file():
             self.model = load_ppo(path, self.cfg.ppo, self.env, device=self.cfg.ppo.device)
-            unwrap_vec_env(self.env)._reset_seeds()
+            self.keep_generators()
+
+    def fit(self, callback: BaseCallback | None) -> None:
+        """Train to ``total_steps`` with :func:`frarl.rarl.learn`; ``callback`` is mu's."""
+        cfg = self.cfg
+        rarl.learn(
+            self.protagonist,
+            self.model,
+            cfg.total_steps,
+            warmup_steps=cfg.warmup_steps,
+            protagonist_iterations=cfg.rarl.protagonist_iterations,
+            adversary_iterations=cfg.rarl.adversary_iterations,
+            callback=callback,
+        )
+
+
+class World:
+    """A run on a gymnasium scenario env (``env.id``): what it trains and is tested on."""
+
+    def trainer(self) -> type:
+        """The run's trainer class (:class:`frarl.training.trainer.Trainer`)."""
+        from frarl.training.trainer import Trainer
+
+        return Trainer
+
+    def evaluation_sets(self, cfg: TrainConfig) -> tuple[str, ...]:
+        """The sets ``frarl evaluate`` (and ``frarl train`` at the end) measures a run on.
+
+        ``test`` (seeded draws from ``falsification.space``, :meth:`evaluate`) where the
+        config has a spec and a search space, else none.
+        """
+        f = cfg.falsification
+        return ("test",) if f.spec is not None and f.space else ()
+
+    def load_policy(self, path: str | Path, cfg: TrainConfig) -> Any:
+        """The PPO agent saved at ``path`` by a run of ``cfg``, loaded without unpickling.
+
+        Its spaces come from one copy of the env (``env.id`` with ``env.kwargs``); the zip's
+        plain entries are checked first (:func:`~frarl.training.run_policy.check_policy_file`).
+
+        Raises:
+            ConfigError: If the file cannot be loaded or the env cannot be made.
+        """
+        check_policy_file(path)
+        return load_ppo(path, cfg.ppo, self._one_env(cfg), device=cfg.ppo.device)
+
+    def _one_env(self, cfg: TrainConfig) -> VecEnv:
+        one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=1))
+        return user_vec_env(one, cfg.seed)
+
+    def policy(self, cfg: TrainConfig, model: Any, shield: bool = False) -> Any:
+        """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's own.
+
+        Raises:
+            ConfigError: If ``shield`` is asked for (a safety shield is a client's baseline).
+        """
+        if shield:
+            raise ConfigError(
+                f"--shield: a run on env.id {cfg.env.id} has no safety shield (it guards "
+                "car-following policies only)"
+            )
+        return model
+
+    def with_standstill(self, cfg: TrainConfig, standstill: str) -> TrainConfig:
+        """``cfg`` in another standstill world: a scenario env has none.
+
+        Raises:
+            ConfigError: Always.
+        """
+        raise ConfigError(f"--standstill: a run on env.id {cfg.env.id} has no standstill model")
+
+    def falsification_problem(
+        self, cfg: TrainConfig, model: Any, space: str = "train", shield: bool = False
+    ) -> tuple[Any, Spec, Any]:
+        """The closed loop (deterministic policy), spec and search space a run is falsified on.
+
+        :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers
+        one, else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and
+        ``falsification.space`` (the only space, ``train``).
+
+        Raises:
+            ConfigError: On another space, no spec or space, or ``shield``.
+        """
+        from frarl.gym_loop import closed_loop_of
+        from frarl.policy import deterministic_policy
+
+        self.policy(cfg, model, shield)
+        if space != "train":
+            raise ConfigError(
+                f"--space {space}: a run on env.id {cfg.env.id} has only its config's search "
+                "space (train)"
+            )
+        spec, search = user_spec(cfg), user_space(cfg, "falsify")  # config errors before work
+        system = closed_loop_of(self._one_env(cfg), deterministic_policy(model), make_user_env(cfg))
+        return system, spec, search
+
+    def evaluate(
+        self,
+        cfg: TrainConfig,
+        model: Any,
+        scenarios: str,
+        *,
+        n: int | None = None,
+        shield: bool = False,
+    ) -> dict[str, Any]:
+        """The metrics of a run's policy on ``scenarios`` (``steps`` is added by the caller).
+
+        One set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded draws from the
+        search space (:func:`frarl.training.run_policy.evaluate_user_policy`).
+
+        Raises:
+            ConfigError: On another set, ``shield``, or no spec or search space.
+        """
+        self.policy(cfg, model, shield)
+        if scenarios != "test":
+            raise ConfigError(
+                f"--scenarios {scenarios}: a run on env.id {cfg.env.id} has one evaluation set "
+                "(test: seeded draws from falsification.space)"
+            )
+        return evaluate_user_policy(cfg, model, n)
+
+    def evaluation_name(
+        self, cfg: TrainConfig, scenarios: str, standstill: str | None, shield: bool
+    ) -> str:
+        """The name full-set metrics are saved under (``evaluation/<name>.json``): the set's."""
+        return scenarios
+
+    def summary_fields(self, cfg: TrainConfig) -> dict[str, Any]:
+        """What the world adds to a ``frarl falsify`` summary: nothing for a scenario env."""
+        return {}
+
+
+def world_of(cfg: TrainConfig) -> World:
+    """The World of a run config: a scenario env's (``env.id``), else its system's."""
+    return World() if cfg.env.id is not None else system_world(cfg.system)

@@ -143,7 +143,7 @@ def test_adjoint_matches_autograd_and_finite_differences_through_stops(mode):
 def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
     stable_baselines3 = pytest.importorskip("stable_baselines3")
     from frarl.car_following.envs.car_following import CarFollowingEnv
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
+    from frarl.policy import deterministic_policy
 
     model = stable_baselines3.PPO("MlpPolicy", CarFollowingEnv(system="ba"), seed=0, device="cpu")
     system = closed_loop_system(model, "ba", WORLDS["reverse"])
@@ -168,7 +168,7 @@ def test_read_mlp_reads_sb3_default_networks_and_refuses_others():
 def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
     """FRARL's callback falsifies the VecEnv's closed loop: it must be the differentiable one."""
     from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
+    from frarl.policy import deterministic_policy
 
     cfg, model, space = committed
     env = CarFollowingVecEnv(2, cfg.system, seed=0, params=WORLDS["hold"])
@@ -183,8 +183,9 @@ def test_gradient_falsifier_runs_on_the_adjoint_through_the_vec_env(committed):
 
 def test_a_training_round_uses_the_configs_gradient_options(committed):
     """``falsification: {method: gradient, options: ...}`` reaches the round's falsifier."""
+    from frarl.car_following.training.falsification import falsify_policy
     from frarl.training.config import config_from_dict, config_to_dict
-    from frarl.training.falsification import callback_options, falsify_policy
+    from frarl.training.falsification import callback_options
 
     cfg, model, _ = committed
     data = config_to_dict(cfg)

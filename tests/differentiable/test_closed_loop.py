@@ -85,8 +85,8 @@ def test_gradient_falsifier_breaks_a_weak_policy():
 def test_sb3_actor_is_the_evaluations_deterministic_policy():
     stable_baselines3 = pytest.importorskip("stable_baselines3")
     from frarl.car_following.envs.car_following import CarFollowingEnv
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
     from frarl.car_following.training.envs import closed_loop_system
+    from frarl.policy import deterministic_policy
 
     model = stable_baselines3.PPO("MlpPolicy", CarFollowingEnv(system="ba"), seed=0, device="cpu")
     obs = np.random.default_rng(0).normal(size=(16, 5)).astype(np.float32)

@@ -10,9 +10,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecNormalize
 
 import frarl
-from frarl.car_following.evaluation import deterministic_policy
 from frarl.examples import pendulum
 from frarl.gym_loop import closed_loop_of, unwrap_vec_env
+from frarl.policy import deterministic_policy
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.spec import load
 from mtlfalsify.trace import Trace

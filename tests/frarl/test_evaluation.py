@@ -137,7 +137,7 @@ def test_fast_deterministic_policy_equals_sb3_predict():
     from stable_baselines3 import PPO
 
     from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-    from frarl.car_following.evaluation import deterministic_policy
+    from frarl.policy import deterministic_policy
     from frarl.training.config import PPOConfig
     from frarl.training.ppo import make_ppo
 

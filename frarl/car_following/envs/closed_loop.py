@@ -57,7 +57,7 @@ class ClosedLoopSystem:
     ) -> None:
         self.system = check_system(system)
         if hasattr(policy, "predict"):  # an SB3 model: its deterministic action, as evaluate()
-            from frarl.car_following.evaluation.evaluate import deterministic_policy
+            from frarl.policy import deterministic_policy
 
             policy = deterministic_policy(policy)
         self.policy = policy

@@ -61,7 +61,7 @@ def closed_loop(
 ) -> ClosedLoopSystem:
     """The closed loop of a batched deterministic policy, differentiable where it can be.
 
-    A policy made by :func:`frarl.car_following.evaluation.evaluate.deterministic_policy` from an
+    A policy made by :func:`frarl.policy.deterministic_policy` from an
     SB3 Gaussian actor-critic carries that actor-critic (``policy.actor_critic``): its closed
     loop is a :class:`DifferentiableClosedLoop` (``simulate`` still runs ``policy``, so the
     trace is the evaluation's; ``simulate_torch`` runs the adjoint of
@@ -79,7 +79,7 @@ def closed_loop(
 def sb3_actor(model: Any) -> Actor:
     """The deterministic action of an SB3 Gaussian actor-critic as a differentiable function.
 
-    The same computation as :func:`frarl.car_following.evaluation.evaluate.deterministic_policy`:
+    The same computation as :func:`frarl.policy.deterministic_policy`:
     the mean ``action_net(mlp_extractor.forward_actor(features(obs)))`` clamped to the action box.
     ``model`` is the SB3 model or its ``policy`` (the actor-critic module).
 

@@ -37,6 +37,8 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from frarl.actions import action_to_bounds
+from frarl.registration import CAR_FOLLOWING_MAX_STEPS, STANDSTILL_MODES
 from mtlfalsify.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -58,10 +60,6 @@ OBSERVATION_FEATURES: tuple[str, ...] = ("gap", "v_ego - v_lead", "v_ego", "a_le
 OBSERVATION_SCALE = np.array([50.0, 10.0, 30.0, 10.0, 10.0], dtype=np.float32)
 #: Scaled observations are clipped to [-OBSERVATION_BOUND, OBSERVATION_BOUND] (finite Box).
 OBSERVATION_BOUND = 50.0
-
-
-#: What braking at v_ego = 0 does (:attr:`CarFollowingParams.standstill`).
-STANDSTILL_MODES: tuple[str, ...] = ("reverse", "hold")
 
 
 class Outcome(IntEnum):
@@ -101,7 +99,7 @@ class CarFollowingParams:
     """
 
     dt: float = 0.04
-    max_steps: int = 500
+    max_steps: int = CAR_FOLLOWING_MAX_STEPS  # 500 (frarl.registration: gymnasium's limit)
     lane_length: float = 600.0
     a_max: float = 10.0
     delta: float = 0.3
@@ -196,11 +194,10 @@ def action_to_accel(action: ArrayLike, bounds: tuple[float, float]) -> FloatArra
     """Map a normalised action u in [-1, 1] to an acceleration (piecewise linear, 0 -> 0).
 
     ``a = u * hi`` for u >= 0 and ``a = -u * lo`` for u < 0 (u is clipped to [-1, 1] first), so
-    an untrained zero-mean policy coasts whatever the bounds, and u = +-1 are the bounds.
+    an untrained zero-mean policy coasts whatever the bounds, and u = +-1 are the bounds
+    (:func:`frarl.actions.action_to_bounds`, the map RARL's adversary uses too).
     """
-    u = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    lo, hi = bounds
-    return np.where(u >= 0.0, u * hi, -u * lo)
+    return action_to_bounds(action, bounds)
 
 
 def accel_to_action(accel: ArrayLike, bounds: tuple[float, float]) -> FloatArray:

@@ -189,7 +189,14 @@ def step_reward(
     v_ego: FloatArray,
     v_lead: FloatArray,
 ) -> FloatArray:
-    """Dispatch to :func:`ba_reward` (``"ba"``) or :func:`acc_reward` (``"acc"``)."""
-    if check_system(system) == "ba":
-        return ba_reward(failed)
-    return acc_reward(failed, gap, s_safe, v_ego, v_lead)
+    """Eq. (13), :func:`ba_reward`, for ``"ba"``; eq. (14), :func:`acc_reward`, for ``"acc"``.
+
+    Raises:
+        UnknownNameError: For any other system (:func:`check_system`): an unknown name is an
+            error, never ACC's reward.
+    """
+    rewards = {
+        "ba": lambda: ba_reward(failed),
+        "acc": lambda: acc_reward(failed, gap, s_safe, v_ego, v_lead),
+    }
+    return rewards[check_system(system)]()

@@ -1,6 +1,6 @@
 """Evaluation of trained policies: batched deterministic rollouts and the paper's metrics."""
 
-from frarl.car_following.evaluation.evaluate import deterministic_policy, evaluate, system_specs
+from frarl.car_following.evaluation.evaluate import evaluate, system_specs
 from frarl.car_following.evaluation.metrics import (
     EvaluationMetrics,
     RobustnessSummary,
@@ -10,7 +10,6 @@ from frarl.car_following.evaluation.metrics import (
 __all__ = [
     "EvaluationMetrics",
     "RobustnessSummary",
-    "deterministic_policy",
     "evaluate",
     "summarize_episodes",
     "system_specs",

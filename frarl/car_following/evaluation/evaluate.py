@@ -17,57 +17,17 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-import torch
-from stable_baselines3.common.distributions import DiagGaussianDistribution
-from stable_baselines3.common.policies import ActorCriticPolicy
 
 from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
 from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.evaluation.metrics import EvaluationMetrics, summarize_episodes
 from frarl.car_following.scenarios.base import ScenarioSet
+from frarl.policy import deterministic_policy
 from mtlfalsify.resources import shipped_spec
 from mtlfalsify.spec import Spec, load_all
 
 #: Scenarios per recorded chunk when specs are monitored (about 65 MB of trace per chunk).
 DEFAULT_CHUNK = 2048
-
-
-def deterministic_policy(model: Any) -> Any:
-    """A PPO agent as a batched deterministic policy ``obs (B, 5) float32 -> actions (B, 1)``.
-
-    The deterministic action of SB3's Gaussian actor-critic is the mean
-    ``action_net(mlp_extractor.forward_actor(features(obs)))`` clipped to the action box;
-    we compute exactly that under ``torch.no_grad`` without building the distribution object
-    ``predict`` builds (a third of the evaluation time at 28,000 cars). Other models go
-    through ``predict(obs, deterministic=True)``; anything without ``predict`` (a plain
-    callable, e.g. a hand-written policy) is returned unchanged. The mean-action policy
-    carries its actor-critic as ``actor_critic``, so a closed loop built from it can be
-    differentiated (:func:`frarl.car_following.envs.differentiable.closed_loop`).
-    """
-    if not hasattr(model, "predict"):
-        return model
-    policy = getattr(model, "policy", None)
-    if isinstance(policy, ActorCriticPolicy) and isinstance(
-        policy.action_dist, DiagGaussianDistribution
-    ):
-        low = torch.as_tensor(policy.action_space.low)
-        high = torch.as_tensor(policy.action_space.high)
-
-        def mean_action(obs: np.ndarray) -> np.ndarray:
-            with torch.no_grad():
-                x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-                features = policy.extract_features(x, policy.pi_features_extractor)
-                mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-                return torch.clamp(mean, low, high).numpy()
-
-        mean_action.actor_critic = policy  # type: ignore[attr-defined]  # for gradients
-        return mean_action
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        actions, _ = model.predict(obs, deterministic=True)
-        return actions
-
-    return act
 
 
 @functools.lru_cache(maxsize=4)

@@ -20,9 +20,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from frarl.car_following.envs.closed_loop import ClosedLoopSystem
 from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
-from frarl.car_following.evaluation.evaluate import deterministic_policy
 from frarl.car_following.scenarios.adversarial import scenarios_from_values
 from frarl.car_following.scenarios.base import ScenarioSet, ScenarioSource
+from frarl.policy import deterministic_policy
 from frarl.training.config import SEARCH_SPACES, EnvConfig, FalsificationConfig, TrainConfig
 from mtlfalsify.errors import ConfigError, did_you_mean
 from mtlfalsify.falsify.space import InputSignal, SearchSpace

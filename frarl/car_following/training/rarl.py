@@ -7,10 +7,10 @@ the public :func:`frarl.rarl.learn` (one RARL implementation for car following a
 env): after the same warm-up as FRARL (to the first iteration boundary past ``warmup_steps``,
 protagonist alone on dataset scenarios), rounds of N_nu adversary iterations (mu frozen)
 followed by N_mu protagonist iterations (nu frozen). This module only builds the car-following
-pieces: each role's env (:func:`make_role_env`, the public
-:class:`frarl.rarl.InputControlledVecEnv` with the one input ``a_lead``) and the adversary
-agent, and restores the adversary from a checkpoint; the schedule resumes from the two models'
-step counts.
+pieces (the core's :class:`frarl.training.world.RarlAdversary` does the rest): each role's env
+(:func:`make_role_env`, the public :class:`frarl.rarl.InputControlledVecEnv` with the one input
+``a_lead``) and the adversary agent, and restores the adversary from a checkpoint; the schedule
+resumes from the two models' step counts.
 
 Each role has its own VecEnv (SB3 keeps the last observation of the env it trains on in
 ``_last_obs``; sharing one env between two models would hand each a stale observation), and
@@ -22,25 +22,23 @@ the leader follows the scenario's recorded accelerations.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from frarl import rarl
 from frarl.car_following.scenarios.base import ScenarioSet
 from frarl.car_following.training.envs import env_generator, keep_generator, make_vec_env
 from frarl.training.config import TrainConfig
-from frarl.training.ppo import load_ppo, make_ppo
+from frarl.training.world import RarlAdversary
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
 
 
-class RarlAdversary:
-    """The RARL adversary agent of a car-following run and its env.
+class CarFollowingAdversary(RarlAdversary):
+    """The RARL adversary of a car-following run: the leader's acceleration, on its own env.
 
     Args:
         cfg: The run config (``rarl`` section, ``warmup_steps``, ``ppo``).
@@ -49,33 +47,16 @@ class RarlAdversary:
     """
 
     def __init__(self, cfg: TrainConfig, protagonist: PPO, train_set: ScenarioSet) -> None:
-        self.cfg, self.protagonist = cfg, protagonist
-        self.env = make_role_env(cfg, train_set, seed=cfg.seed + 1, role="adversary")
-        self.model = make_ppo(cfg.ppo, self.env, seed=cfg.seed + 1)
+        env = make_role_env(cfg, train_set, seed=cfg.seed + 1, role="adversary")
+        super().__init__(cfg, protagonist, env)
 
     def generators(self) -> dict[str, np.random.Generator]:
         """The adversary env's Generator (its state goes into checkpoints)."""
         return {"adversary_env": env_generator(self.env)}
 
-    def load(self, folder: Path) -> None:
-        """Restore the adversary agent (weights, Adam state, step count) from a checkpoint."""
-        path = folder / "adversary.zip"
-        if path.is_file():
-            self.model = load_ppo(path, self.cfg.ppo, self.env, device=self.cfg.ppo.device)
-            keep_generator(self.env)
-
-    def fit(self, callback: BaseCallback | None) -> None:
-        """Train to ``total_steps`` with :func:`frarl.rarl.learn`; ``callback`` is mu's."""
-        cfg = self.cfg
-        rarl.learn(
-            self.protagonist,
-            self.model,
-            cfg.total_steps,
-            warmup_steps=cfg.warmup_steps,
-            protagonist_iterations=cfg.rarl.protagonist_iterations,
-            adversary_iterations=cfg.rarl.adversary_iterations,
-            callback=callback,
-        )
+    def keep_generators(self) -> None:
+        """Keep the restored Generator state through the reseed ``PPO.load`` schedules."""
+        keep_generator(self.env)
 
 
 def make_role_env(cfg: TrainConfig, scenarios: ScenarioSet, *, seed: int, role: str) -> VecEnv:

@@ -75,7 +75,7 @@ def test_unknown_render_mode_lists_the_known_ones():
 def test_closed_loop_system_accepts_an_sb3_model():
     from stable_baselines3 import PPO
 
-    from frarl.car_following.evaluation.evaluate import deterministic_policy
+    from frarl.policy import deterministic_policy
 
     model = PPO("MlpPolicy", CarFollowingEnv("ba", SCENARIO), n_steps=64, batch_size=64, seed=0)
     times = np.arange(50) * 0.04

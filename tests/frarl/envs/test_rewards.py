@@ -68,6 +68,9 @@ def test_step_reward_dispatch_and_unknown_system():
     assert step_reward("acc", *args)[0] < 0.0
     with pytest.raises(UnknownNameError, match="did you mean 'acc'"):
         step_reward("acx", *args)
+    for other in ("pendulum", "lka", ""):  # no system of the client's: an error, not ACC
+        with pytest.raises(UnknownNameError, match="system"):
+            step_reward(other, *args)
 
 
 def test_action_rate_term_hand_computed():

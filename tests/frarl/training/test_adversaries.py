@@ -12,10 +12,14 @@ from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import base_env, make_vec_env, spec_for
-from frarl.car_following.training.rarl import RarlAdversary, make_role_env
+from frarl.car_following.training.falsification import (
+    falsify_policy,
+    frarl_callback,
+    pool_scenarios,
+)
+from frarl.car_following.training.rarl import CarFollowingAdversary, make_role_env
 from frarl.counterexamples import find_counterexamples
 from frarl.rarl import InputControlledVecEnv
-from frarl.training.falsification import falsify_policy, frarl_callback, pool_scenarios
 from frarl.training.ppo import make_ppo
 
 
@@ -208,7 +212,7 @@ def test_rarl_protagonist_faces_the_adversary_after_warmup(tiny):
     assert inner.bounds == {"a_lead": (-8.0, 2.0)}
     assert inner.opponent is None  # warm-up: the leader follows the dataset
     model = make_ppo(cfg.ppo, env, seed=0)
-    adversary = RarlAdversary(cfg, model, train_set)
+    adversary = CarFollowingAdversary(cfg, model, train_set)
     adversary.fit(None)  # warm-up to 768 (t > t_f = 512), then one round
     assert model.num_timesteps == 1024
     assert adversary.model.num_timesteps == 256  # N_nu = 1 iteration of 8 x 32 steps

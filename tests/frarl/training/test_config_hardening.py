@@ -404,7 +404,7 @@ gymnasium.register(id="PlantedEnv-v0", entry_point=PlantedEnv)
 
 
 def test_module_env_kwargs_are_checked_when_made_never_at_load(tmp_path, monkeypatch):
-    from frarl.training.user_env import user_vec_env
+    from frarl.training.world import user_vec_env
 
     proof = tmp_path / "imported"
     (tmp_path / "planted_env_mod.py").write_text(PLANTED_ENV.format(proof=str(proof)))

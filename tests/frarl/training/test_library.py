@@ -16,9 +16,9 @@ from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_searc
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import base_env
+from frarl.car_following.training.falsification import pool_scenarios
 from frarl.examples import pendulum
 from frarl.gym_loop import GymClosedLoop
-from frarl.training.falsification import pool_scenarios
 from frarl.training.ppo import make_ppo
 from frarl.training.run_folder import RunFolder
 from frarl.training.trainer import train
@@ -268,7 +268,7 @@ def test_the_native_vec_env_speaks_the_scenario_env_protocol():
 
 
 def test_a_pool_checkpointed_by_older_versions_still_loads(tmp_path):
-    from frarl.training.falsification import load_checkpoint_pool
+    from frarl.car_following.training.falsification import load_checkpoint_pool
 
     values = {"gap_offset": np.array([3.0, 0.5]), "v_lead0": np.array([20.0, 12.0])}
     values["a_lead"] = np.linspace(-3, 1, 2 * 501).reshape(2, 501)

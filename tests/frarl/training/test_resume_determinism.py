@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import yaml
 
+from frarl.car_following.envs.car_following import action_space, observation_space
 from frarl.cli import main
 from frarl.training.config import load_config
 from frarl.training.ppo import load_ppo
@@ -21,6 +22,7 @@ from .conftest import tiny_dict
 #: Runs ``frarl train`` and SIGKILLs itself once ``argv[1]`` steps are done (mid-rollout).
 KILL_AT = """
 import os, signal, sys
+from frarl.car_following.envs.car_following import action_space, observation_space
 from frarl.cli import main
 from frarl.training.trainer import Trainer
 
@@ -68,8 +70,9 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
     assert main(["train", "--resume", str(killed), "--no-progress", "--no-final-eval"]) == 0
 
     cfg = load_config(config)
-    a = load_ppo(whole / "model.zip", cfg.ppo, None).policy.state_dict()
-    b = load_ppo(killed / "model.zip", cfg.ppo, None).policy.state_dict()
+    spaces = (observation_space(), action_space())
+    a = load_ppo(whole / "model.zip", cfg.ppo, None, spaces=spaces).policy.state_dict()
+    b = load_ppo(killed / "model.zip", cfg.ppo, None, spaces=spaces).policy.state_dict()
     assert a.keys() == b.keys()
     for name in a:
         np.testing.assert_array_equal(a[name].numpy(), b[name].numpy(), err_msg=why)

@@ -18,7 +18,7 @@ from frarl.car_following.training.data import scenario_set
 from frarl.car_following.training.envs import world_params
 from frarl.cli import main
 from frarl.training.post import evaluate_run, load_run_policy
-from frarl.training.run_policy import run_policy
+from frarl.training.world import world_of
 
 from .planted import trained_run
 
@@ -113,4 +113,4 @@ def test_evaluate_shield_is_the_shielded_policy_and_the_default_is_unchanged(rec
     assert "shield" not in plain
     assert plain["collision_rate"] > 0
     assert plain == json.loads((reckless / "evaluation" / "test_hold.json").read_text())
-    assert run_policy(cfg, model) is model
+    assert world_of(cfg).policy(cfg, model) is model

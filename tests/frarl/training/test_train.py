@@ -118,10 +118,10 @@ def test_resume_restores_policy_optimizer_and_rng(tiny, tmp_path):
     folder = ckpt.latest_checkpoint(RunFolder(out))
     saved = PPO.load(folder / "model.zip")
     snapshot = ckpt.load_rng(folder)
+    from frarl.car_following.training.trainer import CarFollowingTrainer
     from frarl.training.config import load_config
-    from frarl.training.trainer import Trainer
 
-    trainer = Trainer(
+    trainer = CarFollowingTrainer(
         load_config(RunFolder(out).config), RunFolder(out), checkpoint=folder, progress=False
     )
     for a, b in zip(saved.policy.parameters(), trainer.model.policy.parameters(), strict=True):
@@ -173,10 +173,10 @@ def test_tensorboard_without_the_package_is_a_clear_error(tiny, tmp_path, monkey
 
 def test_resume_restores_the_falsified_pool_into_the_env(tiny, tmp_path):
     from frarl.car_following.training.envs import base_env
+    from frarl.car_following.training.falsification import pool_scenarios
+    from frarl.car_following.training.trainer import CarFollowingTrainer
     from frarl.counterexamples import CounterexamplePool
     from frarl.training.config import load_config
-    from frarl.training.falsification import pool_scenarios
-    from frarl.training.trainer import Trainer
 
     cfg = tiny("frarl")
     out = tmp_path / "run"
@@ -184,7 +184,7 @@ def test_resume_restores_the_falsified_pool_into_the_env(tiny, tmp_path):
     folder = ckpt.latest_checkpoint(RunFolder(out))
     saved = CounterexamplePool.load(folder / "pool.npz", cfg.falsification.pool_size)
     assert len(saved) > 0
-    trainer = Trainer(
+    trainer = CarFollowingTrainer(
         load_config(RunFolder(out).config), RunFolder(out), checkpoint=folder, progress=False
     )
     try:

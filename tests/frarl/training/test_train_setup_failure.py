@@ -13,6 +13,7 @@ import shutil
 import pytest
 import yaml
 
+from frarl.car_following.training.trainer import CarFollowingTrainer
 from frarl.cli import main
 from frarl.training.run_folder import RunFolder
 from frarl.training.trainer import Trainer
@@ -28,14 +29,14 @@ def _config(tmp_path, **changes):
 
 
 def _fail_once(monkeypatch, error):
-    """Make the next Trainer's setup raise ``error`` (the one after it works)."""
-    real = Trainer.build_world
+    """Make the next car-following Trainer's setup raise ``error`` (the one after it works)."""
+    real = CarFollowingTrainer.build_world
 
     def build_world(self):
-        monkeypatch.setattr(Trainer, "build_world", real)
+        monkeypatch.setattr(CarFollowingTrainer, "build_world", real)
         raise error
 
-    monkeypatch.setattr(Trainer, "build_world", build_world)
+    monkeypatch.setattr(CarFollowingTrainer, "build_world", build_world)
 
 
 @pytest.mark.parametrize(

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from frarl.car_following.evaluation.evaluate import deterministic_policy
 from frarl.cli import main
 from frarl.examples import pendulum
+from frarl.policy import deterministic_policy
 from frarl.scenario_env import scenario_row
 from frarl.training.post import load_run_policy
 from mtlfalsify.cli import main as mtlfalsify_main
@@ -104,7 +104,8 @@ def test_car_following_only_options_are_clear_errors(run, capsys, argv, message)
 
 def test_a_user_env_run_without_a_search_space_cannot_be_tested():
     from frarl.training.config import config_from_dict
-    from frarl.training.run_policy import evaluate_user_policy, falsification_problem
+    from frarl.training.run_policy import evaluate_user_policy
+    from frarl.training.world import World
     from mtlfalsify.errors import ConfigError
 
     cfg = config_from_dict(
@@ -117,4 +118,4 @@ def test_a_user_env_run_without_a_search_space_cannot_be_tested():
     with pytest.raises(ConfigError, match=r"falsification\.space: is needed to evaluate"):
         evaluate_user_policy(cfg, model=None)
     with pytest.raises(ConfigError, match=r"falsification\.space: is needed to falsify"):
-        falsification_problem(cfg, model=None)
+        World().falsification_problem(cfg, model=None)

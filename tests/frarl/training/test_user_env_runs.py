@@ -19,8 +19,8 @@ from frarl.reporting import load_run, write_report
 from frarl.training import checkpoint as ckpt
 from frarl.training.config import config_from_dict, load_config, save_config
 from frarl.training.run_folder import RunBusyError, RunFolder, RunLock, write_json
-from frarl.training.run_policy import load_policy
 from frarl.training.trainer import resume, train
+from frarl.training.world import World
 
 SPACE = {
     "initial": {"theta0": [-0.1, 0.1]},
@@ -87,8 +87,8 @@ def test_stopped_and_resumed_equals_the_uninterrupted_run_bit_for_bit(tmp_path, 
         resume(stopped, progress=False)
     resume(stopped, progress=False)
     assert run.read_status()["state"] == "finished"
-    a = load_policy(whole / "model.zip", cfg).policy.state_dict()
-    b = load_policy(stopped / "model.zip", cfg).policy.state_dict()
+    a = World().load_policy(whole / "model.zip", cfg).policy.state_dict()
+    b = World().load_policy(stopped / "model.zip", cfg).policy.state_dict()
     for name in a:
         np.testing.assert_array_equal(a[name].numpy(), b[name].numpy(), err_msg=name)
     curves = (whole / "curves.csv").read_text()
@@ -181,7 +181,7 @@ def test_an_env_without_the_resume_hooks_resumes_with_new_episodes(tmp_path, cap
     resume(out, progress=False)
     assert "the resumed run starts new episodes" in capsys.readouterr().err
     assert RunFolder(out).read_status()["state"] == "finished"
-    assert load_policy(out / "model.zip", cfg).num_timesteps == 768
+    assert World().load_policy(out / "model.zip", cfg).num_timesteps == 768
 
 
 @pytest.mark.parametrize("method", ["ppo", "rarl"])
