@@ -37,19 +37,21 @@ def test_table_lookups_match_hand_interpolation():
         -0.04 + 0.0105 - 0.043, abs=1e-15
     )
     # thrust: idle + (mil - idle) power / 50 below 50 %; mil + (max - mil) (power - 50) / 50 above
-    assert f16_aero.thrust(25.0, 0.0, 0.0) == pytest.approx(1060 + (12680 - 1060) * 0.5)
+    assert f16_aero.thrust(25.0, 0.0, 0.0) == pytest.approx(1060 + (12680 - 1060) * 0.5, rel=1e-12)
     mil, top = (12680 + 9150) / 2, (21420 + 15700) / 2  # Mach 0.2, 5000 ft
-    assert f16_aero.thrust(75.0, 5000.0, 0.2) == pytest.approx(mil + (top - mil) * 0.5)
-    assert f16_aero.commanded_power(0.5) == pytest.approx(32.47)
-    assert f16_aero.commanded_power(1.0) == pytest.approx(100.0)
-    assert f16_aero.power_rate(10.0, 45.0) == pytest.approx((1.9 - 0.036 * 35) * 35)
-    assert f16_aero.power_rate(40.0, 80.0) == pytest.approx(20.0)  # via 60 %, rtau(20) = 1
-    assert f16_aero.power_rate(60.0, 30.0) == pytest.approx(-100.0)  # via 40 % at 5 /s
+    assert f16_aero.thrust(75.0, 5000.0, 0.2) == pytest.approx(mil + (top - mil) * 0.5, rel=1e-12)
+    assert f16_aero.commanded_power(0.5) == pytest.approx(32.47, rel=1e-12)
+    assert f16_aero.commanded_power(1.0) == pytest.approx(100.0, rel=1e-12)
+    assert f16_aero.power_rate(10.0, 45.0) == pytest.approx((1.9 - 0.036 * 35) * 35, rel=1e-12)
+    assert f16_aero.power_rate(40.0, 80.0) == pytest.approx(
+        20.0, rel=1e-12
+    )  # via 60 %, rtau(20) = 1
+    assert f16_aero.power_rate(60.0, 30.0) == pytest.approx(-100.0, rel=1e-12)  # via 40 % at 5 /s
     mach, qbar = f16_aero.air_data(500.0, 0.0)
-    assert mach == pytest.approx(500 / math.sqrt(1.4 * 1716.3 * 519))
-    assert qbar == pytest.approx(297.125)
+    assert mach == pytest.approx(500 / math.sqrt(1.4 * 1716.3 * 519), rel=1e-12)
+    assert qbar == pytest.approx(297.125, rel=1e-12)
     assert f16_aero.air_data(500.0, 40000.0)[0] == pytest.approx(
-        500 / math.sqrt(1.4 * 1716.3 * 390)
+        500 / math.sqrt(1.4 * 1716.3 * 390), rel=1e-12
     )
 
 
