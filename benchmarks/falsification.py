@@ -1,20 +1,23 @@
 """ARCH-COMP falsification benchmarks (chasing cars, automatic transmission), in pure Python.
 
-The ARCH-COMP protocol: for every spec (CC1-CC5, CCx; AT1, AT2, AT51-AT54, AT6a/b/c/abc) and
-falsifier, 10 independent runs
-(seeds 0..9) with a budget of 1500 simulations each, stopping at the first falsifying input.
-Reported per row: the falsification rate, the mean and median number of simulations of the
-successful runs (the ARCH convention; a run's count is the position of its first falsifying
-candidate), and the wall time per simulation split into the simulator, the monitor and the
-falsifier's own bookkeeping. Published numbers of other tools are printed alongside.
+The ARCH-COMP protocol: for every spec (CC1-CC5, CCx; AT1, AT2, AT51-AT54, AT6a/b/c/abc), input
+instance (1: pchip through 7 knots; 2: piecewise constant with free switch times) and
+falsifier, 10 independent runs (seeds 0..9) with a budget of 1500 simulations each, stopping at
+the first falsifying input. Reported per row: the falsification rate, the mean and median
+number of simulations of the successful runs (the ARCH convention; a run's count is the
+position of its first falsifying candidate, the corner phase included), the ratio of our mean
+to FalCAuN's ARCH 2026 mean, and the wall time per simulation split into the simulator, the
+monitor and the falsifier's own bookkeeping. Published numbers of other tools are printed
+alongside.
 
-    .venv/bin/python benchmarks/falsification.py            # the full protocol
+    .venv/bin/python benchmarks/falsification.py            # CC, both instances, ce and cma
     .venv/bin/python benchmarks/falsification.py --quick    # 3 runs, for development
     .venv/bin/python benchmarks/falsification.py --steps    # step-halving check of the model
     .venv/bin/python benchmarks/falsification.py --system at            # the AT rows
     .venv/bin/python benchmarks/falsification.py --system at --peers    # psy-taliro beside ours
 
-Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run).
+Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run), atomically
+after every row, so a long run that is stopped keeps the rows it finished (``"complete": false``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
 from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.spec import load
@@ -38,7 +42,7 @@ from mtlfalsify.systems import AutomaticTransmission, ChasingCars
 SPECS = ("CC1", "CC2", "CC3", "CC4", "CC5", "CCx")
 AT_SPECS = ("AT1", "AT2", "AT51", "AT52", "AT53", "AT54", "AT6a", "AT6b", "AT6c", "AT6abc")
 SYSTEMS = {"cc": (ChasingCars, SPECS), "at": (AutomaticTransmission, AT_SPECS)}
-METHODS = ("cross-entropy", "montecarlo", "uniform", "cma", "nevergrad", "dual-annealing")
+METHODS = ("cross-entropy", "cma")  # the default falsifier and the strongest adapter
 RESULTS = Path(__file__).parent / "results"
 
 # Published results as the tools report them in their own repositories (see issue 4):
@@ -55,6 +59,21 @@ FALCAUN_ARCH2024 = {
     "AT6c": (10, 10, 898),
     "AT6abc": (10, 10, 1232),
 }
+# MasWag/FalCAuN-ARCH-COMP FalCAuN_ARCH2026_summary.csv: "num falsified" of 10 runs and "mean
+# total simulations" (its median equals its mean on every row: sdev 0).
+FALCAUN_ARCH2026 = {
+    "CC1": (10, 10, 198),
+    "CC2": (10, 10, 38),
+    "CC3": (10, 10, 61),
+    "CC4": (10, 10, 474),
+    "CCx": (0, 10, None),
+    "AT1": (10, 10, 448),
+    "AT2": (10, 10, 128),
+    "AT6a": (10, 10, 501),
+    "AT6b": (0, 10, None),
+    "AT6c": (10, 10, 449),
+    "AT6abc": (10, 10, 616),
+}
 ZLSCHECK_ARCH2020 = {
     "CC1": (None, 50, 8.8),
     "CC2": (None, 50, 4.7),
@@ -69,19 +88,23 @@ ZLSCHECK_ARCH2020 = {
 }
 
 
-def run_protocol(specs, methods, runs, budget, system_name="cc"):
+def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,), write=None):
+    """Every (spec, instance, method) row of ``runs`` runs; ``write(rows)`` after each row."""
     system = SYSTEMS[system_name][0]()
-    space = system.default_search_space(instance=2)
     rows = []
     for spec_name in specs:
         spec = load(SPECS_DIR / "arch" / f"{spec_name}.mtl")
-        for method in methods:
-            results = [
-                falsify(system, spec, space, method=method, budget=budget, seed=seed)
-                for seed in range(runs)
-            ]
-            rows.append(summarise(spec_name, method, results))
-            print_row(rows[-1])
+        for instance in instances:
+            space = system.default_search_space(instance=instance)
+            for method in methods:
+                results = [
+                    falsify(system, spec, space, method=method, budget=budget, seed=seed)
+                    for seed in range(runs)
+                ]
+                rows.append({"instance": instance, **summarise(spec_name, method, results)})
+                print_row(rows[-1])
+                if write is not None:
+                    write(rows)
     return rows
 
 
@@ -96,6 +119,8 @@ def summarise(spec_name, method, results):
         "mean_simulations": statistics.fmean(hits) if hits else None,
         "median_simulations": statistics.median(hits) if hits else None,
         "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
+        "corners": results[0].corners,
+        "ratio_to_falcaun_2026": _ratio(spec_name, hits),
         "min_robustness": min(r.robustness for r in results),
         "ms_per_simulation": {
             "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
@@ -104,6 +129,12 @@ def summarise(spec_name, method, results):
         },
         "wall_time_s": sum(r.wall_time for r in results),
     }
+
+
+def _ratio(spec, hits):
+    """Our mean simulations over FalCAuN 2026's, None where either has no mean."""
+    published = FALCAUN_ARCH2026.get(spec, (None, None, None))[2]
+    return statistics.fmean(hits) / published if hits and published else None
 
 
 def _published(table, spec):
@@ -115,8 +146,9 @@ def _published(table, spec):
 
 
 HEADER = (
-    f"{'spec':<6} {'method':<14} {'rate':>5} {'mean':>7} {'median':>7} "
-    f"{'sim ms':>7} {'mon ms':>7} {'opt ms':>7}   {'FalCAuN 2024':>13} {'zlscheck 2020':>14}"
+    f"{'spec':<6} {'inst':>4} {'method':<14} {'rate':>5} {'mean':>7} {'median':>7} "
+    f"{'sim ms':>7} {'mon ms':>7} {'opt ms':>7}   {'FalCAuN 2026':>13} {'ratio':>6} "
+    f"{'zlscheck 2020':>14}"
 )
 
 
@@ -125,11 +157,14 @@ def print_row(row):
         return "-" if value is None else f"{value:.1f}"
 
     ms = row["ms_per_simulation"]
+    ratio = row["ratio_to_falcaun_2026"]
     print(
-        f"{row['spec']:<6} {row['method']:<14} {row['falsified']:>2}/{row['runs']:<2} "
+        f"{row['spec']:<6} {row.get('instance', 2):>4} {row['method']:<14} "
+        f"{row['falsified']:>2}/{row['runs']:<2} "
         f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
         f"{ms['simulator']:>7.2f} {ms['monitor']:>7.2f} {ms['falsifier']:>7.2f}   "
-        f"{_published(FALCAUN_ARCH2024, row['spec']):>13} "
+        f"{_published(FALCAUN_ARCH2026, row['spec']):>13} "
+        f"{'-' if ratio is None else f'{ratio:.3f}':>6} "
         f"{_published(ZLSCHECK_ARCH2020, row['spec']):>14}",
         flush=True,
     )
@@ -193,6 +228,9 @@ def main(argv=None):
         "--peers", action="store_true", help="psy-taliro's optimisers beside ours (peers.py)"
     )
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument(
+        "--instances", nargs="+", type=int, choices=(1, 2), default=[1, 2], help="input instances"
+    )
     parser.add_argument("--steps", action="store_true", help="only the step-halving check")
     parser.add_argument("--throughput", action="store_true", help="only simulated runs/s")
     parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
@@ -212,7 +250,7 @@ def main(argv=None):
         rows = step_halving(samples=200, system_name=args.system)
         name = {"cc": "chasing_cars", "at": "automatic_transmission"}[args.system]
         path = RESULTS / f"{name}_steps.json"
-        path.write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+        atomic_write_text(path, json.dumps({**meta, "rows": rows}, indent=2) + "\n", overwrite=True)
         print(f"wrote {path}", file=sys.stderr)
         print(f"rerun: {rerun}")
         return 0
@@ -223,32 +261,43 @@ def main(argv=None):
 
         rows = compare_with_staliro(args.system, specs, runs, args.budget)
         path = Path(args.out or RESULTS / f"falsification_peers_{args.system}.json")
-        path.write_text(json.dumps({**meta, "runs": runs, "rows": rows}, indent=2) + "\n")
+        text = json.dumps({**meta, "runs": runs, "rows": rows}, indent=2) + "\n"
+        atomic_write_text(path, text, overwrite=True)
         print(f"wrote {path}", file=sys.stderr)
         print(f"rerun: {rerun}")
         return 0
     title = {"cc": "chasing cars", "at": "automatic transmission"}[args.system]
-    print(f"ARCH-COMP {title}, instance 2, {runs} runs x budget {args.budget}")
+    instances = " and ".join(map(str, args.instances))
+    print(f"ARCH-COMP {title}, instance {instances}, {runs} runs x budget {args.budget}")
+    print(f"rerun: {rerun}")
     print("ms: wall milliseconds per simulation in the simulator, monitor, and falsifier")
+    print("ratio: our mean simulations / FalCAuN ARCH 2026's")
     print(HEADER)
-    start = time.perf_counter()
-    rows = run_protocol(specs, args.methods, runs, args.budget, args.system)
-    total = time.perf_counter() - start
-    print(f"total wall time {total:.1f} s")
     stem = "falsification" if args.system == "cc" else f"falsification_{args.system}"
     path = Path(args.out or RESULTS / (f"{stem}_quick.json" if args.quick else f"{stem}.json"))
-    payload = {
-        **meta,
-        "runs": runs,
-        "budget": args.budget,
-        "wall_time_s": total,
-        "rows": rows,
-        "published": {
-            "FalCAuN ARCH 2024": FALCAUN_ARCH2024,
-            "zlscheck ARCH 2020": ZLSCHECK_ARCH2020,
-        },
-    }
-    path.write_text(json.dumps(payload, indent=2) + "\n")
+    start = time.perf_counter()
+
+    def write(rows, complete=False):
+        payload = {
+            **meta,
+            "command": rerun,
+            "complete": complete,
+            "runs": runs,
+            "budget": args.budget,
+            "instances": args.instances,
+            "wall_time_s": time.perf_counter() - start,
+            "rows": rows,
+            "published": {
+                "FalCAuN ARCH 2026": FALCAUN_ARCH2026,
+                "FalCAuN ARCH 2024": FALCAUN_ARCH2024,
+                "zlscheck ARCH 2020": ZLSCHECK_ARCH2020,
+            },
+        }
+        atomic_write_text(path, json.dumps(payload, indent=2) + "\n", overwrite=True)
+
+    rows = run_protocol(specs, args.methods, runs, args.budget, args.system, args.instances, write)
+    write(rows, complete=True)
+    print(f"total wall time {time.perf_counter() - start:.1f} s")
     print(f"wrote {path}", file=sys.stderr)
     print(f"rerun: {rerun}")
     return 0

@@ -61,6 +61,10 @@ class Falsifier(ABC):
     #: (:class:`~mtlfalsify.falsify.gradient.DifferentiableSystem`): the CLI then loads a
     #: built-in system's differentiable variant (:data:`mtlfalsify.systems.DIFFERENTIABLE_SYSTEMS`).
     needs_gradients: ClassVar[bool] = False
+    #: Whether :func:`~mtlfalsify.falsify.falsify` starts with the corner phase
+    #: (:mod:`~mtlfalsify.falsify.corners`) when its ``corners`` is None; ``corners=n`` asks
+    #: for one whatever this says.
+    corners_by_default: ClassVar[bool] = True
 
     def __init__(self, *, seed: Seed = 0) -> None:
         self.seed = seed

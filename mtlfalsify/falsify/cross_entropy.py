@@ -18,10 +18,11 @@ dimension:
   otherwise; both are refitted to the same elite. The piecewise part keeps exploring the
   whole box while the Gaussian part concentrates fast around the elite.
 
-Elitism (``keep_elite``, on by default; S-TaLiRo's method has it off): the elite is chosen
-from this round's samples *and the previous elite*, so the fitted distribution never forgets
-the best points found so far. On the ARCH-COMP chasing-cars benchmark it is what makes CC4
-falsifiable within budget (measurements in ``docs/falsification.md``).
+Elitism (``keep_elite``, on by default; S-TaLiRo's method has it off): the elite (the least
+robust; on ties this round's samples before the old elite) is chosen from this round's samples
+*and the previous elite*, so the fitted distribution never forgets the best points found so
+far. On the ARCH-COMP chasing-cars benchmark it is what makes CC4 falsifiable within budget
+(measurements in ``docs/falsification.md``).
 
 Defaults differ from S-TaLiRo's in two places, both measured on the chasing-cars benchmark
 (``docs/falsification.md``): smoothing 0.3 instead of 0.5, and elitism on.
@@ -191,9 +192,12 @@ class CrossEntropy(Falsifier):
         improved = round_best < self._best
         self._best = min(self._best, round_best)
         n_elite = max(1, math.ceil(self.elite_fraction * len(rho)))
-        if self.keep_elite:
-            p = np.concatenate([self._elite, p])
-            rho = np.concatenate([self._elite_rho, rho])
+        if self.keep_elite:  # the new round first: it wins ties against the old elite
+            p = np.concatenate([p, self._elite])
+            rho = np.concatenate([rho, self._elite_rho])
+        # on a flat stretch (a spec whose robustness is +-c until violated) the elite is then
+        # the newest samples and the fit follows them, where the old elite first would keep
+        # the first points drawn forever and collapse the distribution onto them
         order = np.argsort(rho, kind="stable")[:n_elite]
         elite = p[order]
         self._elite, self._elite_rho = elite, rho[order]

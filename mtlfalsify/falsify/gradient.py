@@ -128,6 +128,8 @@ class GradientDescent(Falsifier):
 
     name = "gradient"
     needs_gradients = True
+    # its warm-up (init, init_samples) is its own sampling phase, budgeted in simulations
+    corners_by_default = False
 
     def __init__(
         self,

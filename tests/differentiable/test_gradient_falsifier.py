@@ -264,7 +264,7 @@ def test_cross_entropy_seeded_line_search_deepens_the_warmup():
     )  # fmt: skip
     ce = falsify(
         Tank(), spec, SPACE, method="cross-entropy", budget=60, seed=5,
-        options={"samples": 10}, stop_on_falsification=False,
+        options={"samples": 10}, stop_on_falsification=False, corners=0,  # as gradient's
     )  # fmt: skip
     warmup = min(h.best_robustness for h in deep.history if h.simulations <= 20)
     assert deep.robustness < warmup - 0.05
@@ -317,7 +317,7 @@ def test_cross_entropy_warmup_proposes_cross_entropys_own_points():
         stop_on_falsification=False, on_round=lambda r: seeded.append(r.points),
     )  # fmt: skip
     falsify(
-        Tank(), spec, SPACE, method="cross-entropy", budget=100, seed=3,
+        Tank(), spec, SPACE, method="cross-entropy", budget=100, seed=3, corners=0,  # as gradient's
         stop_on_falsification=False, on_round=lambda r: plain.append(r.points),
     )  # fmt: skip
     np.testing.assert_array_equal(np.concatenate(seeded)[:100], np.concatenate(plain))
@@ -351,7 +351,7 @@ def test_alongside_samples_are_cross_entropys_own_points():
     sampled, _ = polisher.sampled
     assert sampled > 50 + 50  # cross-entropy's rounds went on after the warm-up
     falsify(
-        Tank(), spec, SPACE, method="cross-entropy", budget=sampled, seed=3,
+        Tank(), spec, SPACE, method="cross-entropy", budget=sampled, seed=3, corners=0,
         stop_on_falsification=False, on_round=lambda r: plain.append(r.points),
     )  # fmt: skip
     assert _rows(plain) <= _rows(seeded)

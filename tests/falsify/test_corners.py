@@ -232,3 +232,14 @@ def test_same_seed_same_run_and_the_count_is_saved(tmp_path):
 def test_bad_corner_counts_are_config_errors(bad):
     with pytest.raises(ConfigError, match=r"corners must be an integer in \[0, 100,000\]"):
         falsify(Corner(), FarFromCorner(), corner_space(), budget=10, corners=bad)
+
+
+def test_a_falsifier_can_opt_out_of_the_default_phase():
+    class NoCorners(UniformRandom):
+        corners_by_default = False
+
+    space = corner_space()
+    assert falsify(Corner(), Never(), space, method=NoCorners(), budget=60).corners == 0
+    asked = falsify(Corner(), Never(), space, method=NoCorners(), budget=60, corners=5)
+    assert asked.corners == 5
+    assert [r.simulations for r in asked.history] == [5, 55, 60]

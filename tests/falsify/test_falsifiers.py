@@ -195,6 +195,15 @@ def test_cross_entropy_restarts_after_patience_rounds_without_progress():
         assert opt.restart_rounds == []
 
 
+def test_cross_entropy_elite_prefers_the_new_round_on_ties():
+    opt = CrossEntropy(samples=20, elite_fraction=0.25, patience=0, seed=0)
+    opt.reset(dim=3)
+    for _ in range(3):  # flat: the elite is the newest round's first 5, never the first round's
+        pts = opt.ask(opt.batch_size)
+        opt.tell(pts, np.zeros(len(pts)))
+        np.testing.assert_array_equal(opt._elite, pts[:5])
+
+
 def test_montecarlo_accepts_downhill_and_adapts():
     opt = SimulatedAnnealing(chains=5, adapt_every=10, seed=0)
     opt.reset(dim=2)
