@@ -130,8 +130,9 @@ class F16:
         """The ``(B, 16)`` initial states for the attitudes ``x0`` (module docstring).
 
         Raises:
-            ConfigError: On missing or unknown names, mismatched shapes, non-finite values or
-                a pitch of +-90 deg or more (the Euler angles' singularity).
+            ConfigError: On missing or unknown names, mismatched shapes, non-finite values,
+                a pitch of +-90 deg or more (the Euler angles' singularity), or an airspeed or
+                altitude outside the model's range.
         """
         unknown = sorted(set(x0) - set(self.initial))
         missing = [n for n in self.initial if n not in x0]
@@ -152,6 +153,10 @@ class F16:
             raise ConfigError("initial roll, pitch and yaw must be finite")
         if np.any(np.abs(pitch) >= math.pi / 2):
             raise ConfigError("the initial pitch must lie strictly within (-pi/2, pi/2)")
+        if not 300.0 <= self.airspeed <= 900.0:  # AeroBenchVV's limits of the model
+            raise ConfigError(f"the airspeed must lie in [300, 900] ft/s, got {self.airspeed!r}")
+        if not 0.0 <= self.altitude <= 50000.0:  # the thrust tables' range
+            raise ConfigError(f"the altitude must lie in [0, 50000] ft, got {self.altitude!r}")
         states = np.zeros((roll.size, N_STATES))
         states[:, 0] = self.airspeed
         states[:, 1] = ALPHA0

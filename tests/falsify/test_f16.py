@@ -184,6 +184,10 @@ def test_search_space_and_errors():
         system.simulate({**NOMINAL, "roll": [math.nan]}, {}, TIMES[:3])
     with pytest.raises(ConfigError, match="starts at 0"):
         system.simulate(NOMINAL, {}, TIMES[1:4])
+    with pytest.raises(ConfigError, match="airspeed must lie"):
+        F16(airspeed=100.0).simulate(NOMINAL, {}, TIMES[:3])
+    with pytest.raises(ConfigError, match="altitude must lie"):
+        F16(altitude=math.inf).simulate(NOMINAL, {}, TIMES[:3])
     with pytest.raises(ConfigError, match="max_step"):
         F16(max_step=0.0).simulate(NOMINAL, {}, TIMES[:3])
     assert SPEC.signals == {"altitude"}
