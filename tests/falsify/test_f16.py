@@ -78,6 +78,32 @@ def test_state_derivative_matches_the_equations_by_hand():
     assert ny == 0.0
 
 
+def test_lateral_derivatives_match_the_equations_by_hand():
+    # the same flight with beta = 10 deg and a roll rate p = 0.1 rad/s: the sideslip tables and
+    # the roll damping at breakpoints (alpha = 0, |beta| = 10)
+    x = np.zeros(13)
+    x[0], x[2], x[6] = 500.0, 10.0 / 57.29578, 0.1  # the book's degrees per radian
+    xd = np.zeros(13)
+    _, ny = f16_aero.plant_derivative(x, np.zeros(4), xd)
+    qs, span = 297.125 * 300, 30.0 / (2 * 500.0)
+    cy = -0.02 * 10.0 + span * -0.188 * 0.1  # CY(beta) + b / (2 vt) CYp p
+    cl = -0.017 + span * -0.443 * 0.1  # CL(0, 10) + b / (2 vt) Clp p
+    cn = 0.042 + span * 0.052 * 0.1  # CN(0, 10) + b / (2 vt) Cnp p
+    assert xd[6] == pytest.approx(qs * 30 * (1.055e-4 * cl + 1.642e-6 * cn), rel=1e-12)
+    assert xd[8] == pytest.approx(qs * 30 * (1.642e-6 * cl + 1.587e-5 * cn), rel=1e-12)
+    assert xd[3] == pytest.approx(0.1, rel=1e-12)  # phi' = p, wings level
+    beta = x[2]
+    u, v = 500 * math.cos(beta), 500 * math.sin(beta)
+    mach = 500 / math.sqrt(1.4 * 1716.3 * 519)
+    udot = 1.57e-3 * (qs * -0.021 + 60 + (mach - 0.4) / 0.2 * -1080)
+    vdot = -0.1 * 0.0 + 1.57e-3 * qs * cy  # p w = 0
+    vtdot = (u * udot + v * vdot) / 500
+    assert xd[0] == pytest.approx(vtdot, rel=1e-12)
+    assert xd[2] == pytest.approx((500 * vdot - v * vtdot) * math.cos(beta) / u**2, rel=1e-12)
+    rdot = xd[8]
+    assert ny == pytest.approx((1.57e-3 * qs * cy + 15 * rdot) / 32.17, rel=1e-12)
+
+
 def test_published_trim_is_an_equilibrium():
     # AeroBenchVV's LQR design point (getDefaultEquilibrium.m): 502 ft/s, 1000 ft,
     # alpha = theta = 0.0389 rad, power 9.0567, throttle 0.1395, elevator -0.7496 deg. Its
