@@ -77,14 +77,14 @@ The spec (``lane_keeping.mtl``): ``G (abs(offset) < 0.85)`` (a 1.8 m wide car st
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_are
 
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
@@ -110,7 +110,7 @@ DRYDEN_SIGMA = 0.1 * 7.7 / (0.177 + 0.000823 * _H_FT) ** 0.4  # m/s (1.5)
 
 
 def search_space(
-    curvature_bound: float = 0.01,
+    curvature_bound: float = 0.02,
     wind_bound: float = 20.0,
     control_points: int = 8,
     offset_bound: float = 0.3,
@@ -118,7 +118,9 @@ def search_space(
 ) -> SearchSpace:
     """The falsifier's space: the initial offset and heading, curvature and wind (pchip).
 
-    Curvature within +-0.01 1/m (radius >= 100 m, 4 m/s^2 at 20 m/s), wind within +-20 m/s.
+    Curvature within +-0.02 1/m (radius >= 50 m, 8 m/s^2 at 20 m/s: the dry-road friction
+    limit, beyond the naturalistic roads; an adversary's envelope, in which
+    :func:`reference_controller` still keeps the lane), wind within +-20 m/s.
     """
     return SearchSpace(
         initial={
@@ -252,6 +254,34 @@ def wind_force(w: float, speed: float = SPEED) -> float:
         * AERO["slope"]
         * float(np.arctan2(w, speed))
     )
+
+
+def reference_controller(max_steer: float = 0.1) -> Callable[[np.ndarray], np.ndarray]:
+    """A hand-designed policy (batched ``obs -> u``): LQR feedback plus curvature feed-forward.
+
+    ``delta = -K x + (L + K_us V^2) kappa``: ``K`` the discrete LQR gain of the exact step for
+    the state ``x = (e_y, e_psi, v_y, r)`` (weights ``diag(1/0.3^2, 1/0.05^2, 0.1, 0.1)`` on
+    the state, ``1/0.02^2`` on delta), the feed-forward the bicycle's steady-state steering
+    for curvature ``kappa`` (Rajamani sec. 3.2, understeer gradient ``K_us = m (l_r / C_f -
+    l_f / C_r) / L``). It observes what a policy observes (no wind). A witness that the spec
+    holds on :func:`search_space` (docs/frarl_domains.md), not a baseline of the study.
+    """
+    ad, bd = discretise()
+    b = bd[:, :1]
+    q, r = np.diag([1 / 0.3**2, 1 / 0.05**2, 0.1, 0.1]), np.array([[1 / 0.02**2]])
+    p = solve_discrete_are(ad, b, q, r)
+    gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ ad)[0]
+    wheelbase = VEHICLE["lf"] + VEHICLE["lr"]
+    understeer = VEHICLE["m"] * (VEHICLE["lr"] / VEHICLE["cf"] - VEHICLE["lf"] / VEHICLE["cr"])
+    feedforward = wheelbase + understeer / wheelbase * SPEED**2
+    unscale = np.array([HALF_LANE, 0.05, 1.0, 0.2])  # observation -> state (see _obs)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64).reshape(-1, 8)
+        delta = -(obs[:, :4] * unscale) @ gain + feedforward * 0.01 * obs[:, 5]
+        return np.clip(delta / max_steer, -1.0, 1.0)[:, None]
+
+    return act
 
 
 class LaneKeepingEnv(gym.Env):

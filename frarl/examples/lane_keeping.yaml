@@ -23,7 +23,7 @@ falsification:
   space:
     initial: {offset0: [-0.3, 0.3], heading0: [-0.02, 0.02]}
     inputs:
-      curvature: {bounds: [-0.01, 0.01], control_points: 8, interpolation: pchip}
+      curvature: {bounds: [-0.02, 0.02], control_points: 8, interpolation: pchip}
       wind: {bounds: [-20.0, 20.0], control_points: 8, interpolation: pchip}
     horizon: 10.0
     dt: 0.1

@@ -220,3 +220,28 @@ def test_frarl_train_runs_the_shipped_config(tmp_path):
     rows = (tmp_path / "run" / "falsification_log.csv").read_text().splitlines()
     methods = [row.split(",")[2] for row in rows[1:]]
     assert methods[:3] == ["cross-entropy", "cma", "uniform"]  # the portfolio, in turn
+
+
+def test_the_reference_controller_keeps_the_lane_on_the_whole_space():
+    """A witness that the spec holds on the search space (a certificate is reachable).
+
+    Its LQR gain makes the exact step stable (spectral radius < 1); on 200 uniform draws of
+    the space, edges of the curvature and wind ranges included, it never leaves the lane.
+    """
+    policy = lk.reference_controller()
+    ad, bd = lk.discretise()
+    env = lk.LaneKeepingEnv()
+    obs, _ = env.reset(options={"scenario": scenario(offset0=0.3)})
+    assert policy(obs)[0, 0] < 0.0  # steers back towards the centre
+    closed = []  # the linear gain, probed with small states (no saturation)
+    for column in 1e-4 * np.eye(4):
+        state_obs = np.zeros(8)
+        state_obs[:4] = column / np.array([lk.HALF_LANE, 0.05, 1.0, 0.2])
+        closed.append(policy(state_obs)[0, 0] * 0.1 / 1e-4)
+    a_closed = ad + np.outer(bd[:, 0], closed)
+    assert np.abs(np.linalg.eigvals(a_closed)).max() < 1.0
+    report = frarl.evaluate_policy(
+        policy, "frarl/LaneKeeping-v0", str(lk.SPEC_PATH), lk.search_space(), n=200, seed=3
+    )
+    assert report["violation_rate"] == 0.0
+    assert report["min_robustness"] > 0.2
