@@ -178,8 +178,8 @@ class F16:
         Times must start at 0 and increase strictly; there are no inputs.
 
         Raises:
-            ConfigError: On inputs, bad initial states or times, a bad step, or a run that
-                reaches a singular state (pitch +-90 deg, zero airspeed).
+            ConfigError: On inputs, bad initial states or times, a bad step, or a run whose
+                states stop being finite.
         """
         if inputs:
             raise ConfigError(f"the F16 has no input signals; got {sorted(inputs)}")
@@ -190,12 +190,7 @@ class F16:
         if not (np.isfinite(self.max_step) and self.max_step > 0):
             raise ConfigError(f"max_step must be positive, got {self.max_step!r}")
         out = np.empty((len(SIGNALS), states.shape[0], times.size))
-        try:
-            _integrate(times, states, float(self.max_step), out)
-        except ZeroDivisionError:
-            raise ConfigError(
-                "the F16 simulation reached a singular state (pitch +-90 deg or zero airspeed)"
-            ) from None
+        _integrate(times, states, float(self.max_step), out)
         bad = np.flatnonzero(~np.isfinite(out).all(axis=(0, 2)))
         if bad.size:
             raise ConfigError(f"the F16 simulation of run {bad[0]} diverged (non-finite states)")
@@ -278,7 +273,11 @@ def closed_loop_derivative(x, mode, xd, u):
 
 @njit(cache=True)
 def rk4_step(x, mode, h, work, u):
-    """Advance ``x`` in place by one classical Runge-Kutta step of ``h`` (``work``: (5, 16))."""
+    """Advance ``x`` in place by one classical Runge-Kutta step of ``h``, the mode held.
+
+    ``x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = f(x)``, ``k2 = f(x + h/2 k1)``,
+    ``k3 = f(x + h/2 k2)``, ``k4 = f(x + h k3)``; ``work`` (5, 16) holds the stages.
+    """
     k1, k2, k3, k4, y = work[0], work[1], work[2], work[3], work[4]
     closed_loop_derivative(x, mode, k1, u)
     for i in range(N_STATES):

@@ -214,6 +214,10 @@ def test_search_space_and_errors():
         F16(airspeed=100.0).simulate(NOMINAL, {}, TIMES[:3])
     with pytest.raises(ConfigError, match="altitude must lie"):
         F16(altitude=math.inf).simulate(NOMINAL, {}, TIMES[:3])
+    # a stall at 50 000 ft and 300 ft/s: alpha leaves the tables' range, the states blow up
+    stall = {"roll": [0.85], "pitch": [-0.63], "yaw": [0.0]}
+    with pytest.raises(ConfigError, match="run 0 diverged"):
+        F16(altitude=50000.0, airspeed=300.0).simulate(stall, {}, np.linspace(0.0, 30.0, 3001))
     with pytest.raises(ConfigError, match="max_step"):
         F16(max_step=0.0).simulate(NOMINAL, {}, TIMES[:3])
     assert SPEC.signals == {"altitude"}
