@@ -28,10 +28,11 @@ slowest with torch's default thread count, ``benchmarks/frarl_threads.py``).
 from __future__ import annotations
 
 import copy
+import operator
 import sys
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -74,12 +75,12 @@ def torch_threads(n: int | None = None) -> Iterator[None]:
     n = POLICY_THREADS if n is None else n
     torch = sys.modules.get("torch")
     before = None if torch is None else torch.get_num_threads()
-    if before is not None and before != n:
+    if torch is not None and before != n:
         torch.set_num_threads(n)
     try:
         yield
     finally:
-        if before is not None and before != n:
+        if torch is not None and before != n:
             torch.set_num_threads(before)
 
 
@@ -135,7 +136,7 @@ class GymClosedLoop:
             rows.append([_signals(info)])
         episodic = isinstance(self.policy, EpisodePolicy)
         if episodic:
-            self.policy.start(b)
+            cast(EpisodePolicy, self.policy).start(b)
         alive = np.ones(b, dtype=bool)
         self.returns = np.zeros(b)
         with torch_threads():
@@ -260,7 +261,7 @@ def observation_stages(env: VecEnv) -> list[Stage]:
         name = type(env).__name__
         hook = getattr(type(env), "closed_loop_observation", None)
         if hook is not None:
-            stages.append(Stage(name, env.closed_loop_observation))  # type: ignore[attr-defined]
+            stages.append(Stage(name, env.closed_loop_observation))
         elif isinstance(env, VecNormalize):
             if env.norm_obs:
                 stages.append(_normalize_stage(env))
@@ -269,7 +270,7 @@ def observation_stages(env: VecEnv) -> list[Stage]:
         elif isinstance(env, VecTransposeImage):
             stages.append(Stage(name, env.transpose_observations))
         elif isinstance(env, VecExtractDictObs):
-            stages.append(Stage(name, lambda obs, key=env.key: obs[key]))
+            stages.append(Stage(name, operator.itemgetter(env.key)))
         elif not _passes_observations(env):
             raise ConfigError(
                 f"the training env is wrapped in {name}, a VecEnvWrapper that may change the "
@@ -303,12 +304,14 @@ def model_policy(model: Any) -> Policy:
     from frarl.policy import deterministic_policy
 
     if not hasattr(model, "predict"):
-        return model
+        plain: Policy = model
+        return plain
     if isinstance(getattr(model, "observation_space", None), spaces.Box):
-        return deterministic_policy(model)
+        mean_action: Policy = deterministic_policy(model)
+        return mean_action
 
     def act(obs: Obs) -> np.ndarray:
-        actions, _ = model.predict(obs, deterministic=True)
+        actions: np.ndarray = model.predict(obs, deterministic=True)[0]
         return actions
 
     return act
@@ -348,9 +351,10 @@ class EpisodePolicy:
             assert self.act is not None
             return self.act(obs)
         starts = np.full(self._b, first, dtype=bool)
-        actions, self._state = self.model.predict(
+        prediction: tuple[np.ndarray, Any] = self.model.predict(
             obs, state=self._state, episode_start=starts, deterministic=True
         )
+        actions, self._state = prediction
         return actions
 
 

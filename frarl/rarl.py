@@ -28,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
 from frarl.actions import action_to_bounds
 from mtlfalsify.errors import ConfigError
@@ -75,9 +76,9 @@ class InputControlledVecEnv(VecEnvWrapper):
         super().__init__(venv, action_space=action_space)
         self.role = role
         self.opponent: Any = None
-        self._obs: np.ndarray | None = None
+        self._obs: VecEnvObs | None = None
 
-    def reset(self) -> np.ndarray:
+    def reset(self) -> VecEnvObs:
         """Reset the wrapped env and remember the observation the opponent acts on."""
         self._obs = self.venv.reset()
         return self._obs
@@ -91,6 +92,8 @@ class InputControlledVecEnv(VecEnvWrapper):
         if self._obs is None:
             self.reset()
         other = None
+        adversary: np.ndarray | None
+        own: np.ndarray | None
         if self.opponent is not None:
             other, _ = self.opponent.predict(self._obs, deterministic=False)
         if self.role == "adversary":

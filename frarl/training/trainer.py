@@ -182,6 +182,7 @@ class Trainer:
     def make_frarl(self) -> FrarlCallback:
         """The public callback with the config's spec file and search space."""
         f = self.cfg.falsification
+        assert self.space is not None  # USER_ENV_NEEDS in the config checks
         return FrarlCallback(
             f.spec,
             self.space,

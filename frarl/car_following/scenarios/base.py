@@ -26,7 +26,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Protocol, overload, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -121,6 +121,12 @@ class ScenarioSet:
     def length(self) -> int:
         """Sequence length L (steps)."""
         return int(self.lead_accel.shape[1])
+
+    @overload
+    def __getitem__(self, index: int | np.integer) -> Scenario: ...
+
+    @overload
+    def __getitem__(self, index: slice | ArrayLike) -> ScenarioSet: ...
 
     def __getitem__(self, index: int | slice | ArrayLike) -> Scenario | ScenarioSet:
         """An int gives a :class:`Scenario`; a slice, index array or mask a :class:`ScenarioSet`."""
