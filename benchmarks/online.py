@@ -7,19 +7,22 @@ The three formulas of issue 13 on one stream of 20,000 samples at 1 Hz:
     U   (x < 0.5) U[0,1000] (x < 0)
 
 Ours (``Spec.online``): per-sample ``update`` (verdicts at the sample that finalises them),
+with Python floats and with numpy scalars (what iterating over a float64 array gives),
 per-sample ``update`` with ``block=1000`` (evaluated 1,000 samples at a time: verdicts up to
 999 samples late), ``update_many`` in chunks of 1,000, and 1,024 streams in lockstep, one
 sample each per call (``block=1`` and ``block=64``). Peers: mstlo-python (``update`` per
 sample, ``update_batch`` in chunks of 1,000; delayed quantitative semantics) and rtamt's
 discrete-time online monitor (``update`` after ``pastify``; a shorter stream where it is
 slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs;
-every run of ours is checked to equal the offline ``robustness_signal`` exactly. Then a
+every run of ours is checked to equal the offline ``robustness_signal`` exactly (off the
+clock: the peers' timed loops only feed samples too). Then a
 memory-flatness check: a 10^7-sample stream in chunks of 10^4 per formula, resident memory
 (RSS) sampled along the way. Then formulas with arithmetic atoms (``x*x - 2*y > 0.5`` in the
 three formulas' shapes, and the car-following safe distance with its lets and consts under
 ``G[0,1000]`` and, as specs/frarl/ba.mtl ships it, under an unbounded ``G`` whose verdicts
-are final at ``finish()``): ours per sample, in chunks and in lockstep, and rtamt on the
-first.
+are final at ``finish()``): ours per sample (floats and numpy scalars), in chunks and in
+lockstep, and rtamt on the first. The tables give the ratios: per-sample update to mstlo's
+(floats and numpy scalars), chunks of 1,000 to mstlo's ``update_batch``, ours to rtamt.
 
 Usage::
 
@@ -75,18 +78,22 @@ LOCKSTEP_SAMPLES = 1_500
 CLOCK = {"name": "cpu"}
 
 
-def timed(run, repeats: int) -> float:
+def timed(run, repeats: int, verify=None) -> float:
     """Median seconds of ``run()`` over ``repeats`` runs, by :data:`CLOCK`.
 
     The wall-clock medians are kept too (``WALL``): on a machine shared with other work the
     process time is the stabler figure; both peers run in this process, so both are fair.
+    ``verify(result)`` checks what a run returned, off the clock (the peers' runs only feed
+    samples too: reading every verdict's arrays is the caller's cost, not the monitor's).
     """
     cpu, wall = [], []
     for _ in range(repeats):
         started, started_cpu = time.perf_counter(), time.process_time()
-        run()
+        result = run()
         wall.append(time.perf_counter() - started)
         cpu.append(time.process_time() - started_cpu)
+        if verify is not None:
+            verify(result)
     WALL.append(statistics.median(wall))
     return statistics.median(cpu if CLOCK["name"] == "cpu" else wall)
 
@@ -101,14 +108,21 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
     expected = spec.robustness_signal(Trace(times, {"x": x}))
     rates = {}
 
-    def per_sample(block: int):
+    def per_sample(block: int, numpy_scalars: bool = False):
         def run():
             monitor = spec.online(block=block)
-            out = [monitor.update(t, x=v) for t, v in zip(times.tolist(), x.tolist(), strict=True)]
+            # numpy scalars: what a loop over the arrays themselves passes (np.float64)
+            pairs = zip(times, x, strict=True) if numpy_scalars else zip(ts, xs, strict=True)
+            out = [monitor.update(t, x=v) for t, v in pairs]
             out.append(monitor.finish())
-            check(out, expected, name)
+            return out
 
         return run
+
+    def verify(out: list) -> None:
+        check(out, expected, name)
+
+    ts, xs = times.tolist(), x.tolist()
 
     def chunked():
         monitor = spec.online()
@@ -117,14 +131,16 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
             for i in range(0, x.size, CHUNK)
         ]
         out.append(monitor.finish())
-        check(out, expected, name)
+        return out
 
     wall = {}
-    rates["update"] = x.size / timed(per_sample(1), repeats)
+    rates["update"] = x.size / timed(per_sample(1), repeats, verify)
     wall["update"] = x.size / WALL[-1]
-    rates["update_block1000"] = x.size / timed(per_sample(1000), repeats)
+    rates["update_numpy"] = x.size / timed(per_sample(1, numpy_scalars=True), repeats, verify)
+    wall["update_numpy"] = x.size / WALL[-1]
+    rates["update_block1000"] = x.size / timed(per_sample(1000), repeats, verify)
     wall["update_block1000"] = x.size / WALL[-1]
-    rates["update_many_1000"] = x.size / timed(chunked, repeats)
+    rates["update_many_1000"] = x.size / timed(chunked, repeats, verify)
     wall["update_many_1000"] = x.size / WALL[-1]
     rng = np.random.default_rng(7)
     batch = rng.uniform(-1.0, 1.0, (STREAMS, LOCKSTEP_SAMPLES)) + 0.2
@@ -186,14 +202,15 @@ def arithmetic(name: str, repeats: int) -> dict:
     times = np.arange(SAMPLES, dtype=np.float64)
     expected = spec.robustness_signal(Trace(times, columns))
     samples = [{k: float(columns[k][i]) for k in names} for i in range(SAMPLES)]
+    numpy_samples = [{k: columns[k][i] for k in names} for i in range(SAMPLES)]  # np.float64
 
-    def per_sample():
+    def per_sample(numpy_scalars: bool = False):
         monitor = spec.online()
-        out = [
-            monitor.update(t, **sample) for t, sample in zip(times.tolist(), samples, strict=True)
-        ]
+        stream = (times, numpy_samples) if numpy_scalars else (times.tolist(), samples)
+        pairs = zip(*stream, strict=True)
+        out = [monitor.update(t, **sample) for t, sample in pairs]
         out.append(monitor.finish())
-        check(out, expected, name)
+        return out
 
     def chunked():
         monitor = spec.online()
@@ -204,7 +221,7 @@ def arithmetic(name: str, repeats: int) -> dict:
             for i in range(0, SAMPLES, CHUNK)
         ]
         out.append(monitor.finish())
-        check(out, expected, name)
+        return out
 
     batch = {k: rng.uniform(low, high, (LOCKSTEP_SAMPLES, STREAMS)) for k in names}  # (t, B)
     batch_expected = spec.robustness_signal(
@@ -222,13 +239,18 @@ def arithmetic(name: str, repeats: int) -> dict:
         if not np.array_equal(rho, batch_expected):
             raise AssertionError(f"{name}: lockstep verdicts differ from the offline signal")
 
+    def verify(out: list | None) -> None:
+        if out is not None:
+            check(out, expected, name)
+
     rates, wall = {}, {}
     for key, run, count in (
         ("update", per_sample, SAMPLES),
+        ("update_numpy", lambda: per_sample(numpy_scalars=True), SAMPLES),
         ("update_many_1000", chunked, SAMPLES),
         ("lockstep_1024", lockstep, STREAMS * LOCKSTEP_SAMPLES),
     ):
-        rates[key] = count / timed(run, repeats)
+        rates[key] = count / timed(run, repeats, verify)
         wall[key] = count / WALL[-1]
     row = {
         "formula": name,
@@ -268,19 +290,21 @@ def rtamt_arithmetic(text: str, columns: dict, repeats: int) -> dict:
 def arithmetic_table(rows: list[dict], key: str = "rates") -> str:
     """Markdown table of the arithmetic formulas (``key``: which clock)."""
     lines = [
-        "| formula | delay | ours update | ours chunks of 1000 | ours 1024 lockstep "
-        "| rtamt update | update / rtamt |",
+        "| formula | delay | ours update (floats / numpy scalars) | ours chunks of 1000 "
+        "| ours 1024 lockstep | rtamt update | update / rtamt (floats / numpy) |",
         "|---" * 7 + "|",
     ]
     for row in rows:
         rates = row["ours"][key]
         peer = row.get("rtamt", {}).get(key, {}).get("update")
-        ratio = f"{rates['update'] / peer:.1f}x" if peer else "-"
+        ratio = (
+            f"{rates['update'] / peer:.1f}x / {rates['update_numpy'] / peer:.1f}x" if peer else "-"
+        )
         text = row["text"].splitlines()[-1]
         lines.append(
-            f"| `{text}` | {row['ours']['delay']:g} | {_rate(rates['update'])} | "
-            f"{_rate(rates['update_many_1000'])} | {_rate(rates['lockstep_1024'])} | "
-            f"{_rate(peer)} | {ratio} |"
+            f"| `{text}` | {row['ours']['delay']:g} | {_rate(rates['update'])} / "
+            f"{_rate(rates['update_numpy'])} | {_rate(rates['update_many_1000'])} | "
+            f"{_rate(rates['lockstep_1024'])} | {_rate(peer)} | {ratio} |"
         )
     return "\n".join(lines)
 
@@ -458,9 +482,10 @@ def _rate(value: float | None) -> str:
 def table(rows: list[dict], key: str = "rates") -> str:
     """Markdown table: our rates, the peers', and the ratios to both (``key``: which clock)."""
     lines = [
-        "| formula | delay | ours update | ours update block=1000 | ours chunks of 1000 | "
-        "ours 1024 lockstep (block=1 / 64) | mstlo update | mstlo update_batch | rtamt update "
-        "| chunked / mstlo batch | update / mstlo update | update / rtamt | memory growth |",
+        "| formula | delay | ours update (floats / numpy scalars) | ours update block=1000 | "
+        "ours chunks of 1000 | ours 1024 lockstep (block=1 / 64) | mstlo update | "
+        "mstlo update_batch | rtamt update | chunked / mstlo batch | "
+        "update / mstlo update (floats / numpy) | update / rtamt | memory growth |",
         "|---" * 13 + "|",
     ]
     for row in rows:
@@ -469,6 +494,7 @@ def table(rows: list[dict], key: str = "rates") -> str:
         rtamt_rates = row["rtamt"][key]
         ratio_batch = ours_rates["update_many_1000"] / peer["update_batch_1000"] if peer else None
         ratio_update = ours_rates["update"] / peer["update"] if peer else None
+        ratio_numpy = ours_rates["update_numpy"] / peer["update"] if peer else None
         mem = row.get("memory")
         growth = (
             f"{mem['rss_mib_growth_after_warmup']:.1f} MiB over {mem['samples']:.0e}"
@@ -476,13 +502,14 @@ def table(rows: list[dict], key: str = "rates") -> str:
             else "-"
         )
         lines.append(
-            f"| `{row['text']}` | {row['ours']['delay']:g} | {_rate(ours_rates['update'])} | "
+            f"| `{row['text']}` | {row['ours']['delay']:g} | {_rate(ours_rates['update'])} / "
+            f"{_rate(ours_rates['update_numpy'])} | "
             f"{_rate(ours_rates['update_block1000'])} | {_rate(ours_rates['update_many_1000'])} | "
             f"{_rate(ours_rates['lockstep_1024'])} / "
             f"{_rate(ours_rates['lockstep_1024_block64'])} | "
             f"{_rate(peer.get('update'))} | {_rate(peer.get('update_batch_1000'))} | "
             f"{_rate(rtamt_rates['update'])} | "
-            f"{ratio_batch:.1f}x | {ratio_update:.2f}x | "
+            f"{ratio_batch:.1f}x | {ratio_update:.2f}x / {ratio_numpy:.2f}x | "
             f"{ours_rates['update'] / rtamt_rates['update']:.1f}x | {growth} |"
         )
     return "\n".join(lines)

@@ -93,6 +93,11 @@ class KeptSamples:
             rows[:, 1 + j] = chunk[name]
         self.meta[COUNT] += times.size
 
+    def skip(self, count: int) -> None:
+        """Keep none of the next ``count`` samples (all before the first one still needed)."""
+        assert not self.count, "skip only with no rows kept"
+        self.base += count
+
     def forget(self, before: int, limit: int) -> None:
         """Drop the samples before absolute sample ``before``; the next limit is ``limit`` more.
 

@@ -21,6 +21,7 @@ array([1., 2., 5.])
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import reprlib
@@ -629,7 +630,11 @@ class OnlineMonitor:
             if values.shape != times.shape:
                 break
             chunk[name] = values
-        stacked = np.stack(list(chunk.values())) if len(chunk) == len(fast.signals) else None
+        stacked = None
+        if len(chunk) == 1 and values.flags.writeable:  # (a view: the kernels read rows)
+            stacked = values[None]
+        elif len(chunk) == len(fast.signals):
+            stacked = np.stack(list(chunk.values()))
         if stacked is None or not fast.valid_chunk(times, last, stacked):
             chunk = self._validate(times, signals, last)  # (raises, located)
             stacked = np.stack([chunk[name] for name in fast.signals])
@@ -646,10 +651,15 @@ class OnlineMonitor:
             self._first = out_values[:1].copy()
         self._delivered = max(self._delivered, fast.done)
         verdicts = _verdicts(out_times[skip:], out_values[skip:])
-        self._kept.extend(times, chunk)
+        kept, start = self._kept, 0
         if self._lazy:  # keep the samples from the first one not returned
+            arrived = kept.base + kept.count  # (the chunk's first sample)
             self._forget_kept()
-        elif self._kept.due:
+            start = min(max(0, self._delivered - arrived), times.size)
+            if start:  # (then every kept sample was returned: none is left)
+                kept.skip(start)
+        kept.extend(times[start:], {name: chunk[name][start:] for name in self.signals})
+        if not self._lazy and kept.due:
             self._flush()
         return self._deliver(verdicts)
 
@@ -1173,67 +1183,86 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper):
     general verdicts. The monitor binds the function as its ``update`` (an instance
     attribute, which shadows the method) while the compiled engine runs.
     """
-    named = [f"_name{k}" for k in range(len(stepper.named))]
-    lines = ["def update(time, **signals):"]
-    derived = bool(stepper.derived)
+    make = _update_factory(len(stepper.named), bool(stepper.derived))
+    update = make(
+        monitor,
+        stepper,
+        stepper.slots,
+        stepper.call,
+        stepper.address,
+        monitor._empty,
+        *(name for _, name in stepper.named),
+    )
+    update.__doc__ = OnlineMonitor.update.__doc__
+    return update
+
+
+@functools.cache
+def _update_factory(signals: int, derived: bool):
+    """The maker of :func:`_compiled_update`'s functions for ``signals`` signals (compiled once).
+
+    ``derived``: the formula has arithmetic atoms (their values go into their slots before
+    the step, computed over floats: ``mixed`` says a value was an int or a numpy number).
+    """
+    names = [f"name{k}" for k in range(signals)]
+    lines = [
+        f"def make(monitor, stepper, slots, call, address, empty, {', '.join(names)}):",
+        "    def update(time, **signals):",
+    ]
     if derived:
-        lines.append("    mixed = False")
-    lines.append("    try:")
-    for (j, _), name in zip(stepper.named, named, strict=True):
+        lines.append("        mixed = False")
+    lines.append("        try:")
+    for j, name in enumerate(names):
         lines += [
-            f"        value = signals[{name}]",
-            "        if value.__class__ is not float:",
-            "            if value.__class__ not in _NUMBERS:",
-            "                raise TypeError",
-            *(["            mixed = True"] if derived else []),
-            f"        slots[{j}] = value",
+            f"            value = signals[{name}]",
+            "            if value.__class__ is not float:",
+            "                if value.__class__ not in _NUMBERS:",
+            "                    raise TypeError",
+            *(["                mixed = True"] if derived else []),
+            f"            slots[{j}] = value",
         ]
     lines += [
-        "        if time.__class__ is not float:",
-        "            if time.__class__ not in _NUMBERS:",
-        "                raise TypeError",
-        "            time = float(time)",
-        "    except (KeyError, TypeError, ValueError, OverflowError):",
-        "        return monitor._update_converted(time, signals)",
+        "            if time.__class__ is not float:",
+        "                if time.__class__ not in _NUMBERS:",
+        "                    raise TypeError",
+        "                if time.__class__ is int:  # (the call takes numpy numbers as they are)",
+        "                    time = float(time)",
+        "        except (KeyError, TypeError, ValueError, OverflowError):",
+        "            return monitor._update_converted(time, signals)",
     ]
     if derived:
         lines += [
-            "    if not monitor._derive(stepper, signals, mixed):",
-            "        return monitor._update_slow(time, signals)",
+            "        if not monitor._derive(stepper, signals, mixed):",
+            "            return monitor._update_slow(time, signals)",
         ]
     lines += [
-        "    result = call(address, time)",
-        "    code = result[0]",
-        f"    if code == {stepper.NEXT}:",
-        "        verdicts = _new(_Single)",
-        "        _set_result(verdicts, result)",
-        "    elif not code:",
-        "        verdicts = empty",
-        "    elif code > 0:",
-        "        verdicts = monitor._other_verdicts(result[1])",
-        "    else:",
-        "        return monitor._step_refused(code, time, signals)",
-        "    if monitor._pending is not empty:",
-        "        return monitor._deliver(verdicts)",
-        "    return verdicts",
+        "        result = call(address, time)",
+        "        code = result[0]",
+        "        if code == NEXT:",
+        "            verdicts = _new(_Single)",
+        "            _set_result(verdicts, result)",
+        "        elif not code:",
+        "            verdicts = empty",
+        "        elif code > 0:",
+        "            verdicts = monitor._other_verdicts(result[1])",
+        "        else:",
+        "            return monitor._step_refused(code, time, signals)",
+        "        if monitor._pending is not empty:",
+        "            return monitor._deliver(verdicts)",
+        "        return verdicts",
+        "    return update",
     ]
+    from mtlfalsify.online.stepper import NEXT
+
     namespace = {
-        "monitor": monitor,
-        "stepper": stepper,
-        "slots": stepper.slots,
-        "call": stepper.call,
-        "address": stepper.address,
-        "empty": monitor._empty,
+        "NEXT": NEXT,
         "_NUMBERS": _NUMBERS,
         "_new": _new,
         "_Single": _Single,
         "_set_result": _set_result,
-        **{name: signal for (_, signal), name in zip(stepper.named, named, strict=True)},
     }
     exec("\n".join(lines), namespace)  # (our own code, over our own names)
-    update = namespace["update"]
-    update.__doc__ = OnlineMonitor.update.__doc__
-    return update
+    return namespace["make"]
 
 
 def _joined(first: Verdicts, second: Verdicts) -> Verdicts:

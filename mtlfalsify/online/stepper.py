@@ -24,6 +24,7 @@ kept table; every place that replaces one (:meth:`Stepper.grow`, after a chunk,
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 from numba import carray, njit, types
@@ -149,6 +150,8 @@ class Stepper:
         self.header[NAMED] = len(engine.signals)
         self.header[SLOTS] = len(engine.signals) + len(engine.derived)
         kept.header, kept.slot = self.header, KEPT
+        kept.publish()
+        self._published: tuple = (None,) * 4
         self.publish()
         self.address = self.header.ctypes.data
         self.slots = memoryview(engine.params[0])
@@ -157,16 +160,18 @@ class Stepper:
         self.call = _entry_point(_step)
 
     def publish(self) -> None:
-        """Write the current arrays' addresses and shapes into the header."""
+        """Write the engine's arrays' addresses and shapes into the header where they moved.
+
+        (``state`` and ``params`` stay; the rings and wedges move when they grow. Reading an
+        array's address costs about a microsecond, so unmoved arrays are skipped.)
+        """
         engine, header = self.engine, self.header
-        for slot, array in (
-            (RINGS, engine.rings),
-            (WEDGES, engine.wedges),
-            (STATE, engine.state),
-            (PARAMS, engine.params),
-        ):
+        arrays = (engine.rings, engine.wedges, engine.state, engine.params)
+        if all(map(operator.is_, arrays, self._published)):
+            return
+        for slot, array in zip((RINGS, WEDGES, STATE, PARAMS), arrays, strict=True):
             header[slot : slot + 3] = (array.ctypes.data, *array.shape)
-        self.kept.publish()
+        self._published = arrays
 
     def grow(self) -> None:
         """Grow the engine's rings after :data:`GROW` (then call again)."""
