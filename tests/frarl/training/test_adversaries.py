@@ -93,8 +93,8 @@ def test_falsified_scenarios_are_what_the_training_env_plays(tiny):
         match = np.flatnonzero(
             np.isclose(pool.gap0, sim.gap[row]) & np.isclose(pool.v_lead0, sim.v_lead[row])
         )
-        assert match.size >= 1
-        np.testing.assert_allclose(sim.lead_accel[row], pool.lead_accel[match[0]])
+        # corner candidates share their gap and speed: one of them has the accelerations too
+        assert any(np.allclose(sim.lead_accel[row], pool.lead_accel[m], rtol=1e-7) for m in match)
 
 
 def test_mixing_ratio_mixes_dataset_and_pool(tiny):
