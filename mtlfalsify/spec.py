@@ -325,9 +325,13 @@ class Spec:
         """
         from mtlfalsify.online import OnlineMonitor
 
-        _ = self.monitor  # compile offline too: signal-free sub-formulas are checked here
+        # compiled offline too (signal-free sub-formulas are checked there), and its plan is
+        # the online monitor's: the formula is lowered once
         variant = self.until if until is None else until
-        return OnlineMonitor(self.formula, batch=batch, until=variant, name=self.name, block=block)
+        offline = (
+            self.monitor if variant == self.until else compile_formula(self.formula, until=variant)
+        )
+        return OnlineMonitor(offline.plan, batch=batch, until=variant, name=self.name, block=block)
 
     def explain(self, trace: Trace) -> Explanation:
         """Why phi has its robustness at the first sample: the critical witness and its chain.

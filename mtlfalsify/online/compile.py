@@ -9,15 +9,15 @@ included.
 
 from __future__ import annotations
 
-from mtlfalsify.online.nodes import Atom, Connective, Node, Previous, Temporal
+from mtlfalsify.online.nodes import Atom, Connective, Next, Node, Previous, Temporal
 from mtlfalsify.semantics import _common
-from mtlfalsify.semantics.plan import Plan, PlanNode, as_plan, kernels_for
+from mtlfalsify.semantics.plan import Plan, PlanNode, as_plan, kernels_for, lower
 from mtlfalsify.syntax import ast
 
 
 class _Build:
-    def __init__(self, rows: int, until: str, truth: bool) -> None:
-        self.rows, self.until, self.truth = rows, until, truth
+    def __init__(self, rows: int, truth: bool) -> None:
+        self.rows, self.truth = rows, truth
 
 
 def _atom(node: PlanNode, children: tuple[Node, ...], context: _Build) -> Node:
@@ -30,17 +30,20 @@ def _connective(node: PlanNode, children: tuple[Node, ...], context: _Build) -> 
 
 def _temporal(node: PlanNode, children: tuple[Node, ...], context: _Build) -> Node:
     past = node.op.temporal == "past"
-    return Temporal(node.op.reduce, past, node.interval, children, context.rows, context.until)
+    strict = node.until == "strict"  # (until/since; the plan has rewritten inclusive)
+    return Temporal(node.op.reduce, past, node.interval, children, context.rows, strict)
 
 
 def _previous(node: PlanNode, children: tuple[Node, ...], context: _Build) -> Node:
     return Previous(children, context.rows)
 
 
-#: The chunk node of every kind of :data:`mtlfalsify.semantics.plan.OPS` but ``next``: the
-#: monitor's delay is in time units, and ``next`` reads one *sample* ahead, whose time is
-#: unknown until it arrives, so :class:`~mtlfalsify.online.OnlineMonitor` refuses it (a
-#: located error); ``rise``/``fall`` are ``prev`` (the plan lowers them).
+def _next(node: PlanNode, children: tuple[Node, ...], context: _Build) -> Node:
+    return Next(children, context.rows)
+
+
+#: The chunk node of every kind of :data:`mtlfalsify.semantics.plan.OPS`; ``rise``/``fall``
+#: are ``prev`` (the plan lowers them).
 KERNELS = {
     "const": _atom,
     "predicate": _atom,
@@ -57,6 +60,7 @@ KERNELS = {
     "once": _temporal,
     "since": _temporal,
     "prev": _previous,
+    "next": _next,
 }
 
 
@@ -68,11 +72,11 @@ def build_nodes(
     ``truth``: atoms give the Boolean semantics (+1/-1) instead of robustness.
 
     Raises:
-        UnsupportedKind: A kind without a chunk node (``next`` only: the tests check the
-            table against the operator table).
+        UnsupportedKind: A kind without a chunk node (none: the tests check the table
+            against the operator table).
     """
-    plan = as_plan(formula)
-    context = _Build(rows, until, truth)
+    plan = as_plan(formula, until)
+    context = _Build(rows, truth)
     order: list[Node] = []
     for node, kernel in kernels_for(plan, KERNELS, "online chunk"):
         order.append(kernel(node, tuple(order[c] for c in node.children), context))
@@ -90,6 +94,8 @@ def future_horizon(formula: ast.Formula | Plan) -> float:
 
     Predicates read the current sample (0); a future operator over ``[a, b]`` adds ``b`` to
     its operands' horizon; past operators and connectives take the largest of their operands'
-    (:func:`mtlfalsify.semantics.plan.horizon_of`). ``inf`` for an unbounded future operator.
+    (:func:`mtlfalsify.semantics.plan.horizon_of`: ``next`` of an operand that reads only
+    its own sample and the past is 0, any other ``next`` has no time bound). ``inf`` for an
+    unbounded future operator. (The same for every until variant.)
     """
-    return as_plan(formula).horizon
+    return (formula if isinstance(formula, Plan) else lower(formula)).horizon

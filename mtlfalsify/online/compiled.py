@@ -8,9 +8,10 @@ sample costs one call and not a few microseconds per node, and a chunk of
 node. The fragment: predicates over signals and numbers, predicates with arithmetic that
 :func:`~mtlfalsify.online.scalar_expr.compile_predicate` compiles, ``true``/``false`` and
 signal-free predicates, the connectives, future ``G``/``F`` over any interval (bounded or
-not: an unbounded one is final at :meth:`~CompiledEngine.finish`) and bounded ``U`` over
-``[0, b]`` (every until variant); other formulas (past operators, set atoms, ``S``, other
-until windows) keep the Python nodes and the chunk engine (:func:`build` returns None).
+not: an unbounded one is final at :meth:`~CompiledEngine.finish`), bounded ``U`` over
+``[0, b]`` (every until variant), ``prev`` (so ``rise``/``fall``) and ``next``; other
+formulas (``H``/``O``/``S``, set atoms, other until windows) keep the Python nodes and the
+chunk engine (:func:`build` returns None).
 
 An arithmetic atom is a plain node reading a *derived slot*: a slot after the signals'
 in ``params[0]`` (per sample) or a row after theirs in a chunk's values, which the monitor
@@ -52,11 +53,11 @@ FloatArray = NDArray[np.float64]
 INITIAL_CAPACITY = 1024
 
 # node kinds
-PLAIN, NOT, AND, OR, IMPLIES, IFF, WINDOW, UNTIL = range(8)
+PLAIN, NOT, AND, OR, IMPLIES, IFF, WINDOW, UNTIL, PREV, NEXT = range(10)
 # plain predicate arithmetic: right - left, left - right, left, -|left - right|
 RIGHT_MINUS_LEFT, LEFT_MINUS_RIGHT, LEFT, MINUS_DISTANCE = range(4)
-# until variants
-STRICT, NON_STRICT, INCLUSIVE = range(3)
+# until variants (the plan has rewritten the inclusive one to non-strict)
+STRICT, NON_STRICT = range(2)
 
 # the columns of a node's row in the int table ``state`` (row 0: the stream)
 KIND, CHILD_A, CHILD_B, DONE, ROW, Q_LO, Q_HI, HEAD, TAIL, AUX, SIG_A, SIG_B, FRONT, BACK, TOTAL = (
@@ -263,7 +264,7 @@ def build(formula: ast.Formula | Plan, until: str) -> CompiledEngine | None:
     One compiled node per plan node (a shared sub-formula is one ring read by every parent).
     (A formula that reads no signal keeps the Python nodes: a chunk of it has no rows.)
     """
-    plan = as_plan(formula)
+    plan = as_plan(formula, until)
     signals = tuple(sorted(plan.signals))
     if not signals:
         return None
@@ -271,10 +272,7 @@ def build(formula: ast.Formula | Plan, until: str) -> CompiledEngine | None:
         table = kernels_for(plan, KERNELS, "compiled")
     except UnsupportedKind:
         return None
-    context = _Build(
-        {name: j for j, name in enumerate(signals)},
-        {"strict": STRICT, "non-strict": NON_STRICT, "inclusive": INCLUSIVE}[until],
-    )
+    context = _Build({name: j for j, name in enumerate(signals)})
     nodes: list[dict] = []
     try:
         for node, kernel in table:
@@ -288,9 +286,8 @@ def build(formula: ast.Formula | Plan, until: str) -> CompiledEngine | None:
 class _Build:
     """What the kernels of :data:`KERNELS` read and add to while one engine is built."""
 
-    def __init__(self, index: dict[str, int], variant: int) -> None:
+    def __init__(self, index: dict[str, int]) -> None:
         self.index = index  # signal name -> slot
-        self.variant = variant
         self.atoms: list[_Atom] = []  # the arithmetic atoms, in derived-slot order
 
 
@@ -321,12 +318,20 @@ def _until(node: PlanNode, ids: tuple[int, ...], context: _Build) -> dict:
     interval = node.interval
     if math.isinf(interval.hi) or interval.lo - _common.TIME_TOLERANCE > 0.0:
         raise _Unsupported
-    return {"kind": UNTIL, "aux": context.variant, "children": ids, "window": node.window}
+    variant = STRICT if node.until == "strict" else NON_STRICT
+    return {"kind": UNTIL, "aux": variant, "children": ids, "window": node.window}
+
+
+def _shift(code: int):
+    def make(node: PlanNode, ids: tuple[int, ...], context: _Build) -> dict:
+        return {"kind": code, "children": ids}
+
+    return make
 
 
 #: The compiled kernel of each kind of :data:`mtlfalsify.semantics.plan.OPS` it runs (node
-#: codes of :mod:`mtlfalsify.online.compiled_kernels`); the others (set atoms, past
-#: operators) take the Python nodes.
+#: codes of :mod:`mtlfalsify.online.compiled_kernels`); the others (set atoms, ``H``/``O``/
+#: ``S``) take the Python nodes.
 KERNELS = {
     "const": _const,
     "predicate": _predicate,
@@ -338,6 +343,8 @@ KERNELS = {
     "always": _window,
     "eventually": _window,
     "until": _until,
+    "prev": _shift(PREV),
+    "next": _shift(NEXT),
 }
 
 

@@ -28,7 +28,6 @@ from mtlfalsify.online.compiled import (
     HEAD,
     IFF,
     IMPLIES,
-    INCLUSIVE,
     KIND,
     LEFT,
     LEFT_MINUS_RIGHT,
@@ -38,6 +37,7 @@ from mtlfalsify.online.compiled import (
     NUM_B,
     OR,
     PLAIN,
+    PREV,
     Q_HI,
     Q_LO,
     RIGHT_MINUS_LEFT,
@@ -126,6 +126,31 @@ def _window(rings, wedges, wedge, state, params, k, n, mask, closed, last):  # p
 
 
 @njit(inline="always")
+def _shift(rings, state, k, n, mask, closed):  # pragma: no cover - compiled
+    """``prev``/``next``: fast.py's ``_Previous``/``_Next`` rules.
+
+    ``prev`` at i is final once sample i has arrived and the operand's value at i - 1 is
+    final (``+inf`` at sample 0); ``next`` at i once the operand's value at i + 1 is final,
+    or, at the last sample, once the stream has ended (``+inf``).
+    """
+    own, child = state[k, ROW], state[state[k, CHILD_A], ROW]
+    child_done = state[state[k, CHILD_A], DONE]
+    i = state[k, DONE]
+    if state[k, KIND] == PREV:
+        while i < n and i <= child_done:
+            rings[own, i & mask] = INF if i == 0 else rings[child, (i - 1) & mask]
+            i += 1
+    else:
+        while i + 1 < child_done:
+            rings[own, i & mask] = rings[child, (i + 1) & mask]
+            i += 1
+        if closed and i + 1 == child_done == n:
+            rings[own, i & mask] = INF
+            i += 1
+    state[k, DONE] = i
+
+
+@njit(inline="always")
 def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
     """Bounded ``phi U[0, b] psi``: fast.py's ``_Until`` rule (two stacks of clamps).
 
@@ -139,8 +164,7 @@ def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
     phis, psis = state[a, ROW], state[b, ROW]
     child_done = min(state[a, DONE], state[b, DONE])
     c_hi = params[k, C_HI]
-    variant = state[k, AUX]
-    strict, inclusive = variant == STRICT, variant == INCLUSIVE
+    strict = state[k, AUX] == STRICT  # (the plan has rewritten inclusive to non-strict)
     i, q_lo, q_hi = state[k, DONE], state[k, Q_LO], state[k, Q_HI]
     fronts, backs, has_total = state[k, FRONT], state[k, BACK], state[k, TOTAL]
     total_p, total_q = params[k, TOTAL_P], params[k, TOTAL_Q]
@@ -151,13 +175,12 @@ def _until(rings, state, params, k, n, mask, closed, last):  # pragma: no cover
             break
         while q_hi < child_done and rings[0, q_hi & mask] <= bound:
             phi, psi = rings[phis, q_hi & mask], rings[psis, q_hi & mask]
-            p = _min(psi, phi) if inclusive else psi
-            rings[back_p, backs], rings[back_q, backs] = p, phi
+            rings[back_p, backs], rings[back_q, backs] = psi, phi
             backs += 1
             if has_total:  # total o clamp
-                total_p, total_q = _max(total_p, _min(total_q, p)), _min(total_q, phi)
+                total_p, total_q = _max(total_p, _min(total_q, psi)), _min(total_q, phi)
             else:
-                total_p, total_q, has_total = p, phi, 1
+                total_p, total_q, has_total = psi, phi, 1
             q_hi += 1
         if not closed and q_hi == child_done and (q_hi == n or not rings[0, q_hi & mask] > bound):
             break
@@ -212,6 +235,8 @@ def _advance(rings, wedges, state, params, times, values):  # pragma: no cover
             held = state[k, DONE]
             if state[k, KIND] in (WINDOW, UNTIL):
                 held = min(held, state[k, Q_LO])
+            elif state[k, KIND] == PREV:  # (it reads the operand one sample back)
+                held = max(held - 1, 0)
             need = min(need, held)
         if n + size - need >= mask:  # (the indices [need, n + size) must not collide)
             state[0, SPAN] = n + size - need
@@ -267,8 +292,10 @@ def _advance(rings, wedges, state, params, times, values):  # pragma: no cover
             state[k, DONE] = i
         elif kind == WINDOW:
             _window(rings, wedges, state[k, WEDGE], state, params, k, n, mask, closed, last)
-        else:
+        elif kind == UNTIL:
             _until(rings, state, params, k, n, mask, closed, last)
+        else:
+            _shift(rings, state, k, n, mask, closed)
     return state[count, DONE] - root_before
 
 

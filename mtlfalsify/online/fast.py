@@ -22,8 +22,8 @@ Python operation; any other atom calls the numpy atom of :mod:`mtlfalsify.online
 the one sample.
 
 The fragment: every atom, the connectives, bounded future ``G``/``F`` (any interval),
-bounded future ``U`` over ``[0, b]``, ``H``/``O`` (bounded or not) and ``prev`` (so
-``rise``/``fall``, which the plan lowers to it). Other formulas
+bounded future ``U`` over ``[0, b]``, ``H``/``O`` (bounded or not), ``prev`` (so
+``rise``/``fall``, which the plan lowers to it) and ``next``. Other formulas
 (``S``, unbounded future operators, ``U`` over ``[a, b]`` with ``a > 0``) and the Boolean
 semantics take the chunk path (:func:`build` returns None). For one stream, formulas in
 the fragment of :mod:`mtlfalsify.online.compiled` (plain, arithmetic and constant atoms,
@@ -358,18 +358,17 @@ class _Until(_Node):
     composition ``(P, Q)`` of the clamps ``(psi_j, phi_j)`` over ``[l, r]``, with
     ``(P1, Q1) o (P2, Q2) = (max(P1, min(Q1, P2)), min(Q1, Q2))``
     (:mod:`mtlfalsify.semantics.until`). The window of i is ``[i, hi_i]``: strict until is
-    ``max(psi_i, RU(i + 1, hi_i))``, non-strict ``RU(i, hi_i)``, inclusive the same with
-    ``psi' = min(psi, phi)``. The queue (:class:`_Queue` of compositions) holds the clamps
+    ``max(psi_i, RU(i + 1, hi_i))``, non-strict ``RU(i, hi_i)`` (the plan has rewritten the
+    inclusive one to non-strict). The queue (:class:`_Queue` of compositions) holds the clamps
     ``[q_lo, q_hi)``.
     """
 
-    def __init__(self, engine: Engine, children, interval, ops: Ops, until: str) -> None:
+    def __init__(self, engine: Engine, children, interval, ops: Ops, strict: bool) -> None:
         self.engine = engine
         self.children = children
         self.c_hi = _common.window_constants(interval)[1]
         self.min, self.max = mn, mx = ops.min, ops.max
-        self.strict = until == "strict"
-        self.inclusive = until == "inclusive"
+        self.strict = strict
         self.q_lo = self.q_hi = self.child_done = 0
         self.phis: deque = deque()
         self.psis: deque = deque()
@@ -390,10 +389,9 @@ class _Until(_Node):
     def step(self) -> list:
         phis, psis = self.phis, self.psis
         new_phi, new_psi = self.read_phi(), self.read_psi()
-        mn, mx = self.min, self.max
         if len(new_phi) == 1 and len(new_psi) == 1 and not phis and not psis:
             phi, psi = new_phi[0], new_psi[0]
-            self.incoming.append((mn(psi, phi) if self.inclusive else psi, phi))
+            self.incoming.append((psi, phi))
             if self.strict:
                 self.own.append(psi)
             self.child_done += 1
@@ -402,7 +400,7 @@ class _Until(_Node):
             psis.extend(new_psi)
             while phis and psis:
                 phi, psi = phis.popleft(), psis.popleft()
-                self.incoming.append((mn(psi, phi) if self.inclusive else psi, phi))
+                self.incoming.append((psi, phi))
                 if self.strict:
                     self.own.append(psi)
                 self.child_done += 1
@@ -413,7 +411,7 @@ class _Until(_Node):
         last = INF if closed else times[-1]  # closed: every window is complete
         if i >= n or not last > times[i - base] + c_hi:
             return []
-        child_done, strict = self.child_done, self.strict
+        child_done, strict, mx = self.child_done, self.strict, self.max
         q_lo, q_hi = self.q_lo, self.q_hi
         incoming, own, queue = self.incoming, self.own, self.queue
         out = []
@@ -574,6 +572,38 @@ def _previous(node: PlanNode, children: list, context: _Build):
     return _Previous(context.engine, context.ops)
 
 
+class _Next(_Node):
+    """``next``: the operand's value one sample ahead, ``+inf`` at the last sample.
+
+    The value at sample i is emitted once the operand's value at i + 1 is final; the last
+    sample's (``+inf``, the weak ``next``) once the stream has ended and the operand's last
+    value is final. The operand's value at sample 0 is read by no sample.
+    """
+
+    def __init__(self, engine: Engine, ops: Ops) -> None:
+        self.engine = engine
+        self.last = np.full(engine.rows, INF) if ops.batched else INF
+        self.child_done = 0
+
+    def wire(self, readers: tuple) -> None:
+        (self.read,) = readers
+
+    def step(self) -> list:
+        new = self.read()
+        out = list(new[1:]) if self.child_done == 0 else list(new)
+        self.child_done += len(new)
+        self.done = max(self.child_done - 1, 0)
+        engine = self.engine
+        if engine.closed and self.child_done == engine.n > self.done:
+            out.append(self.last)
+            self.done = engine.n
+        return out
+
+
+def _next(node: PlanNode, children: list, context: _Build):
+    return _Next(context.engine, context.ops)
+
+
 def _const(node: PlanNode, children: list, context: _Build):
     return _Const(INF if node.formula.value else -INF, context.batched, context.rows)
 
@@ -605,7 +635,8 @@ def _until(node: PlanNode, children: list, context: _Build):
     interval = node.interval
     if math.isinf(interval.hi) or interval.lo - _common.TIME_TOLERANCE > 0.0:
         return None  # unbounded, or a window not starting at i: the chunk path
-    return _Until(context.engine, tuple(children), interval, context.ops, context.until)
+    strict = node.until == "strict"
+    return _Until(context.engine, tuple(children), interval, context.ops, strict)
 
 
 def _past_window(node: PlanNode, children: list, context: _Build):
@@ -615,15 +646,14 @@ def _past_window(node: PlanNode, children: list, context: _Build):
 class _Build:
     """What the kernels of :data:`KERNELS` read while one engine is built."""
 
-    def __init__(self, engine: Engine, ops: Ops, until: str, rows: int) -> None:
-        self.engine, self.ops, self.until = engine, ops, until
+    def __init__(self, engine: Engine, ops: Ops, rows: int) -> None:
+        self.engine, self.ops = engine, ops
         self.rows, self.batched = rows, ops.batched
 
 
 #: The per-sample kernel of each kind of :data:`mtlfalsify.semantics.plan.OPS` it runs; a
 #: kernel returns None for parameters outside the fragment (unbounded future windows, until
-#: windows not starting at 0). ``since`` has none: such a formula takes the chunk path
-#: (``next`` none either: the monitor refuses it).
+#: windows not starting at 0). ``since`` has none: such a formula takes the chunk path.
 KERNELS = {
     "const": _const,
     "predicate": _predicate,
@@ -639,6 +669,7 @@ KERNELS = {
     "historically": _past_window,
     "once": _past_window,
     "prev": _previous,
+    "next": _next,
 }
 
 
@@ -647,14 +678,14 @@ def build(formula: ast.Formula | Plan, rows: int, until: str, batched: bool):
 
     One node per plan node (a shared sub-formula is built and stepped once).
     """
-    plan = as_plan(formula)
+    plan = as_plan(formula, until)
     try:
         table = kernels_for(plan, KERNELS, "per-sample")
     except UnsupportedKind:
         return None
     ops = Ops(batched)
     engine = Engine(rows)
-    context = _Build(engine, ops, until, rows)
+    context = _Build(engine, ops, rows)
     nodes: list = []
     for node, kernel in table:
         made = kernel(node, [nodes[c] for c in node.children], context)

@@ -198,7 +198,7 @@ class Atom(Node):
 
 
 def _streamed_until(
-    phi: FloatArray, psi: FloatArray, windows: Windows, variant: str
+    phi: FloatArray, psi: FloatArray, windows: Windows, strict: bool
 ) -> FloatArray | None:
     """``until_signal`` for uniform windows ``[i, min(i + m, n - 1)]``, by the streaming kernel.
 
@@ -212,13 +212,10 @@ def _streamed_until(
     if windows.offsets is None:
         return None
     k, m = windows.offsets
-    strict = variant == "strict"
     first = 1 if strict else 0
     n = phi.shape[-1]
     if k != 0 or m is None or m < first or n <= first:
         return None
-    if variant == "inclusive":
-        psi = np.minimum(psi, phi)
     rows, length = phi.shape[0], m - first + 1
     padded_p = np.full((rows, n - first + length - 1), -INF)
     padded_q = np.full((rows, n - first + length - 1), INF)
@@ -348,7 +345,8 @@ class Temporal(Node):
         past: Whether it looks backwards (H, O, S).
         interval: The resolved interval.
         children: ``(child,)``, or ``(phi, psi)`` for until/since.
-        until: The until/since variant.
+        strict: Until/since: the strict variant, else non-strict (the plan's
+            :attr:`~mtlfalsify.semantics.plan.PlanNode.until`: it has rewritten inclusive).
     """
 
     def __init__(
@@ -358,12 +356,12 @@ class Temporal(Node):
         interval: ast.Interval,
         children: tuple[Node, ...],
         rows: int,
-        until: str,
+        strict: bool,
     ) -> None:
         super().__init__(children, rows)
         self.op = op
         self.past = past
-        self.until = until
+        self.strict = strict
         self.c_lo, self.c_hi = _common.window_constants(interval)
         self.bounded = not math.isinf(self.c_hi)
         # unbounded past: what has left the buffer (H/O: running min/max; S: since value)
@@ -392,10 +390,10 @@ class Temporal(Node):
 
     def _kernel(self, operands: list[FloatArray], windows: Windows) -> FloatArray:
         if self.op == "until":
-            streamed = _streamed_until(operands[0], operands[1], windows, self.until)
+            streamed = _streamed_until(operands[0], operands[1], windows, self.strict)
             if streamed is not None:
                 return streamed
-            return until_signal(operands[0], operands[1], windows, self.until)
+            return until_signal(operands[0], operands[1], windows, self.strict)
         return window_reduce(operands[0], windows, np.minimum if self.op == "min" else np.maximum)
 
     def _children_done(self) -> int:
@@ -509,10 +507,7 @@ class Temporal(Node):
         if children_done > fed:
             operands = [child.values.view(fed, children_done) for child in self.children]
             if self.op == "until":
-                phi, psi = operands
-                if self.until == "inclusive":
-                    psi = np.minimum(psi, phi)
-                operands = [psi, phi]
+                operands = operands[::-1]  # (the streaming kernel takes [psi, phi])
             self._fast_out.append(self._fast.push(operands))
             self._fast_fed = children_done
         if not count:
@@ -526,7 +521,7 @@ class Temporal(Node):
         if not uniform or self._fast_out.stop < first + count:
             return None
         out = self._fast_out.view(first, first + count)
-        if self.op == "until" and self.until == "strict" and k == 0:  # the j = i term
+        if self.op == "until" and self.strict and k == 0:  # the j = i term
             out = np.maximum(out, self.children[1].values.view(self.done, self.done + count))
         return out  # (a view of the kernel's output: published, i.e. copied, at once)
 
@@ -534,8 +529,8 @@ class Temporal(Node):
         rows = stream.rows
         if self.op == "until":
             # RU over [i + first, i + m]; the min of phi before the window is not streamed
-            first = max(k, 1) if self.until == "strict" else k
-            lead = 1 if self.until == "strict" else 0
+            first = max(k, 1) if self.strict else k
+            lead = 1 if self.strict else 0
             if first > lead or m < first:
                 self._fast_disabled = True
                 return
@@ -593,15 +588,13 @@ class Temporal(Node):
             self.carry = reduce(self.carry, folded)
         else:
             phi, psi = operands[0][:, :count], operands[1][:, :count]
-            if self.until == "inclusive":
-                psi = np.minimum(psi, phi)
             if self.need_from > 0:
                 phi = np.concatenate([np.full((phi.shape[0], 1), INF), phi], axis=1)
                 psi = np.concatenate([self.carry, psi], axis=1)
             # C = max_j min(psi_j, min_{j < k <= last} phi_k): non-strict since at the last
             # dropped sample, over everything before it (unbounded until on the reversed slice)
             n = phi.shape[1]
-            flipped = until_signal(phi[:, ::-1], psi[:, ::-1], Windows(n, (0, None)), "non-strict")
+            flipped = until_signal(phi[:, ::-1], psi[:, ::-1], Windows(n, (0, None)), False)
             self.carry = flipped[:, :1].copy()
             self.carry_time = float(times[count - 1])
         self.need_from += count
@@ -702,3 +695,45 @@ class Previous(Node):
             )
         lo, hi = bounds_from(child, self.done - 1, stream, memo)
         return lo[:, :width], hi[:, :width]
+
+
+# --------------------------------------------------------------------------- next
+
+
+class Next(Node):
+    """``next(phi)``: the operand's value one sample ahead, ``+inf`` at the last sample.
+
+    The value at sample i is final once the operand's value at i + 1 is final (so sample
+    i + 1 has arrived), or, at the last sample, once the stream has ended (rtamt's weak
+    ``next``, as offline: :func:`mtlfalsify.semantics.robustness.shifted`).
+    """
+
+    def advance(self, stream: Stream) -> None:
+        """Publish the operand's final values from the second on, one sample earlier."""
+        (child,) = self.children
+        ahead = child.done - 1  # the samples whose next sample's value is final
+        new_done = stream.n if stream.closed and child.done == stream.n else ahead
+        if new_done > self.done:
+            parts = []
+            if ahead > self.done:
+                parts.append(child.values.view(self.done + 1, ahead + 1))
+            if new_done > max(ahead, self.done):  # the last sample of an ended stream
+                parts.append(np.full((stream.rows, 1), INF))
+            self._publish(parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1))
+        self.need_from = self.done
+
+    def pending_bounds(self, stream: Stream, memo: dict[int, Bounds]) -> Bounds:
+        """The operand's bounds one sample ahead; the last sample's is unbounded.
+
+        Before the stream ends, the sample after the latest may arrive (any value) or not
+        (``+inf``): ``(-inf, +inf)``.
+        """
+        (child,) = self.children
+        width = stream.n - self.done
+        if width <= 0:
+            empty = np.empty((stream.rows, 0))
+            return empty, empty
+        lo, hi = bounds_from(child, self.done + 1, stream, memo)
+        tail = np.full((stream.rows, 1), INF if stream.closed else -INF)
+        top = np.full((stream.rows, 1), INF)
+        return np.concatenate([lo, tail], axis=1), np.concatenate([hi, top], axis=1)

@@ -15,6 +15,12 @@ horizon and whether it reads the past. The rewrites every engine shares are done
   ``a - b`` bit for bit, the Boolean values are complementary, and ``!(gap <= 0)`` becomes
   ``gap > 0``, i.e. the signal itself. :attr:`Plan.fused` remembers each such predicate, so
   a diagnostic can still give its own signal (the negation of the plan node's).
+* The inclusive until/since (``phi`` must hold at the witness too) is the non-strict one
+  with ``psi' = psi & phi``: ``max_j min(psi_j, min_{i <= k <= j} phi_k) = max_j
+  min(min(psi_j, phi_j), min_{i <= k < j} phi_k)``, the same floats (min only). So
+  :func:`lower` takes the variant, every ``until``/``since`` node carries its own
+  (:attr:`PlanNode.until`: ``"strict"`` or ``"non-strict"``, never ``"inclusive"``), and no
+  engine has an inclusive kernel.
 
 Every engine except the reference oracle (which stays on the formula: an oracle must not share
 the code it judges) is a table ``{kind: kernel}`` over the plan: the numpy engine
@@ -34,6 +40,9 @@ rule (a future operator over ``[a, b]`` adds ``b``).
 >>> plan = lower(parse(f"let a0 = x > 0\n{lets}spec s = G[0, 2] !(a60 -> x <= 1)").formula)
 >>> len(plan), plan.horizon, [node.kind for node in plan.nodes[-4:]]
 (65, 2.0, ['predicate', 'implies', 'not', 'always'])
+>>> inclusive = lower(parse("spec s = (x > 0) U[0, 1] (y > 0)").formula, "inclusive")
+>>> [(node.kind, node.children, node.until) for node in inclusive.nodes[2:]]
+[('and', (1, 0), None), ('until', (0, 2), 'non-strict')]
 """
 
 from __future__ import annotations
@@ -133,17 +142,25 @@ def kind_of(node: ast.Formula) -> str:
     return kind
 
 
-def horizon_of(kind: str, interval: ast.Interval | None, operands: list[float]) -> float:
-    """The horizon rule: how far ahead (time units) the value at a sample reads.
+def horizon_of(
+    kind: str, interval: ast.Interval | None, operands: list[float], reads_future: bool = False
+) -> float:
+    """The horizon rule: h such that the value at sample i is final once a sample later.
 
-    Atoms read the current sample (0); a future operator over ``[a, b]`` adds ``b`` to its
-    operands' largest horizon; past operators and connectives take the largest. ``next``
-    reads one *sample* ahead, whose time is unknown until it arrives: ``inf`` in time units
-    (the online monitor, whose delay is in time, refuses it).
+    Later, that is, than ``t_i + h`` (or once the stream has ended). Atoms read the current
+    sample (0); a future operator over ``[a, b]`` adds ``b`` to its operands' largest
+    horizon; past operators and connectives take the largest. ``next`` reads sample i + 1,
+    the first sample later than ``t_i``: horizon 0 when its operand is final as soon as its
+    own sample arrives (no future operator, ``next`` included, at or below it:
+    ``reads_future`` False). Otherwise (``next(next(p))``, ``next(G[0, 0] p)``, ``next(F[0,
+    2] p)``) the value waits for a sample after sample i + 1, whose time is unknown until it
+    arrives: no time bound, ``inf``. A window over a horizon-0 ``next`` keeps its bound: the
+    last sample j of ``[t_i + a, t_i + b]`` reads j + 1, the sample past the window whose
+    arrival the window waits for anyway.
     """
     inner = max(operands, default=0.0)
-    if kind == "next":  # one sample ahead: how far in time is known only when it arrives
-        return INF
+    if kind == "next":
+        return INF if reads_future else 0.0
     if OPS[kind].temporal == "future":
         assert interval is not None
         inner = inner + interval.hi
@@ -162,6 +179,10 @@ class PlanNode:
         window: A temporal operator's window constants (:func:`_common.window_constants`).
         horizon: Its future horizon (:func:`horizon_of`; ``inf`` when unbounded).
         reads_past: Whether it or an operand below it is a past operator.
+        reads_future: Whether it or an operand below it is a future operator (``next``
+            included): if not, its value at a sample is final when that sample arrives.
+        until: An ``until``/``since`` node's variant, ``"strict"`` or ``"non-strict"`` (the
+            plan has rewritten the inclusive one), else None.
     """
 
     kind: str
@@ -171,6 +192,8 @@ class PlanNode:
     window: tuple[float, float] | None = None
     horizon: float = 0.0
     reads_past: bool = False
+    reads_future: bool = False
+    until: str | None = None
 
     @property
     def op(self) -> Op:
@@ -189,6 +212,7 @@ class Plan:
         fused: Each predicate whose negation was fused -> that negation (``a <= b`` ->
             ``!(a <= b)``): its own signal is the negation of the fused node's.
         signals: The names of the signals the formula reads.
+        until: The until/since variant it was lowered for (one of ``UNTIL_VARIANTS``).
     """
 
     formula: ast.Formula
@@ -196,6 +220,7 @@ class Plan:
     index: Mapping[ast.Formula, int] = field(repr=False)
     fused: Mapping[ast.Predicate, ast.Not] = field(repr=False)
     signals: frozenset[str] = frozenset()
+    until: str = "strict"
 
     def __len__(self) -> int:
         return len(self.nodes)
@@ -220,10 +245,15 @@ class Plan:
         return frozenset(node.kind for node in self.nodes)
 
 
-def _operands(node: ast.Formula) -> tuple[ast.Formula, ...]:
-    """The sub-formulas a plan node of ``node`` reads (none for atoms and fused negations)."""
+def _operands(node: ast.Formula, until: str) -> tuple[ast.Formula, ...]:
+    """The sub-formulas a plan node of ``node`` reads (none for atoms and fused negations).
+
+    An inclusive ``phi U psi`` / ``phi S psi`` reads ``(phi, psi & phi)`` (module docstring).
+    """
     if isinstance(node, (ast.Const, ast.Predicate, ast.InSet)) or _fused(node) is not None:
         return ()
+    if until == "inclusive" and type(node) in (ast.Until, ast.Since):
+        return node.left, ast.And(node.right, node.left, node.span)  # type: ignore[union-attr]
     return tuple(ast.children(node))
 
 
@@ -252,17 +282,20 @@ def _desugared(node: ast.Formula) -> ast.Formula | None:
     return None
 
 
-def lower(formula: ast.Formula) -> Plan:
-    """Lower a resolved formula to its :class:`Plan`.
+def lower(formula: ast.Formula, until: str = "strict") -> Plan:
+    """Lower a resolved formula to its :class:`Plan` for the until/since variant ``until``.
 
     Linear in the number of distinct sub-formulas (each is lowered once, keyed structurally,
     so equal sub-formulas built separately share a node too), with an explicit stack (no
     limit on the depth).
 
     Raises:
+        ConfigError: For an unknown ``until`` variant.
         TypeError: For a node that is not a resolved formula node (e.g. an unbound parameter
             interval).
     """
+    until = _common.check_until_variant(until)
+    variant = "non-strict" if until == "inclusive" else until
     nodes: list[PlanNode] = []
     index: dict[ast.Formula, int] = {}
     fused: dict[ast.Predicate, ast.Not] = {}
@@ -290,10 +323,10 @@ def lower(formula: ast.Formula) -> Plan:
             continue
         if not operands_done:
             pending.append((node, True))
-            pending.extend((operand, False) for operand in reversed(_operands(node)))
+            pending.extend((operand, False) for operand in reversed(_operands(node, until)))
             continue
         kind = kind_of(node)
-        children = tuple(index[operand] for operand in _operands(node))
+        children = tuple(index[operand] for operand in _operands(node, until))
         below = [nodes[c] for c in children]
         interval = getattr(node, "interval", None) if OPS[kind].temporal else None
         if interval is not None and not isinstance(interval, ast.Interval):
@@ -304,17 +337,29 @@ def lower(formula: ast.Formula) -> Plan:
             formula=node,
             interval=interval,
             window=None if interval is None else _common.window_constants(interval),
-            horizon=horizon_of(kind, interval, [b.horizon for b in below]),
+            horizon=horizon_of(
+                kind, interval, [b.horizon for b in below], any(b.reads_future for b in below)
+            ),
             reads_past=OPS[kind].temporal == "past" or any(b.reads_past for b in below),
+            reads_future=OPS[kind].temporal == "future" or any(b.reads_future for b in below),
+            until=variant if OPS[kind].reduce == "until" else None,
         )
         index[node] = len(nodes)
         nodes.append(made)
-    return Plan(formula, tuple(nodes), index, fused, ast.signals_of(formula))
+    return Plan(formula, tuple(nodes), index, fused, ast.signals_of(formula), until)
 
 
-def as_plan(source: ast.Formula | Plan) -> Plan:
-    """``source`` itself if it is a plan, else its lowering."""
-    return source if isinstance(source, Plan) else lower(source)
+def as_plan(source: ast.Formula | Plan, until: str) -> Plan:
+    """``source`` itself if it is a plan lowered for ``until``, else its lowering.
+
+    Raises:
+        ValueError: For a plan lowered for another variant (a caller's mix-up, not input).
+    """
+    if not isinstance(source, Plan):
+        return lower(source, until)
+    if source.until != until:
+        raise ValueError(f"a plan lowered for until={source.until!r}, used for {until!r}")
+    return source
 
 
 class UnsupportedKind(TypeError):

@@ -137,7 +137,7 @@ class _Evaluator:
         if isinstance(node, (ast.And, ast.Or, ast.Implies, ast.Iff)):
             left_v, right_v = self.values(node.left), self.values(node.right)
             return [_connective(node, lv, rv) for lv, rv in zip(left_v, right_v, strict=True)]
-        if isinstance(node, ast.UNARY_TEMPORAL):
+        if isinstance(node, ast.WINDOW_OPERATORS):
             child = self.values(node.child)
             past = isinstance(node, (ast.Historically, ast.Once))
             take_min = isinstance(node, (ast.Always, ast.Historically))
@@ -150,7 +150,7 @@ class _Evaluator:
                 else:
                     out.append(max(vals, default=-math.inf))
             return out
-        if isinstance(node, ast.BINARY_TEMPORAL):
+        if isinstance(node, ast.UNTIL_OPERATORS):
             return self._until(node)
         if isinstance(node, (ast.Prev, ast.Next, ast.Rise, ast.Fall)):
             return _sample_operator(node, self.values(node.child))

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics._common import UNTIL_VARIANTS
-from mtlfalsify.semantics.plan import PlanNode, kernels_for, lower
+from mtlfalsify.semantics.plan import Plan, PlanNode, as_plan, kernels_for
 from mtlfalsify.semantics.until import until_signal
 from mtlfalsify.semantics.windows import Windows, future_windows, window_reduce
 from mtlfalsify.syntax import ast
@@ -51,7 +51,6 @@ class _Context:
 
     trace: Trace
     truth: bool
-    until: str
     scratch: frozenset[ast.Expr] = frozenset()
     expressions: dict[ast.Expr, FloatArray | float] = field(default_factory=dict)
     windows: dict[tuple[float, float, bool], Windows] = field(default_factory=dict)
@@ -90,10 +89,10 @@ class Monitor:
         signals: The names of the signals the formula reads.
     """
 
-    def __init__(self, formula: ast.Formula, until: str) -> None:
-        self.formula = formula
+    def __init__(self, formula: ast.Formula | Plan, until: str) -> None:
         self.until = _common.check_until_variant(until)
-        self.plan = lower(formula)
+        self.plan = as_plan(formula, self.until)  # (inclusive until: lowered to non-strict)
+        self.formula = self.plan.formula
         self.signals: frozenset[str] = self.plan.signals
         self._program: list[Instruction] = []
         self._constants: dict[int, tuple[float, float]] = {}
@@ -154,7 +153,7 @@ class Monitor:
 
     def _registers(self, trace: Trace, *, truth: bool) -> list[Value]:
         trace.require(self.signals)
-        context = _Context(trace, truth, self.until, self._scratch)
+        context = _Context(trace, truth, self._scratch)
         registers: list[Value] = []
         for instruction in self._program:
             registers.append(instruction(registers, context))
@@ -203,8 +202,8 @@ class Monitor:
         atom = node.formula
         if not ast.signals_of(atom):  # e.g. `1 < 2`: fold now (errors surface at compile)
             empty = Trace([0.0], {})
-            rob = _scalar(_evaluate_atom(atom, _Context(empty, False, self.until)))
-            tru = _scalar(_evaluate_atom(atom, _Context(empty, True, self.until)))
+            rob = _scalar(_evaluate_atom(atom, _Context(empty, False)))
+            tru = _scalar(_evaluate_atom(atom, _Context(empty, True)))
             return self._constant(rob, tru)
         return self._emit(lambda _r, ctx: _evaluate_atom(atom, ctx))
 
@@ -227,13 +226,14 @@ class Monitor:
         left, right = operands
         past = node.op.temporal == "past"
         interval = node.interval
+        strict = node.until == "strict"
 
         def run(r: list[Value], ctx: _Context) -> Value:
             phi, psi = _full(r[left], ctx.trace), _full(r[right], ctx.trace)
             windows = ctx.window(interval, past)
             if past:
-                return until_signal(phi[..., ::-1], psi[..., ::-1], windows, ctx.until)[..., ::-1]
-            return until_signal(phi, psi, windows, ctx.until)
+                return until_signal(phi[..., ::-1], psi[..., ::-1], windows, strict)[..., ::-1]
+            return until_signal(phi, psi, windows, strict)
 
         return self._emit(run)
 
@@ -268,11 +268,11 @@ def shifted(values: FloatArray, step: int) -> FloatArray:
     return out
 
 
-def compile_formula(formula: ast.Formula, *, until: str = "strict") -> Monitor:
-    """Compile a resolved formula into a reusable :class:`Monitor`.
+def compile_formula(formula: ast.Formula | Plan, *, until: str = "strict") -> Monitor:
+    """Compile a resolved formula (or its plan for ``until``) into a reusable :class:`Monitor`.
 
     Args:
-        formula: A resolved formula (constants folded, ``let`` inlined).
+        formula: A resolved formula (constants folded, ``let`` inlined), or its plan.
         until: The until/since variant: ``"strict"`` (the paper's, default),
             ``"non-strict"`` (rtamt) or ``"inclusive"`` (stlrom, mtl).
 

@@ -9,7 +9,9 @@ Definitions (issue 2, paper eq. (4)); for the window ``W_i = [lo_i, hi_i]`` of s
 with ``min {} = +inf`` and ``max {} = -inf``. The algorithm adapts Donze, Ferrere and Maler
 ("Efficient Robust Monitoring for STL", CAV 2013) to discrete time:
 
-1. *Reduction to one kernel.* Inclusive is non-strict with ``psi' = min(psi, phi)``. With
+1. *Reduction to one kernel.* Inclusive is non-strict with ``psi' = min(psi, phi)`` (the plan
+   rewrites it so: :func:`mtlfalsify.semantics.plan.lower`; :func:`until_signal` takes
+   ``strict``). With
    ``l_i = lo_i`` (non-strict) or ``l_i = max(lo_i, i + 1)`` (strict, whose j = i term is
    ``psi_i`` alone), the phi-minimum splits at ``l_i``, and since ``max_j min(A, X_j) =
    min(A, max_j X_j)``:
@@ -51,12 +53,13 @@ FloatArray = NDArray[np.float64]
 INF = math.inf
 
 
-def until_signal(phi: FloatArray, psi: FloatArray, windows: Windows, variant: str) -> FloatArray:
-    """Robustness of ``phi U psi`` at every sample (see the module docstring), last axis."""
+def until_signal(phi: FloatArray, psi: FloatArray, windows: Windows, strict: bool) -> FloatArray:
+    """Robustness of ``phi U psi`` at every sample (see the module docstring), last axis.
+
+    ``strict``: the strict variant, else the non-strict one (the inclusive one is non-strict
+    with ``psi & phi``, a rewrite of :func:`mtlfalsify.semantics.plan.lower`).
+    """
     phi, psi = np.broadcast_arrays(np.asarray(phi, np.float64), np.asarray(psi, np.float64))
-    if variant == "inclusive":
-        psi = np.minimum(psi, phi)
-    strict = variant == "strict"
     n = windows.n
     if windows.offsets is not None:
         return _until_uniform(phi, psi, windows.offsets, n, strict)

@@ -529,6 +529,21 @@ FORMULA_TYPES = (
 )
 UNARY_TEMPORAL = (Always, Eventually, Historically, Once)
 BINARY_TEMPORAL = (Until, Since)
+#: The window operators: one operand, an interval, a min (G, H) or max (F, O) over the window.
+WINDOW_OPERATORS: tuple[type, ...] = (Always, Eventually, Historically, Once)
+#: The until/since operators: two operands and an interval.
+UNTIL_OPERATORS: tuple[type, ...] = (Until, Since)
+#: Every temporal operator: the window and until/since operators and the sample operators
+#: (``prev``/``next``/``rise``/``fall`` read another sample). A formula without any is a state
+#: formula: its value at a sample depends on that sample only.
+TEMPORAL_OPERATORS: tuple[type, ...] = (
+    *WINDOW_OPERATORS,
+    *UNTIL_OPERATORS,
+    Prev,
+    Next,
+    Rise,
+    Fall,
+)
 #: The sample operators (one operand, no interval; written as calls): name -> node type.
 SAMPLE_OPERATORS: dict[str, type] = {"rise": Rise, "fall": Fall, "prev": Prev, "next": Next}
 

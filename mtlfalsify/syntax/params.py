@@ -441,7 +441,7 @@ def _rebuild(
         raise ParamError(f"with {_assignment(values)}, {error}", node.span) from None
     if isinstance(node, ast.InSet):
         return dataclasses.replace(node, args=tuple(kids))
-    if isinstance(node, (ast.Not, *ast.UNARY_TEMPORAL, *ast.SAMPLE_OPERATORS.values())):
+    if isinstance(node, (ast.Not, *ast.WINDOW_OPERATORS, *ast.SAMPLE_OPERATORS.values())):
         changes: dict[str, object] = {"child": kids[0]}
     else:
         changes = {"left": kids[0], "right": kids[1]}

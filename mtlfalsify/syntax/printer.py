@@ -308,7 +308,7 @@ def _surface_node(node: ast.Formula | ast.Expr, below: list[Node]) -> Node:
         return CallExpr(_SAMPLE_NAMES[type(node)], tuple(below))
     if isinstance(node, tuple(_FORMULA_OPS)):
         return Operation(_FORMULA_OPS[type(node)], tuple(below))
-    if isinstance(node, (*ast.BINARY_TEMPORAL, *ast.UNARY_TEMPORAL)):
+    if isinstance(node, (*ast.UNTIL_OPERATORS, *ast.WINDOW_OPERATORS)):
         return Operation(_TEMPORAL_OPS[type(node)], tuple(below), _interval_node(node.interval))
     raise TypeError(f"not an AST node: {node!r}")
 

@@ -160,12 +160,15 @@ def until(
     phi: Tensor,
     psi: Tensor,
     windows: Windows,
-    variant: str,
+    strict: bool,
     smin: Binary,
     smax: Binary,
     window_min: Callable[[Tensor, np.ndarray, np.ndarray], tuple[Tensor, float]],
 ) -> tuple[Tensor, int, float]:
-    """Robustness of ``phi U psi`` (the variants of :mod:`mtlfalsify.semantics.until`).
+    """Robustness of ``phi U psi``, strict or non-strict (:mod:`mtlfalsify.semantics.until`).
+
+    The inclusive variant is non-strict with ``psi & phi``: the plan rewrites it
+    (:func:`mtlfalsify.semantics.plan.lower`).
 
     With the exact ``smin``/``smax`` (``torch.minimum``/``maximum``) this is the numpy
     engine's general-window algorithm: ``min(A_i, RU(l_i, hi_i))`` plus the strict ``j = i``
@@ -179,10 +182,6 @@ def until(
     """
     phi, psi = torch.broadcast_tensors(phi, psi)
     depth = 0
-    if variant == "inclusive":
-        psi = smin(psi, phi)
-        depth = 1
-    strict = variant == "strict"
     n = windows.n
     lo, hi = windows.bounds()
     index = np.arange(n)

@@ -138,7 +138,7 @@ class TorchMonitor:
         self.formula = formula
         self.until = _common.check_until_variant(until)
         self.mode = make_mode(gradient, temperature, p)
-        self.plan = lower(formula)
+        self.plan = lower(formula, self.until)
         self._program = kernels_for(self.plan, _KERNELS, "torch")
         self.signals: frozenset[str] = self.plan.signals
 
@@ -233,8 +233,9 @@ class TorchMonitor:
         if past:
             phi_t, psi_t = phi_t.flip(-1), psi_t.flip(-1)
         windows = self._windows(node.interval, past, ctx)
+        strict = node.until == "strict"  # (the plan has rewritten inclusive to non-strict)
         out, depth, window_bound = kernels.until(
-            phi_t, psi_t, windows, self.until, mode.min2, mode.max2, mode.range_min
+            phi_t, psi_t, windows, strict, mode.min2, mode.max2, mode.range_min
         )
         bound = max(pb, qb) + max(depth * mode.op_error, window_bound + mode.op_error)
         return (out.flip(-1) if past else out), bound

@@ -64,7 +64,7 @@ def _feed(monitor: OnlineMonitor, trace, cuts: list[int], *, per_sample: bool, b
 
 @pytest.mark.parametrize("until", UNTIL_VARIANTS)
 @SETTINGS
-@given(case=traces_and_formulas(online=True), data=st.data())
+@given(case=traces_and_formulas(), data=st.data())
 def test_online_verdicts_equal_offline_signal(until, case, data):
     trace, formula = case
     expected = compile_formula(formula, until=until).robustness_signal(trace)
@@ -78,7 +78,7 @@ def test_online_verdicts_equal_offline_signal(until, case, data):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(case=traces_and_formulas(online=True), data=st.data())
+@given(case=traces_and_formulas(), data=st.data())
 def test_rosi_contains_final_values_and_tightens(case, data):
     trace, formula = case
     until = data.draw(st.sampled_from(UNTIL_VARIANTS))
@@ -109,7 +109,7 @@ def test_rosi_contains_final_values_and_tightens(case, data):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(case=traces_and_formulas(online=True), data=st.data())
+@given(case=traces_and_formulas(), data=st.data())
 def test_boolean_stream_equals_offline_satisfaction(case, data):
     trace, formula = case
     until = data.draw(st.sampled_from(UNTIL_VARIANTS))
@@ -157,7 +157,7 @@ def _fast_extend(inner):
         st.builds(ast.Until, inner, inner, _FROM_ZERO),
         st.builds(ast.Historically, inner, _PAST),
         st.builds(ast.Once, inner, _PAST),
-        st.builds(lambda op, a: op(a), st.sampled_from(strategies.ONLINE_SAMPLE_OPS), inner),
+        st.builds(lambda op, a: op(a), st.sampled_from(strategies.SAMPLE_OPS), inner),
     )
 
 
@@ -167,7 +167,7 @@ def _fast_combine(draw, left, right):
     if kind == "not":
         return ast.Not(left)
     if kind == "sample":
-        return draw(st.sampled_from(strategies.ONLINE_SAMPLE_OPS))(left)
+        return draw(st.sampled_from(strategies.SAMPLE_OPS))(left)
     if kind == "binary":
         return draw(st.sampled_from([ast.And, ast.Or, ast.Implies, ast.Iff]))(left, right)
     if kind == "U":

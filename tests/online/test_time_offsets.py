@@ -68,7 +68,7 @@ def test_since_at_negative_times_per_sample_and_staged(text, block):
 
 @pytest.mark.parametrize("until", UNTIL_VARIANTS)
 @SETTINGS
-@given(case=traces_and_formulas(online=True), offset=OFFSETS, data=st.data())
+@given(case=traces_and_formulas(), offset=OFFSETS, data=st.data())
 def test_chunk_engine_at_any_start_time(until, case, offset, data):
     """Every formula (S included) on the chunk engine: chunks, single samples, staging."""
     trace, formula = case
@@ -85,7 +85,7 @@ def test_chunk_engine_at_any_start_time(until, case, offset, data):
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(case=traces_and_formulas(online=True), offset=OFFSETS, data=st.data())
+@given(case=traces_and_formulas(), offset=OFFSETS, data=st.data())
 def test_boolean_mode_at_any_start_time(case, offset, data):
     trace, formula = case
     trace = _shifted(trace, offset)

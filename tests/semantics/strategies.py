@@ -8,8 +8,8 @@ boundary rules and Boolean-vs-robustness agreement are tested) or from floats.
 Formulas (:data:`FORMULAS`) are trees and DAGs (:func:`dags`: shared sub-formulas, as
 ``let`` inlining makes them), and cover every operator: predicates with every comparison
 over arithmetic expressions, true/false, not/and/or/implies/iff, the sample operators
-rise/fall/prev/next (:data:`SAMPLE_OPS`; the online tests draw :data:`ONLINE_FORMULAS`,
-without ``next``), G/F/H/O and U/S with intervals drawn in units of the sampling step (so
+rise/fall/prev/next (:data:`SAMPLE_OPS`; every engine runs them, the online monitor
+included), G/F/H/O and U/S with intervals drawn in units of the sampling step (so
 windows hit sample boundaries exactly, at decimal steps too) or as arbitrary decimals,
 zero-width ``[a, a]``, beyond the trace, and unbounded. Strategies are
 built once at import (hypothesis validates a strategy on first use, which is slow).
@@ -134,20 +134,16 @@ def _set_atoms() -> st.SearchStrategy[ast.Formula]:
     )
 
 
-#: The sample operators every engine runs (rise/fall/prev/next), and those the online
-#: monitor runs (it refuses ``next``: its delay is in time units).
+#: The sample operators (rise/fall/prev/next), which every engine runs.
 SAMPLE_OPS = (ast.Prev, ast.Next, ast.Rise, ast.Fall)
-ONLINE_SAMPLE_OPS = (ast.Prev, ast.Rise, ast.Fall)
 
 
-def _extend(
-    inner: st.SearchStrategy[ast.Formula], sample_ops: tuple[type, ...] = SAMPLE_OPS
-) -> st.SearchStrategy[ast.Formula]:
+def _extend(inner: st.SearchStrategy[ast.Formula]) -> st.SearchStrategy[ast.Formula]:
     unary = [ast.Always, ast.Eventually, ast.Historically, ast.Once]
     binary = [ast.And, ast.Or, ast.Implies, ast.Iff]
     return st.one_of(
         inner.map(ast.Not),
-        st.builds(lambda op, child: op(child), st.sampled_from(sample_ops), inner),
+        st.builds(lambda op, child: op(child), st.sampled_from(SAMPLE_OPS), inner),
         st.builds(lambda op, left, right: op(left, right), st.sampled_from(binary), inner, inner),
         # temporal operators weighted up: they are what the fast engine computes differently
         *[st.builds(lambda op, c, i: op(c, i), st.sampled_from(unary), inner, _INTERVALS)] * 2,
@@ -158,21 +154,15 @@ def _extend(
 
 #: Random resolved formulas over :data:`SIGNALS`, intervals in units of 1 (see :func:`scaled`).
 TREES = st.recursive(_atoms(), _extend, max_leaves=5)
-ONLINE_TREES = st.recursive(_atoms(), lambda inner: _extend(inner, ONLINE_SAMPLE_OPS), max_leaves=5)
 
 
-def _combine_any(
-    draw: st.DrawFn,
-    left: ast.Formula,
-    right: ast.Formula,
-    sample_ops: tuple[type, ...] = SAMPLE_OPS,
-) -> ast.Formula:
+def _combine_any(draw: st.DrawFn, left: ast.Formula, right: ast.Formula) -> ast.Formula:
     """One operator of any kind over ``left`` (and ``right``): a DAG's next node."""
     kind = draw(st.sampled_from(["not", "binary", "unary", "unary", "until", "since", "sample"]))
     if kind == "not":
         return ast.Not(left)
     if kind == "sample":
-        return draw(st.sampled_from(sample_ops))(left)
+        return draw(st.sampled_from(SAMPLE_OPS))(left)
     if kind == "binary":
         return draw(st.sampled_from([ast.And, ast.Or, ast.Implies, ast.Iff]))(left, right)
     if kind == "unary":
@@ -204,11 +194,6 @@ DAGS = dags()
 
 #: Trees and DAGs: what the differential tests compare every engine on.
 FORMULAS = st.one_of(TREES, DAGS)
-#: The same without ``next`` (what the online monitor runs).
-ONLINE_FORMULAS = st.one_of(
-    ONLINE_TREES,
-    dags(lambda draw, left, right: _combine_any(draw, left, right, ONLINE_SAMPLE_OPS)),
-)
 
 
 def scaled(formula: ast.Formula, unit: float) -> ast.Formula:
@@ -242,14 +227,11 @@ def scaled(formula: ast.Formula, unit: float) -> ast.Formula:
 
 @st.composite
 def traces_and_formulas(
-    draw: st.DrawFn, *, max_samples: int = 36, batched: bool | None = None, online: bool = False
+    draw: st.DrawFn, *, max_samples: int = 36, batched: bool | None = None
 ) -> tuple[Trace, ast.Formula]:
-    """A trace and a formula whose intervals are drawn in units of its sampling step.
-
-    ``online``: no ``next`` (the online monitor refuses it).
-    """
+    """A trace and a formula whose intervals are drawn in units of its sampling step."""
     trace = draw(traces(max_samples=max_samples, batched=batched))
-    return trace, scaled(draw(ONLINE_FORMULAS if online else FORMULAS), sampling_unit(trace))
+    return trace, scaled(draw(FORMULAS), sampling_unit(trace))
 
 
 def assert_same_signal(actual: np.ndarray, expected: np.ndarray, formula: ast.Formula) -> None:

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from mtlfalsify import Trace, parse
-from mtlfalsify.errors import SpecSemanticError
 from mtlfalsify.online import OnlineMonitor, compile, compiled, fast
 from mtlfalsify.semantics import plan as plan_module
 from mtlfalsify.semantics import reference, robustness
@@ -33,6 +32,9 @@ SHAPES = [
     "{d} S[0, 2] (y > 1)",
     "G[0, 1] ({d} -> F[0, 1] !(y <= 1))",
     "({d} <-> y > 2) | !{d}",
+    "prev({d}) | next(y > 1)",
+    "G[0, 1] rise({d}) & fall(y > 1)",
+    "next({d}) U[0, 2] next(next(y > 1))",
 ]
 
 TRACE = Trace(
@@ -52,11 +54,16 @@ def undoubled(shape: str) -> ast.Formula:
 
 
 def distinct(formula: ast.Formula) -> int:
-    """The distinct sub-formulas (``!(a <= b)`` fused with ``a > b``), counted by hand."""
+    """The distinct sub-formulas (``!(a <= b)`` fused with ``a > b``, rise and fall by their
+    definitions), counted by hand."""
     seen: set[ast.Formula] = set()
     pending = [formula]
     while pending:
         node = pending.pop()
+        if isinstance(node, ast.Rise):  # phi & prev(!phi), written out by hand
+            node = ast.And(node.child, ast.Prev(ast.Not(node.child)))
+        elif isinstance(node, ast.Fall):  # !phi & prev(phi)
+            node = ast.And(ast.Not(node.child), ast.Prev(node.child))
         if isinstance(node, ast.Not) and isinstance(node.child, ast.Predicate):
             child = node.child
             node = ast.Predicate(plan_module.FLIPPED[child.op], child.left, child.right)
@@ -173,41 +180,47 @@ def test_the_operator_table_covers_every_formula_type():
     for op in OPS.values():
         assert len(op.polarity) == op.arity
         assert (op.temporal is None) == (op.reduce is None)
+    temporal = {op.node_type for op in OPS.values() if op.temporal} | set(SUGAR)
+    assert set(ast.TEMPORAL_OPERATORS) == temporal
+    assert {op.node_type for op in OPS.values() if op.reduce in ("min", "max")} == set(
+        ast.WINDOW_OPERATORS
+    )
+    assert {op.node_type for op in OPS.values() if op.reduce == "until"} == set(ast.UNTIL_OPERATORS)
 
 
-#: Engines that run every kind, and the per-sample engines with their fallback (chunk path).
+#: Engines that run every kind (the online chunk engine is the monitor's fallback).
 COMPLETE = {
     "numpy": robustness._KERNELS,
     "online chunk": compile.KERNELS,
 }
-#: What a complete engine may refuse (the online monitor's delay is in time: no ``next``).
-REFUSED = {"numpy": set(), "online chunk": {"next"}}
+#: The per-sample engines and the kinds each hands to the next engine (compiled -> per-sample
+#: -> chunk) at build time: ``kernels_for`` refuses, ``build`` returns None.
 PARTIAL = {"per-sample": fast.KERNELS, "compiled": compiled.KERNELS}
+HANDED_OVER = {"per-sample": {"since"}, "compiled": {"inset", "historically", "once", "since"}}
 
 
 @pytest.mark.parametrize("engine", sorted(COMPLETE))
 def test_every_kind_has_a_kernel_in_every_complete_engine(engine):
-    assert set(COMPLETE[engine]) == set(OPS) - REFUSED[engine]
+    assert set(COMPLETE[engine]) == set(OPS)
 
 
-def test_the_online_monitor_refuses_next_located():
-    spec = parse("spec s =\n  G[0, 1] (x > 0 -> next(y > 0))")
-    message = (
-        r"spec 's':2:21: error: spec 's' cannot be monitored online: the online chunk "
-        r"engine has no kernel for the operator 'next': next reads the next sample"
-    )
-    with pytest.raises(SpecSemanticError, match=message):
-        OnlineMonitor(spec.formula, name="s")
+@pytest.mark.parametrize("engine", sorted(PARTIAL))
+def test_the_per_sample_engines_hand_over_exactly_their_missing_kinds(engine):
+    assert set(PARTIAL[engine]) == set(OPS) - HANDED_OVER[engine]
+    assert {"prev", "next"} <= set(PARTIAL[engine])
 
 
 @pytest.mark.parametrize("text", ["prev(x > 0)", "rise(x > 0)", "fall(x > 0) | y > 0"])
-def test_prev_rise_fall_run_online_per_sample_not_compiled(text):
+@pytest.mark.parametrize("rows", [None, 2])
+def test_prev_rise_fall_run_per_sample_compiled_for_one_stream(text, rows):
     plan = lower(parse(f"spec s = {text}").formula)
     assert "prev" in plan.kinds()
     assert not plan.kinds() & {"rise", "fall"}
-    assert compiled.build(plan, "strict") is None  # the compiled engine has no prev
-    monitor = OnlineMonitor(plan.formula)
-    assert isinstance(monitor._fast, fast.Engine)
+    monitor = OnlineMonitor(plan.formula, batch=rows)
+    engine = compiled.CompiledEngine if rows is None else fast.Engine
+    assert isinstance(monitor._fast, engine)
+    if rows is not None:
+        return  # (the batched differential tests compare the values)
     out = [monitor.update_many(TRACE.times, {"x": TRACE["x"], "y": TRACE["y"]}).robustness]
     out.append(monitor.finish().robustness)
     expected = reference.robustness_signal(plan.formula, TRACE)
@@ -220,7 +233,38 @@ def test_rise_and_fall_share_the_plan_node_of_their_definition():
     assert plan.index[spec.formula.left] == plan.index[spec.formula.right]
     assert plan.horizon == 0.0
     assert plan.reads_past
-    assert lower(parse("spec s = G[0, 2] next(x > 0)").formula).horizon == math.inf
+
+
+@pytest.mark.parametrize(
+    ("text", "horizon"),
+    [
+        ("next(x > 0)", 0.0),  # sample i + 1 is the first sample later than t_i
+        ("G[0, 2] next(x > 0)", 2.0),  # the last sample of a window reads the one past it
+        ("next(H[0, 2] (x > 0) & prev(y > 0))", 0.0),  # the operand is final on arrival
+        ("H[0, 2] next(x > 0)", 0.0),
+        ("next(next(x > 0))", math.inf),  # waits for the sample after the next one
+        ("next(G[0, 0] (x > 0))", math.inf),  # likewise (G[0, 0] waits for a later sample)
+        ("next(F[0, 2] (x > 0))", math.inf),  # how late sample i + 1 comes is unknown
+    ],
+)
+def test_the_horizon_of_next(text, horizon):
+    assert lower(parse(f"spec s = {text}").formula).horizon == horizon
+
+
+@pytest.mark.parametrize("until", ["strict", "non-strict", "inclusive"])
+def test_the_inclusive_until_is_one_rewrite_of_the_plan(until):
+    spec = parse("spec s = (x > 0) U[0, 2] (y > 1) | (x > 0) S (y > 1)")
+    plan = lower(spec.formula, until)
+    temporal = [node for node in plan.nodes if node.kind in ("until", "since")]
+    assert {node.until for node in temporal} == {"strict" if until == "strict" else "non-strict"}
+    for node in temporal:
+        phi, psi = (plan.nodes[c].formula for c in node.children)
+        right = node.formula.right
+        assert psi == (ast.And(right, phi) if until == "inclusive" else right)
+    assert all(node.until is None for node in plan.nodes if node not in temporal)
+    assert plan.until == until
+    with pytest.raises(ValueError, match="a plan lowered for until="):
+        robustness.compile_formula(plan, until="strict" if until != "strict" else "inclusive")
 
 
 def test_every_kind_has_a_torch_kernel():
@@ -228,12 +272,6 @@ def test_every_kind_has_a_torch_kernel():
     from mtlfalsify.torch import monitor as torch_monitor
 
     assert set(torch_monitor._KERNELS) == set(OPS)
-
-
-@pytest.mark.parametrize("engine", sorted(PARTIAL))
-def test_the_per_sample_engines_name_only_known_kinds(engine):
-    assert set(PARTIAL[engine]) <= set(OPS)
-    assert {"const", "predicate", "not", "and", "or", "always", "until"} <= set(PARTIAL[engine])
 
 
 def test_a_kind_without_a_kernel_is_refused_at_build_time():
@@ -245,3 +283,21 @@ def test_a_kind_without_a_kernel_is_refused_at_build_time():
     assert fast.build(plan, 1, "strict", False) is None
     assert compiled.build(plan, "strict") is None
     assert OnlineMonitor(plan.formula)._fast is None
+
+
+def test_spec_online_lowers_the_formula_once(monkeypatch):
+    calls: list[str] = []
+    real = plan_module.lower
+
+    def counting(formula, until="strict"):
+        calls.append(until)
+        return real(formula, until)
+
+    monkeypatch.setattr(plan_module, "lower", counting)
+    spec = parse("spec s = G[0, 1] ((x > 0) U (y > 0))")
+    spec.online()
+    assert calls == ["strict"]  # the offline monitor's plan is the online monitor's
+    spec.online(batch=2)
+    assert calls == ["strict"]  # (compiled once per spec)
+    spec.online(until="inclusive")
+    assert calls == ["strict", "inclusive"]

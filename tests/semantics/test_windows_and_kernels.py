@@ -138,8 +138,12 @@ def test_until_kernels_on_long_traces(kind, n, interval, variant, looped_window,
     psi = rng.integers(-30, 20, size=(2, n)).astype(float)
     windows = future_windows(times, *window_constants(interval))
     lo, hi = brute_bounds(times, interval)
+    # inclusive: the plan's rewrite, non-strict with psi & phi (min(psi, phi)), the same floats
+    inclusive = variant == "inclusive"
+    operand = np.minimum(psi, phi) if inclusive else psi
     np.testing.assert_array_equal(
-        until_signal(phi, psi, windows, variant), naive_until(phi, psi, lo, hi, variant)
+        until_signal(phi, operand, windows, variant == "strict"),
+        naive_until(phi, psi, lo, hi, variant),
     )
 
 
@@ -155,4 +159,4 @@ def test_unbounded_until_two_level_scan():
     for i in range(n - 1, -1, -1):
         carry = max(psi[i], min(phi[i], carry))
         expected[i] = carry
-    np.testing.assert_array_equal(until_signal(phi, psi, windows, "non-strict"), expected)
+    np.testing.assert_array_equal(until_signal(phi, psi, windows, False), expected)

@@ -163,11 +163,11 @@ def _extend_formulas(children: st.SearchStrategy[ast.Formula]) -> st.SearchStrat
         st.builds(lambda op, a: op(a), sample, children),
         st.builds(lambda op, a, b: op(a, b), binary, children, children),
         st.builds(
-            lambda op, a, i: op(a, i), st.sampled_from(ast.UNARY_TEMPORAL), children, intervals()
+            lambda op, a, i: op(a, i), st.sampled_from(ast.WINDOW_OPERATORS), children, intervals()
         ),
         st.builds(
             lambda op, a, b, i: op(a, b, i),
-            st.sampled_from(ast.BINARY_TEMPORAL),
+            st.sampled_from(ast.UNTIL_OPERATORS),
             children,
             children,
             intervals(),

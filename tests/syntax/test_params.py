@@ -394,8 +394,8 @@ _CONNECTIVES = (
     ast.Or,
     ast.Implies,
     ast.Iff,
-    *ast.UNARY_TEMPORAL,
-    *ast.BINARY_TEMPORAL,
+    *ast.WINDOW_OPERATORS,
+    *ast.UNTIL_OPERATORS,
 )
 
 
