@@ -1,8 +1,10 @@
 """A toy scenario env with a planted weakness in one corner, and a falsifier that looks there.
 
-The env's one signal is ``corner = min(a, b)`` of its scenario's two initial values in [0, 1];
-the spec ``G (corner < 0.99)`` fails only in the corner a, b > 0.99 (0.01 % of the box), which
-uniform sampling and cross-entropy with a budget of 20 simulations miss. :class:`Corner`
+The env's one signal is ``corner = min(a, b)`` of its scenario's two initial values in [0, 1]
+(0 where ``max(a, b) >= 0.999``, so the vertex itself, which falsify's corner phase simulates
+first, is safe); the spec ``G (corner < 0.99)`` fails only next to the corner, 0.99 < a, b <
+0.999 (0.008 % of the box), which uniform sampling and cross-entropy with a budget of 20
+simulations miss. :class:`Corner`
 samples only [0.995, 1]^d: it finds the corner at once. It is registered only inside a test
 (``monkeypatch.setitem(BUILTIN_FALSIFIERS, "corner", Corner)``).
 """
@@ -49,7 +51,7 @@ class CornerEnv(gym.Env):
         return np.array([self.a, self.b], dtype=np.float32)
 
     def _signals(self):
-        return {"corner": min(self.a, self.b)}
+        return {"corner": min(self.a, self.b) if max(self.a, self.b) < 0.999 else 0.0}
 
 
 class Corner(Falsifier):
