@@ -14,8 +14,11 @@ sample each per call (``block=1`` and ``block=64``). Peers: mstlo-python (``upda
 sample, ``update_batch`` in chunks of 1,000; delayed quantitative semantics) and rtamt's
 discrete-time online monitor (``update`` after ``pastify``; a shorter stream where it is
 slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs;
-every run of ours is checked to equal the offline ``robustness_signal`` exactly (off the
-clock: the peers' timed loops only feed samples too). Then a
+ours are checked to equal the offline ``robustness_signal`` exactly, off the clock. The timed
+per-sample loops drop each call's verdicts, as the peers' loops drop their outputs (a run
+that keeps them all is checked first); ``update_keeping`` times the loop that keeps every
+verdict (20,000 objects the garbage collector walks, which costs a full collection now and
+then: numba's import leaves ~10^5 tracked objects). Then a
 memory-flatness check: a 10^7-sample stream in chunks of 10^4 per formula, resident memory
 (RSS) sampled along the way. Then formulas with arithmetic atoms (``x*x - 2*y > 0.5`` in the
 three formulas' shapes, and the car-following safe distance with its lets and consts under
@@ -108,16 +111,33 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
     expected = spec.robustness_signal(Trace(times, {"x": x}))
     rates = {}
 
-    def per_sample(block: int, numpy_scalars: bool = False):
+    def per_sample(block: int, numpy_scalars: bool = False, keep: bool = False):
+        """A run of ``update`` over the stream.
+
+        ``keep``: the caller keeps every verdict (returned: each is an object the garbage
+        collector then walks); else each call's verdicts are dropped, as mstlo's loop below
+        drops its outputs.
+        """
+
         def run():
             monitor = spec.online(block=block)
             # numpy scalars: what a loop over the arrays themselves passes (np.float64)
             pairs = zip(times, x, strict=True) if numpy_scalars else zip(ts, xs, strict=True)
+            if not keep:
+                for t, v in pairs:
+                    monitor.update(t, x=v)
+                monitor.finish()
+                return None
             out = [monitor.update(t, x=v) for t, v in pairs]
             out.append(monitor.finish())
             return out
 
         return run
+
+    def verified(block: int, numpy_scalars: bool = False):
+        """:func:`per_sample`'s dropping run, once a keeping run checked equal to offline."""
+        check(per_sample(block, numpy_scalars, keep=True)(), expected, name)
+        return per_sample(block, numpy_scalars)
 
     def verify(out: list) -> None:
         check(out, expected, name)
@@ -134,11 +154,13 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
         return out
 
     wall = {}
-    rates["update"] = x.size / timed(per_sample(1), repeats, verify)
+    rates["update"] = x.size / timed(verified(1), repeats)
     wall["update"] = x.size / WALL[-1]
-    rates["update_numpy"] = x.size / timed(per_sample(1, numpy_scalars=True), repeats, verify)
+    rates["update_numpy"] = x.size / timed(verified(1, numpy_scalars=True), repeats)
     wall["update_numpy"] = x.size / WALL[-1]
-    rates["update_block1000"] = x.size / timed(per_sample(1000), repeats, verify)
+    rates["update_keeping"] = x.size / timed(per_sample(1, keep=True), repeats, verify)
+    wall["update_keeping"] = x.size / WALL[-1]
+    rates["update_block1000"] = x.size / timed(verified(1000), repeats)
     wall["update_block1000"] = x.size / WALL[-1]
     rates["update_many_1000"] = x.size / timed(chunked, repeats, verify)
     wall["update_many_1000"] = x.size / WALL[-1]
@@ -204,10 +226,16 @@ def arithmetic(name: str, repeats: int) -> dict:
     samples = [{k: float(columns[k][i]) for k in names} for i in range(SAMPLES)]
     numpy_samples = [{k: columns[k][i] for k in names} for i in range(SAMPLES)]  # np.float64
 
-    def per_sample(numpy_scalars: bool = False):
+    def per_sample(numpy_scalars: bool = False, keep: bool = False):
+        """A run of ``update`` (``keep``: every verdict kept and returned, else dropped)."""
         monitor = spec.online()
         stream = (times, numpy_samples) if numpy_scalars else (times.tolist(), samples)
         pairs = zip(*stream, strict=True)
+        if not keep:
+            for t, sample in pairs:
+                monitor.update(t, **sample)
+            monitor.finish()
+            return None
         out = [monitor.update(t, **sample) for t, sample in pairs]
         out.append(monitor.finish())
         return out
@@ -243,6 +271,8 @@ def arithmetic(name: str, repeats: int) -> dict:
         if out is not None:
             check(out, expected, name)
 
+    check(per_sample(keep=True), expected, name)  # (the timed runs below drop the verdicts)
+    check(per_sample(numpy_scalars=True, keep=True), expected, name)
     rates, wall = {}, {}
     for key, run, count in (
         ("update", per_sample, SAMPLES),
@@ -482,7 +512,8 @@ def _rate(value: float | None) -> str:
 def table(rows: list[dict], key: str = "rates") -> str:
     """Markdown table: our rates, the peers', and the ratios to both (``key``: which clock)."""
     lines = [
-        "| formula | delay | ours update (floats / numpy scalars) | ours update block=1000 | "
+        "| formula | delay | ours update (floats / numpy scalars / keeping every verdict) | "
+        "ours update block=1000 | "
         "ours chunks of 1000 | ours 1024 lockstep (block=1 / 64) | mstlo update | "
         "mstlo update_batch | rtamt update | chunked / mstlo batch | "
         "update / mstlo update (floats / numpy) | update / rtamt | memory growth |",
@@ -503,7 +534,7 @@ def table(rows: list[dict], key: str = "rates") -> str:
         )
         lines.append(
             f"| `{row['text']}` | {row['ours']['delay']:g} | {_rate(ours_rates['update'])} / "
-            f"{_rate(ours_rates['update_numpy'])} | "
+            f"{_rate(ours_rates['update_numpy'])} / {_rate(ours_rates['update_keeping'])} | "
             f"{_rate(ours_rates['update_block1000'])} | {_rate(ours_rates['update_many_1000'])} | "
             f"{_rate(ours_rates['lockstep_1024'])} / "
             f"{_rate(ours_rates['lockstep_1024_block64'])} | "

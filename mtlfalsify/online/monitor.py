@@ -38,7 +38,7 @@ from mtlfalsify.online.compile import build_nodes, future_horizon
 from mtlfalsify.online.kept import KeptSamples
 from mtlfalsify.online.nodes import Atom, Node, Stream
 from mtlfalsify.semantics._common import check_until_variant
-from mtlfalsify.semantics.plan import Plan, UnsupportedKind, as_plan
+from mtlfalsify.semantics.plan import Plan, UnsupportedKind, lower
 from mtlfalsify.syntax import ast
 
 if TYPE_CHECKING:
@@ -112,7 +112,7 @@ class OnlineMonitor:
     samples until :meth:`finish`, since their values depend on the whole stream).
 
     Args:
-        formula: A resolved formula, or its plan for ``until`` (as :meth:`Spec.online` passes).
+        formula: A resolved formula.
         batch: None for one stream (scalar samples), or B for B streams (``(B,)`` samples),
             at most :data:`MAX_BATCH`.
         until: The until/since variant.
@@ -147,7 +147,7 @@ class OnlineMonitor:
 
     def __init__(
         self,
-        formula: ast.Formula | Plan,
+        formula: ast.Formula,
         *,
         batch: int | None = None,
         until: str = "strict",
@@ -165,11 +165,11 @@ class OnlineMonitor:
         if not isinstance(boolean, (bool, np.bool_)):
             raise ConfigError(f"boolean must be True or False, got {_shown(boolean)}")
         boolean = bool(boolean)
+        self.formula = formula
         self.until = check_until_variant(until)
         self.batch = batch
         self.name = name
-        plan = as_plan(formula, self.until)  # every engine below builds from it (lowered once)
-        self.formula = plan.formula
+        plan = lower(formula)  # every engine below builds from it: one node per distinct one
         self.plan = plan
         self.signals = tuple(sorted(plan.signals))
         self.delay = future_horizon(plan)
@@ -219,6 +219,13 @@ class OnlineMonitor:
 
     def __repr__(self) -> str:
         return f"OnlineMonitor({self.name!r}, batch={self.batch!r}, until={self.until!r})"
+
+    def __getstate__(self) -> dict:
+        """The state without the compiled call: a copy makes its own at its next sample."""
+        state = self.__dict__.copy()
+        state.pop("update", None)  # (the function bound to this monitor's arrays)
+        state["_stepper"] = None
+        return state
 
     @property
     def _delivered(self) -> int:
@@ -361,9 +368,18 @@ class OnlineMonitor:
         sample: validated as the chunk path does -- a bad one raises the located error and
         nothing is taken -- then taken as floats.)
         """
-        stepper = self._compiled_stepper()
-        t, sample = self._sample(time, signals, stepper.last_time())
+        self._compiled_stepper()
+        t, sample = self._sample(time, signals, self._fast_time())
         return self.update(t, **sample)
+
+    def _fast_time(self) -> float:
+        """The time of the per-sample engine's latest sample (the compiled one knows its own)."""
+        fast = self._fast
+        if fast is not None and fast.compiled:
+            from mtlfalsify.online.stepper import last_time  # (loaded with the engine's kernels)
+
+            return last_time(fast)
+        return self._fast_last
 
     def _compiled_stepper(self) -> Stepper:
         """The compiled engine's per-sample call, made on first use (it loads numba).
@@ -421,7 +437,7 @@ class OnlineMonitor:
             else:
                 self._flush()
         else:  # (INVALID: the validation raises the located error)
-            self._sample(time, signals, stepper.last_time())
+            self._sample(time, signals, self._fast_time())
             return self._update_slow(time, signals)
         return self.update(time, **signals)
 
@@ -464,8 +480,8 @@ class OnlineMonitor:
 
     def _leave_fast(self) -> None:
         """The per-sample engines stop (the chunk engine has every sample, or the stream ended)."""
+        self._fast_last = self._fast_time()
         if self._stepper is not None:
-            self._fast_last = self._stepper.last_time()
             del self.update  # (the method again)
         self._fast = self._stepper = None
 
@@ -602,8 +618,8 @@ class OnlineMonitor:
                 f"got {_shown(signals)}"
             )
         fast = self._fast
-        # (an unbounded future formula returns nothing before finish(): its samples stay
-        # kept, so its chunks take the chunk engine, linear where the kept head is copied)
+        # (an unbounded future formula returns nothing before finish(): its chunks take the
+        # chunk engine, which then holds the stream once, not the rings and the kept table)
         if fast is not None and fast.compiled and self.delay < math.inf:
             return self._update_many_compiled(times, signals)
         self._flush()
@@ -616,9 +632,10 @@ class OnlineMonitor:
         The chunk is validated as the chunk engine would (nothing taken on error) and kept
         for it, as the per-sample path keeps its samples (lazily: only those not returned).
         """
-        fast, stepper = self._fast, self._compiled_stepper()
-        stepper.settle()
-        last = stepper.last_time()
+        fast, stepper = self._fast, self._stepper
+        if stepper is not None:
+            stepper.settle()
+        last = self._fast_time()
         chunk = {}
         for name in fast.signals:  # the common case in one compiled pass (fast.valid_chunk)
             values = signals.get(name)
@@ -645,22 +662,29 @@ class OnlineMonitor:
             stacked = np.concatenate([stacked, *derived])
         before = fast.done
         out_times, out_values = fast.take_many(times, stacked)
-        stepper.publish()  # (the rings may have grown)
-        skip = max(0, self._delivered - before)  # (the chunk engine returned those)
+        if stepper is not None:
+            stepper.publish()  # (the rings may have grown)
+        delivered = self._delivered
+        skip = max(0, delivered - before)  # (the chunk engine returned those)
         if before == 0 and out_times.size:
             self._first = out_values[:1].copy()
-        self._delivered = max(self._delivered, fast.done)
+        delivered = self._delivered = max(delivered, fast.done)
         verdicts = _verdicts(out_times[skip:], out_values[skip:])
-        kept, start = self._kept, 0
+        kept = self._kept
         if self._lazy:  # keep the samples from the first one not returned
             arrived = kept.base + kept.count  # (the chunk's first sample)
-            self._forget_kept()
-            start = min(max(0, self._delivered - arrived), times.size)
+            kept.forget(delivered, self._sync_block)
+            start = min(max(0, delivered - arrived), times.size)
             if start:  # (then every kept sample was returned: none is left)
                 kept.skip(start)
-        kept.extend(times[start:], {name: chunk[name][start:] for name in self.signals})
-        if not self._lazy and kept.due:
-            self._flush()
+                times, chunk = times[start:], {name: chunk[name][start:] for name in chunk}
+            kept.extend(times, chunk)
+        else:
+            kept.extend(times, chunk)
+            if kept.due:
+                self._flush()
+        if self._pending is self._empty:
+            return verdicts
         return self._deliver(verdicts)
 
     def _ingest(self, times: FloatArray, signals: Mapping[str, ArrayLike]) -> Verdicts:
@@ -746,8 +770,7 @@ class OnlineMonitor:
         """The time of the latest sample taken (``-inf`` before the first)."""
         if self._staged:
             return float(self._stage_times[self._staged - 1])
-        fast = self._fast_last if self._stepper is None else self._stepper.last_time()
-        return max(fast, self._last_time)  # (the fast path's, or the chunk engine's)
+        return max(self._fast_time(), self._last_time)  # (the fast path's, or the chunk engine's)
 
     @property
     def samples(self) -> int:
@@ -1209,14 +1232,14 @@ def _update_factory(signals: int, derived: bool):
         lines += [
             f"            value = signals[{name}]",
             "            if value.__class__ is not float:",
-            "                if value.__class__ not in _NUMBERS:",
+            "                if value.__class__ is not f64 and value.__class__ not in _NUMBERS:",
             "                    raise TypeError",
             *(["                mixed = True"] if derived else []),
             f"            slots[{j}] = value",
         ]
     lines += [
         "            if time.__class__ is not float:",
-        "                if time.__class__ not in _NUMBERS:",
+        "                if time.__class__ is not f64 and time.__class__ not in _NUMBERS:",
         "                    raise TypeError",
         "                if time.__class__ is int:  # (the call takes numpy numbers as they are)",
         "                    time = float(time)",
@@ -1249,6 +1272,7 @@ def _update_factory(signals: int, derived: bool):
 
     namespace = {
         "NEXT": NEXT,
+        "f64": np.float64,  # (the common numpy scalar: tested before the set)
         "_NUMBERS": _NUMBERS,
         "_new": _new,
         "_Single": _Single,

@@ -183,11 +183,12 @@ class Stepper:
         engine = self.engine
         engine.done = int(engine.state[engine.state[0, ROOT], DONE])
 
-    def last_time(self) -> float:
-        """The time of the engine's latest sample (``-inf`` before the first)."""
-        engine = self.engine
-        n = engine.taken()
-        return float(engine.rings[0, (n - 1) & engine._mask()]) if n else -math.inf
+
+
+def last_time(engine: CompiledEngine) -> float:
+    """The time of the compiled engine's latest sample (``-inf`` before the first)."""
+    n = engine.taken()
+    return float(engine.rings[0, (n - 1) & engine._mask()]) if n else -math.inf
 
 
 def _entry_point(dispatcher):

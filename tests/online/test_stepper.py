@@ -12,6 +12,8 @@ steady-state verdict object have their own small tests.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -244,3 +246,22 @@ def test_streams_of_numpy_scalars_over_several_signals_in_any_order():
         want = plain.update(float(t), x=float(x), y=float(np.float32(y)))
         np.testing.assert_array_equal(got.robustness, want.robustness)
     np.testing.assert_array_equal(monitor.finish().robustness, plain.finish().robustness)
+
+
+def test_a_copied_monitor_makes_its_own_compiled_call():
+    spec = parse("G[0, 3] (x > 0)")
+    monitor, plain = spec.online(), spec.online()
+    for t in range(10):
+        monitor.update(float(t), x=float(t % 4) - 1.0)
+        plain.update(float(t), x=float(t % 4) - 1.0)
+    twin = copy.deepcopy(monitor)
+    for t in range(10, 30):
+        value = float(t % 5) - 2.0
+        want = plain.update(float(t), x=value).robustness
+        for other in (monitor, twin):  # (each advances its own engine)
+            np.testing.assert_array_equal(other.update(float(t), x=value).robustness, want)
+    assert twin._stepper is not None
+    assert twin._stepper.engine is not monitor._stepper.engine
+    want = plain.finish().robustness
+    for other in (monitor, twin):
+        np.testing.assert_array_equal(other.finish().robustness, want)
