@@ -27,10 +27,11 @@ bounded future ``U`` over ``[0, b]``, ``H``/``O`` (bounded or not), ``prev`` (so
 (``S``, unbounded future operators, ``U`` over ``[a, b]`` with ``a > 0``) and the Boolean
 semantics take the chunk path (:func:`build` returns None). For one stream, formulas in
 the fragment of :mod:`mtlfalsify.online.compiled` (plain, arithmetic and constant atoms,
-connectives, future ``G``/``F`` and bounded ``U``) run compiled instead; these nodes serve
-batches of streams and the rest (past operators, set atoms). The fast path emits the
-values that are final before the end of the stream; the monitor keeps its chunk engine in
-step (fed in blocks) for ``finish``, ``interval``, ``status`` and ``update_many``.
+connectives, future ``G``/``F``, bounded ``U``, ``prev`` and ``next``) run compiled
+instead; these nodes serve batches of streams and the rest (``H``/``O``, set atoms). The
+fast path emits the values that are final before the end of the stream; the monitor keeps
+its chunk engine in step (fed in blocks) for ``finish``, ``interval``, ``status`` and
+``update_many``.
 """
 
 from __future__ import annotations

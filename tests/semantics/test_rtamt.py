@@ -14,7 +14,8 @@ or unbounded, on traces sampled at t = 0, 1, 2, ...
 strong variants, ``-inf`` there, we do not have: ``!prev(!phi)`` is one), and ``rise``/
 ``fall`` its definitions (``phi & prev(!phi)``, ``!phi & prev(phi)``), so the fragment
 agrees bit for bit. Outside it: on a trace with irregular sampling ours still step one
-*sample* (rtamt's discrete time has one period), and our online monitor refuses ``next``.
+*sample* (rtamt's discrete time has one period), and our online monitor runs ``next``
+(rtamt's online monitors have none).
 """
 
 from __future__ import annotations
