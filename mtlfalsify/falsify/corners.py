@@ -71,14 +71,25 @@ def _groups(space: SearchSpace) -> list[np.ndarray]:
     return groups
 
 
+def _one_off(m: int, base: int, count: int) -> np.ndarray:
+    """The first ``count`` of the ``m`` patterns that differ from all-``base`` in one group."""
+    rows = np.full((min(count, m), m), base, np.int64)
+    rows[np.arange(len(rows)), np.arange(len(rows))] = 1 - base
+    return rows
+
+
 def _signal_corners(m: int, rng: np.random.Generator) -> np.ndarray:
-    """Bit patterns ``(n, m)`` of the signal corners in the order of the module docstring."""
-    if 2**m <= MAX_SIGNAL_CORNERS:
+    """Bit patterns ``(n, m)`` of the signal corners in the order of the module docstring.
+
+    Built row by row up to the cap, never as an ``m x m`` table (``m`` may be 100 000).
+    """
+    if m <= 6:  # 2^m <= MAX_SIGNAL_CORNERS
         codes = np.arange(2**m)[:, None]
         return (codes >> np.arange(m - 1, -1, -1)[None, :]) & 1
-    eye = np.eye(m, dtype=np.int64)
-    listed = [np.zeros((1, m), np.int64), np.ones((1, m), np.int64), eye, 1 - eye]
-    patterns = np.concatenate(listed)[:MAX_SIGNAL_CORNERS]
+    patterns = np.concatenate([np.zeros((1, m), np.int64), np.ones((1, m), np.int64)])
+    low = _one_off(m, 0, MAX_SIGNAL_CORNERS - 2)
+    high = _one_off(m, 1, MAX_SIGNAL_CORNERS - 2 - len(low))
+    patterns = np.concatenate([patterns, low, high])
     seen = {row.tobytes() for row in patterns}
     extra = []
     while len(patterns) + len(extra) < MAX_SIGNAL_CORNERS:
@@ -94,7 +105,7 @@ def default_corner_count(space: SearchSpace) -> int:
     m = len(_groups(space))
     if m == 0:
         return 0
-    corners = min(2**m, MAX_SIGNAL_CORNERS)
+    corners = 2**m if m <= 6 else MAX_SIGNAL_CORNERS
     return 2 * corners + (min(2 * m, MAX_FACES) if m >= 2 else 0)
 
 
@@ -136,10 +147,10 @@ def corner_points(space: SearchSpace, count: int, seed: Seed = 0) -> FloatArray:
     if count == 0 or m == 0:
         return points
     patterns = _signal_corners(m, rng)
-    faces = np.full((2 * m if m >= 2 else 0, m), 0.5)
-    if m >= 2:
-        faces[np.arange(2 * m), np.repeat(np.arange(m), 2)] = np.tile([0.0, 1.0], m)
-    listed = np.concatenate([patterns.astype(np.float64), faces[:MAX_FACES]])[:count]
+    n_faces = min(2 * m, MAX_FACES) if m >= 2 else 0
+    faces = np.full((n_faces, m), 0.5)  # rows 2g, 2g + 1: group g at lo, at hi
+    faces[np.arange(n_faces), np.arange(n_faces) // 2] = np.arange(n_faces) % 2
+    listed = np.concatenate([patterns.astype(np.float64), faces])[:count]
     for g, cols in enumerate(groups):
         points[: len(listed), cols] = listed[:, g : g + 1]
     rest = count - len(listed)

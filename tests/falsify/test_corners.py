@@ -243,3 +243,15 @@ def test_a_falsifier_can_opt_out_of_the_default_phase():
     asked = falsify(Corner(), Never(), space, method=NoCorners(), budget=60, corners=5)
     assert asked.corners == 5
     assert [r.simulations for r in asked.history] == [5, 55, 60]
+
+
+def test_twenty_thousand_groups_stay_within_the_caps():
+    m = 20_000  # an m x m table of patterns would be 3.2 GB
+    space = SearchSpace({f"x{i}": (0.0, 1.0) for i in range(m)}, horizon=1.0, dt=1.0)
+    assert default_corner_count(space) == 2 * MAX_SIGNAL_CORNERS + MAX_FACES
+    points = corner_points(space, MAX_SIGNAL_CORNERS + MAX_FACES + 1, seed=0)
+    assert points.shape == (MAX_SIGNAL_CORNERS + MAX_FACES + 1, m)
+    assert (points[2:64] == np.eye(62, m)).all()  # the one-off corners of all-low, in order
+    assert points[64, 0] == 0.0
+    assert points[65, 0] == 1.0
+    assert (points[64:128, 32:] == 0.5).all()  # 64 faces: groups 0..31 only
