@@ -38,7 +38,7 @@ from mtlfalsify.online.compile import build_nodes, future_horizon
 from mtlfalsify.online.kept import KeptSamples
 from mtlfalsify.online.nodes import Atom, Node, Stream
 from mtlfalsify.semantics._common import check_until_variant
-from mtlfalsify.semantics.plan import Plan, UnsupportedKind, lower
+from mtlfalsify.semantics.plan import Plan, UnsupportedKind, as_plan
 from mtlfalsify.syntax import ast
 
 if TYPE_CHECKING:
@@ -112,7 +112,7 @@ class OnlineMonitor:
     samples until :meth:`finish`, since their values depend on the whole stream).
 
     Args:
-        formula: A resolved formula.
+        formula: A resolved formula, or its plan for ``until`` (as :meth:`Spec.online` passes).
         batch: None for one stream (scalar samples), or B for B streams (``(B,)`` samples),
             at most :data:`MAX_BATCH`.
         until: The until/since variant.
@@ -147,7 +147,7 @@ class OnlineMonitor:
 
     def __init__(
         self,
-        formula: ast.Formula,
+        formula: ast.Formula | Plan,
         *,
         batch: int | None = None,
         until: str = "strict",
@@ -165,11 +165,11 @@ class OnlineMonitor:
         if not isinstance(boolean, (bool, np.bool_)):
             raise ConfigError(f"boolean must be True or False, got {_shown(boolean)}")
         boolean = bool(boolean)
-        self.formula = formula
         self.until = check_until_variant(until)
         self.batch = batch
         self.name = name
-        plan = lower(formula)  # every engine below builds from it: one node per distinct one
+        plan = as_plan(formula, self.until)  # every engine below builds from it (lowered once)
+        self.formula = plan.formula
         self.plan = plan
         self.signals = tuple(sorted(plan.signals))
         self.delay = future_horizon(plan)
