@@ -20,7 +20,9 @@ written atomically. The measurement (seeds no training used):
 - the portfolio falsifier: ``falsify_runs`` runs (seed ``7_000_000 + r``; training's
   falsifier seeds are ``seed + 1000 * round + j``, far below) in which each member of
   :data:`PORTFOLIO` spends up to ``falsify_budget`` simulations through
-  ``frarl.falsify_policy``; a run succeeds when any member falsifies;
+  ``frarl.falsify_policy``; a run succeeds when any member falsifies. Twice: with
+  mtlfalsify's default corner phase (the box's corners first, shared by the three) and
+  without it (``no_corners``: each falsifier's own search);
 - FRARL's steps to the certificate: the first step at which the callback's own certificate
   (``certify_rounds`` clean rounds in a row, every member clean within the streak) fired; the
   study keeps training past it, so every method runs the same steps.
@@ -290,41 +292,56 @@ def train_cell(
     return record
 
 
-def measure_cell(domain: Domain, cell: Path, settings: dict[str, int]) -> dict[str, Any]:
-    """Measure a trained cell (module docstring) and write ``eval.json``.
+def portfolio_attack(
+    model: Any, domain: Domain, runs: int, budget: int, corners: int | None
+) -> dict[str, Any]:
+    """The portfolio falsifier against ``model``: ``runs`` runs, each member ``budget`` sims.
 
-    ``settings``: the training ones and ``test``, ``falsify_runs``, ``falsify_budget``.
+    Run r gives every member of :data:`PORTFOLIO` the seed ``FALSIFY_SEED + r``; it succeeds
+    when any member falsifies. ``corners`` is mtlfalsify's corner phase (None: its default,
+    the box's signal corners, faces and random vertices first; 0: the falsifiers' own search
+    alone).
     """
-    from stable_baselines3 import PPO
-
     import frarl
 
-    n_test, runs = settings["test"], settings["falsify_runs"]
-    budget = settings["falsify_budget"]
-    model = PPO.load(cell / "model.zip", device="cpu")
-    result = held_out_metrics(model, domain, domain.held_out(n_test, seed=TEST_SEED))
     runs_found, members = [], {}
     for r in range(runs):
         found = False
         for name in PORTFOLIO:
             res = frarl.falsify_policy(
                 model, domain.env_id, str(domain.spec), domain.space(), method=name,
-                budget=budget, seed=FALSIFY_SEED + r, spec_name=domain.spec_name, check=r == 0,
+                budget=budget, seed=FALSIFY_SEED + r, spec_name=domain.spec_name,
+                check=r == 0 and corners is None, corners=corners,
             )  # fmt: skip
             found = found or bool(res.falsified)
             entry = members.setdefault(name, {"falsified": 0, "min_robustness": np.inf})
             entry["falsified"] += int(res.falsified)
             entry["min_robustness"] = min(entry["min_robustness"], float(res.robustness))
         runs_found.append(found)
-    result.update(
-        settings=settings,
-        falsify_runs=runs,
-        falsify_budget=budget,
-        falsified_runs=int(sum(runs_found)),
-        falsifier_success=float(np.mean(runs_found)),
-        falsification_min_robustness=min(m["min_robustness"] for m in members.values()),
-        by_falsifier=members,
-    )
+    return {
+        "falsified_runs": int(sum(runs_found)),
+        "falsifier_success": float(np.mean(runs_found)),
+        "falsification_min_robustness": min(m["min_robustness"] for m in members.values()),
+        "by_falsifier": members,
+    }
+
+
+def measure_cell(domain: Domain, cell: Path, settings: dict[str, int]) -> dict[str, Any]:
+    """Measure a trained cell (module docstring) and write ``eval.json``.
+
+    ``settings``: the training ones and ``test``, ``falsify_runs``, ``falsify_budget``. The
+    portfolio attacks twice: with mtlfalsify's default corner phase (the headline figures)
+    and without it (``no_corners``), so a worst case at a corner of the box does not make
+    the three falsifiers one.
+    """
+    from stable_baselines3 import PPO
+
+    runs, budget = settings["falsify_runs"], settings["falsify_budget"]
+    model = PPO.load(cell / "model.zip", device="cpu")
+    result = held_out_metrics(model, domain, domain.held_out(settings["test"], seed=TEST_SEED))
+    result.update(settings=settings, falsify_runs=runs, falsify_budget=budget)
+    result.update(portfolio_attack(model, domain, runs, budget, None))
+    result["no_corners"] = portfolio_attack(model, domain, runs, budget, 0)
     _write_json(cell / "eval.json", result)
     return result
 
@@ -444,15 +461,17 @@ def statistics(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def markdown(domain: str, rows: list[dict[str, Any]], stats: dict[str, Any], command: str) -> str:
     """The domain's tables for docs/frarl_domains.md."""
     lines = [f"### {domain}", "", "| method | seed | test violations | mean return "
-             "| falsified runs | min robustness under falsification | steps to certificate "
-             "| train wall s |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| falsified runs | without corner phase | min robustness (with / without) "
+             "| steps to certificate | train wall s |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in sorted(rows, key=lambda r: (METHODS.index(r["method"]), r["seed"])):
         certified = r.get("steps_to_certificate")
         lines.append(
             f"| {r['method']} | {r['seed']} | {100 * r['violation_rate']:.1f}% | "
             f"{r['mean_return']:.2f} | {r['falsified_runs']}/{r['falsify_runs']} | "
-            f"{r['falsification_min_robustness']:.3f} | "
+            f"{r['no_corners']['falsified_runs']}/{r['falsify_runs']} | "
+            f"{r['falsification_min_robustness']:.3f} / "
+            f"{r['no_corners']['falsification_min_robustness']:.3f} | "
             f"{'-' if r['method'] in ('ppo', 'rarl') else certified or 'not reached'} | "
             f"{r['train_wall_s']:.0f} |"
         )

@@ -55,6 +55,7 @@ def test_the_study_writes_every_file_and_a_second_call_does_nothing_new(tmp_path
         measured = json.loads((cell / "eval.json").read_text())
         assert 0.0 <= measured["violation_rate"] <= 1.0
         assert set(measured["by_falsifier"]) == set(domains.PORTFOLIO)
+        assert set(measured["no_corners"]["by_falsifier"]) == set(domains.PORTFOLIO)
     log = (root / "frarl" / "seed_0" / "falsification_log.csv").read_text().splitlines()
     assert [row.split(",")[2] for row in log[1:3]] == ["cross-entropy", "cma"]  # round-robin
     assert json.loads((root / "rarl" / "seed_0" / "train.json").read_text())["adversary_steps"] > 0
