@@ -123,7 +123,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="simulate N structured extremes of the input box first (signal corners: every "
         "input held at a bound; faces: one input at a bound, the others at mid; then random "
         "vertices), inside the budget; default: 2^m corners + 2m faces + 2^m vertices for m "
-        "inputs and initial states",
+        "inputs and initial states, at most half the budget",
     )
     corners.add_argument(
         "--no-corners",

@@ -172,10 +172,10 @@ def falsify(
             ``seed, seed + 1, ...`` (``seed`` must be an int), returned as a list.
         corners: Length of the corner phase (at most ``budget`` of it is simulated); None:
             :func:`~mtlfalsify.falsify.corners.default_corner_count` (``2^m`` signal corners
-            for ``m`` inputs and initial states, ``2 m`` faces, ``2^m`` random vertices), or
-            none for a falsifier whose ``corners_by_default`` is false (``gradient``, whose
-            warm-up is its own sampling phase); 0: none, the falsifier proposes from the
-            start.
+            for ``m`` inputs and initial states, ``2 m`` faces, ``2^m`` random vertices) cut
+            to half the budget, or none for a falsifier whose ``corners_by_default`` is false
+            (``gradient``, whose warm-up is its own sampling phase); 0: none, the falsifier
+            proposes from the start.
 
     Returns:
         The :class:`FalsificationResult` (a list of ``runs`` of them with ``runs``);
@@ -215,8 +215,9 @@ def falsify(
         check_corner_count(corners)
     start = time.perf_counter()
     falsifier = prepare_falsifier(system, spec, space, method, seed, options)
-    if corners is None:
-        corners = default_corner_count(space) if falsifier.corners_by_default else 0
+    if corners is None:  # by default the phase leaves the falsifier at least half the budget
+        default = min(default_corner_count(space), int(budget) // 2)
+        corners = default if falsifier.corners_by_default else 0
     phase = corner_points(space, min(corners, int(budget)), seed)
     simulation_time = robustness_time = 0.0
     best_rho, best_point, best_trace = math.inf, None, None

@@ -204,9 +204,12 @@ def test_budget_accounting_and_the_falsifier_is_not_told_the_phase():
     fresh = Recording(seed=3)
     fresh.reset(space.dim)
     assert (np.concatenate(opt.told) == fresh.ask(90)[:90]).all()  # own stream untouched
-    short = falsify(Corner(), Never(), space, method="uniform", budget=5, seed=0)
+    short = falsify(Corner(), Never(), space, method="uniform", budget=5, seed=0, corners=9)
     assert short.simulations == 5
-    assert short.corners == 5
+    assert short.corners == 5  # the phase is cut to the budget
+    default = falsify(Corner(), Never(), space, method="uniform", budget=31, seed=0)
+    assert default.corners == 15  # the default phase (22) leaves the falsifier half the budget
+    assert [r.simulations for r in default.history] == [15, 31]
 
 
 def test_same_seed_same_run_and_the_count_is_saved(tmp_path):

@@ -159,7 +159,8 @@ def test_progress_callback_and_timing(bowl_problem):
         seed=0,
         progress=lambda n, b: calls.append((n, b)),
     )
-    assert [n for n, _ in calls] == [74, 120]  # the corner phase (74), then 46 of uniform's 50
+    # the corner phase (74, cut to half the budget: 60), then uniform's 50 and 10 of the next
+    assert [n for n, _ in calls] == [60, 110, 120]
     assert calls[-1][1] == result.robustness
     assert result.wall_time >= result.simulation_time + result.robustness_time
     assert result.falsifier_time >= 0
