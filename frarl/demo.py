@@ -28,6 +28,7 @@ from frarl.reporting import find_runs, rate_table, write_report
 from frarl.training.config import load_config, override
 from frarl.training.post import evaluate_run, falsify_run
 from frarl.training.trainer import train
+from mtlfalsify.errors import MtlError
 from mtlfalsify.resources import shipped_config
 
 CONFIGS = {"ppo": "demo_ba_ppo.yaml", "frarl": "demo_ba_frarl.yaml"}
@@ -47,16 +48,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--falsify-runs", type=int, default=5)
     parser.add_argument("--falsify-budget", type=int, default=500)
     args = parser.parse_args(argv)
+    try:  # both configs are checked before the first run trains
+        configs = {
+            method: override(
+                load_config(shipped_config(name)),
+                where="command line",
+                labels={"total_steps": "--steps"},
+                total_steps=args.steps,
+            )
+            for method, name in CONFIGS.items()
+        }
+    except MtlError as exc:  # a bad --steps: one located line, exit 2
+        print(f"frarl demo: error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     started = time.perf_counter()
     rows = []
-    for method, name in CONFIGS.items():
-        cfg = override(
-            load_config(shipped_config(name)),
-            where="command line",
-            labels={"total_steps": "--steps"},
-            total_steps=args.steps,
-        )
+    for method, cfg in configs.items():
         run = out / f"ba_{method}"
         tick = time.perf_counter()
         _say(f"[{method}] training {cfg.total_steps} steps -> {run}")

@@ -10,7 +10,7 @@ Two checks of the layout of docs/architecture.md:
   raising ImportError), a fresh interpreter imports the core and trains the pendulum both
   through the Python API (SB3 PPO + :class:`frarl.FrarlCallback`) and through the generic
   trainer (``frarl.train`` of ``frarl/examples/pendulum.yaml`` with tiny steps), and the
-  FRARL rounds run in both.
+  FRARL rounds run in both; ``frarl evaluate`` and ``frarl falsify`` then test that run.
 """
 
 from __future__ import annotations
@@ -147,10 +147,19 @@ model.learn(384, callback=callback)
 # (ii) the generic trainer on the shipped config (tiny steps, from sys.argv[1])
 out = frarl.train(load_config(sys.argv[1]), sys.argv[2], progress=False)
 
+# (iii) the CLI on that run: evaluate and falsify go through the core's World
+from frarl.cli import main
+
+codes = [
+    main(["evaluate", str(out), "--n", "4", "--json"]),
+    main(["falsify", str(out), "--runs", "1", "--budget", "20", "--json"]),
+]
+
 print(json.dumps({
     "blocked": blocked,
     "api_rounds": callback.rounds,
     "run": str(out),
+    "cli_codes": codes,
     "loaded": sorted(m for m in sys.modules if m.startswith("frarl.car_following")),
 }))
 """
@@ -188,6 +197,8 @@ def test_the_core_trains_the_pendulum_with_car_following_blocked(tmp_path):
     assert report["blocked"] is True  # the finder works: car following cannot be imported
     assert report["loaded"] == []
     assert report["api_rounds"] >= 1
+    assert report["cli_codes"][0] == 0
+    assert report["cli_codes"][1] in (0, 1)  # 1: the tiny policy was falsified
     run = Path(report["run"])
     status = json.loads((run / "status.json").read_text(encoding="utf-8"))
     assert status["state"] == "finished"

@@ -185,3 +185,15 @@ def test_demo_runs_end_to_end_on_tiny_configs(config_file, tmp_path, monkeypatch
     for method in ("ppo", "frarl"):
         assert (out / f"ba_{method}" / "falsification" / "summary.json").is_file()
         assert (out / f"ba_{method}" / "evaluation" / "random.json").is_file()
+
+
+def test_demo_refuses_a_bad_steps_before_training_anything(tmp_path, capsys):
+    import frarl.demo
+
+    out = tmp_path / "demo"
+    # below FRARL's 40,000-step warm-up: the frarl config is refused before PPO trains
+    assert frarl.demo.main(["--out", str(out), "--steps", "4096"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("frarl demo: error: command line: --steps (4096) must exceed")
+    assert "Traceback" not in err
+    assert not out.exists()
