@@ -207,3 +207,42 @@ def test_the_core_trains_the_pendulum_with_car_following_blocked(tmp_path):
     assert len(rows) >= 2  # a header and at least one FRARL round of the generic trainer
     assert (run / "model.zip").is_file()
     assert (run / "curves.csv").is_file()
+
+
+REGISTRATION_RUN = """
+import json
+import sys
+
+import gymnasium
+
+import frarl
+
+registered = all(env_id in gymnasium.registry for env_id in frarl.ENV_IDS)
+before = sorted(m for m in sys.modules if m.startswith("frarl.car_following"))
+env = gymnasium.make("frarl:frarl/BA-v0")
+from frarl.car_following.envs.dynamics import DEFAULT_PARAMS
+
+print(json.dumps({
+    "registered": registered,
+    "before": before,
+    "limit": env.spec.max_episode_steps,
+    "max_steps": DEFAULT_PARAMS.max_steps,
+    "obs": list(env.reset(seed=0)[0].shape),
+}))
+"""
+
+
+def test_import_frarl_registers_the_car_following_ids_without_importing_them():
+    done = subprocess.run(
+        [sys.executable, "-c", REGISTRATION_RUN],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["registered"] is True
+    assert report["before"] == []  # registered by entry-point strings, nothing imported
+    assert report["limit"] == report["max_steps"] == 500  # TimeLimit = the simulator's episode
+    assert report["obs"] == [5]
