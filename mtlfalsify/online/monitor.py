@@ -138,8 +138,9 @@ class OnlineMonitor:
 
     Attributes:
         delay: The formula's future horizon in time units: the verdict at time t is final
-            once a sample later than ``t + delay`` has arrived (``inf``: only at
-            :meth:`finish`).
+            once a sample later than ``t + delay`` has arrived (``inf``: no time bound; an
+            unbounded future operator's verdicts come at :meth:`finish`, those of a
+            ``next`` over a future operand as the samples they read arrive).
         signals: The signal names every sample must carry.
         plan: The formula's plan (:func:`mtlfalsify.semantics.plan.lower`), which every
             engine of the monitor is built from: one node per distinct sub-formula.
