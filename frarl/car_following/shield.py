@@ -42,7 +42,14 @@ from frarl.policy import deterministic_policy
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
-#: Relative slack of the standstill rule: float32 observations round v_ego by ~6e-8.
+#: Relative error bound of the observed ``v_ego``: the observation stores it in float32 and
+#: divides it by its scale in float32 (two roundings of at most 2**-24 each), so the true
+#: speed is at least ``v_obs (1 - 2**-22)``. Testing the standstill rule on the observed speed
+#: itself let a full brake from an observed 0.4 m/s (0.4 m/s per 0.04 s step at a_max = 10)
+#: reverse the true, slightly slower car by 6e-15 m/s.
+SPEED_ROUNDING = 2.0**-22
+#: Relative slack of the standstill rule's stopping deceleration (it absorbs the float32
+#: rounding of the action that carries it).
 STOP_SLACK = 1e-5
 #: Below this speed (m/s) the standstill rule coasts (a = 0) instead of braking the rest away:
 #: the geometric approach to 0 would otherwise reach float32's denormals and round below 0.
@@ -70,14 +77,25 @@ def unsafe_next(
     return s_lead - s_ego < limit
 
 
+#: The shield's default margin, metres. The shield reads the state from the float32
+#: observation, so ``gap`` and the speeds it rebuilds are off by up to ``2**-24`` of their
+#: size (about 3e-5 m of gap at 500 m, and 2.4e-6 m/s of speed at 40 m/s, which moves eq. (12)
+#: by ``(v / a_max + delta) dv``, about 2e-5 m): braking exactly at eq. (12)'s boundary can then
+#: end a rounding error inside it (a leader braking at ``a_max`` keeps the state on the
+#: boundary). One millimetre covers that bound twentyfold and is nothing on the road.
+DEFAULT_MARGIN = 1e-3
+
+
 def shielded(
-    policy: Any, *, margin: float = 0.0, params: CarFollowingParams = DEFAULT_PARAMS
+    policy: Any, *, margin: float = DEFAULT_MARGIN, params: CarFollowingParams = DEFAULT_PARAMS
 ) -> Policy:
     """Wrap ``policy`` (an SB3 model or a batched callable) in the safety shield above.
 
     Args:
         policy: The policy to guard; SB3 models act deterministically.
-        margin: Extra distance in metres added to eq. (12) before the shield brakes.
+        margin: Extra distance in metres added to eq. (12) before the shield brakes
+            (:data:`DEFAULT_MARGIN` covers the observation's float32 rounding; with 0 the
+            shield rides the boundary and rounding can put it a hair inside).
         params: The world constants (``a_max``, ``delta``, ``dt``, acceleration bounds).
 
     Returns:
@@ -96,11 +114,11 @@ def shielded(
             params.ego_accel_bounds[0],
             wanted,
         )
-        # the observed speed is float32-rounded: stop a hair above 0 rather than below it
-        stopping = np.where(
-            v_ego > STOP_SPEED, -np.maximum(v_ego, 0.0) * (1.0 - STOP_SLACK) / params.dt, 0.0
-        )
-        accel = np.where(v_ego + accel * params.dt < 0.0, stopping, accel)
+        # the observed speed is float32-rounded, the true one at least v_low: the standstill
+        # rule tests and brakes from v_low, so it stops a hair above 0 rather than below it
+        v_low = np.maximum(v_ego, 0.0) * (1.0 - SPEED_ROUNDING)
+        stopping = np.where(v_low > STOP_SPEED, -v_low * (1.0 - STOP_SLACK) / params.dt, 0.0)
+        accel = np.where(v_low + accel * params.dt < 0.0, stopping, accel)
         return accel_to_action(accel, params.ego_accel_bounds).reshape(-1, 1).astype(np.float32)
 
     return guarded

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frarl.car_following.envs.dynamics import CarFollowingParams, Outcome, start_gap_floor
+from frarl.car_following.envs.dynamics import (
+    OBSERVATION_SCALE,
+    CarFollowingParams,
+    Outcome,
+    action_to_accel,
+    start_gap_floor,
+)
 from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.scenarios.heldout import FAMILIES, heldout_families, heldout_family
 from frarl.car_following.scenarios.random import random_scenarios
@@ -93,3 +99,22 @@ def test_heldout_study_takes_only_finished_runs(tmp_path):
         for file in files:
             (run / file).write_text("x")
     assert run_folders(tmp_path) == [tmp_path / "ba_done" / "seed_0"]
+
+
+def test_shield_never_reverses_a_car_its_float32_observation_rounds_up():
+    # true speeds around one full-brake step (a_max dt = 0.4 m/s) and near standstill, observed
+    # as the env observes them (float32, then divided by the scale in float32): the true speed
+    # may be below the observed one, and the shield's action must not take it below 0
+    params = CarFollowingParams()
+    bounds = params.ego_accel_bounds
+    v_true = np.concatenate([0.4 + np.linspace(-1e-6, 1e-6, 2001), np.geomspace(1e-9, 1.0, 2001)])
+    features = np.zeros((len(v_true), 5), dtype=np.float32)
+    features[:, 0] = 1.0  # 1 m behind a leader at the same speed: the distance rule brakes
+    features[:, 2] = v_true
+    obs = features / OBSERVATION_SCALE
+    action = shielded(full_throttle, params=params)(obs)
+    accel = action_to_accel(action.astype(np.float64).reshape(-1), bounds)
+    assert (v_true + accel * params.dt >= 0.0).all()
+    # the test can fail: testing the rule on the observed speed reverses some of these cars
+    v_obs = obs[:, 2].astype(np.float64) * 30.0
+    assert (v_true + bounds[0] * params.dt < 0.0)[v_obs + bounds[0] * params.dt >= 0.0].any()
