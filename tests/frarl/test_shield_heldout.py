@@ -109,7 +109,7 @@ def test_shield_never_reverses_a_car_its_float32_observation_rounds_up():
     bounds = params.ego_accel_bounds
     v_true = np.concatenate([0.4 + np.linspace(-1e-6, 1e-6, 2001), np.geomspace(1e-9, 1.0, 2001)])
     features = np.zeros((len(v_true), 5), dtype=np.float32)
-    features[:, 0] = 1.0  # 1 m behind a leader at the same speed: the distance rule brakes
+    features[:, 0] = 0.1  # 10 cm behind a leader at the same speed: the distance rule brakes
     features[:, 2] = v_true
     obs = features / OBSERVATION_SCALE
     action = shielded(full_throttle, params=params)(obs)
