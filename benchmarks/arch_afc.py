@@ -21,10 +21,11 @@ import argparse
 import json
 import platform
 import shlex
-import statistics
 import sys
 import time
 from pathlib import Path
+
+from run_summary import summarise_runs
 
 from mtlfalsify.falsify import falsify
 from mtlfalsify.resources import SPECS_DIR
@@ -48,23 +49,11 @@ def run_row(spec_name, method, runs, budget):
         falsify(system, spec, space, method=method, budget=budget, seed=seed)
         for seed in range(runs)
     ]
-    hits = [r.simulations_to_falsification for r in results if r.falsified]
-    simulations = sum(r.simulations for r in results)
     return {
         "spec": spec_name,
         "instance": SPECS[spec_name],
         "method": method,
-        "runs": runs,
-        "falsified": len(hits),
-        "mean_simulations": statistics.fmean(hits) if hits else None,
-        "median_simulations": statistics.median(hits) if hits else None,
-        "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
-        "robustness_per_run": [r.robustness for r in results],
-        "ms_per_simulation": {
-            "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
-            "monitor": 1e3 * sum(r.robustness_time for r in results) / simulations,
-        },
-        "wall_time_s": sum(r.wall_time for r in results),
+        **summarise_runs(results),
     }
 
 

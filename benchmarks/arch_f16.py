@@ -27,10 +27,11 @@ import argparse
 import json
 import platform
 import shlex
-import statistics
 import sys
 import time
 from pathlib import Path
+
+from run_summary import summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
@@ -55,22 +56,10 @@ def run_row(altitude, method, runs, budget):
         falsify(system, spec, space, method=method, budget=budget, seed=seed)
         for seed in range(runs)
     ]
-    hits = [r.simulations_to_falsification for r in results if r.falsified]
-    simulations = sum(r.simulations for r in results)
     return {
         "altitude": altitude,
         "method": method,
-        "runs": runs,
-        "falsified": len(hits),
-        "mean_simulations": statistics.fmean(hits) if hits else None,
-        "median_simulations": statistics.median(hits) if hits else None,
-        "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
-        "robustness_per_run": [r.robustness for r in results],
-        "ms_per_simulation": {
-            "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
-            "monitor": 1e3 * sum(r.robustness_time for r in results) / simulations,
-        },
-        "wall_time_s": sum(r.wall_time for r in results),
+        **summarise_runs(results),
     }
 
 

@@ -26,12 +26,12 @@ import argparse
 import json
 import platform
 import shlex
-import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from run_summary import summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
@@ -109,32 +109,20 @@ def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,),
 
 
 def summarise(spec_name, method, results):
-    hits = [r.simulations_to_falsification for r in results if r.falsified]
-    simulations = sum(r.simulations for r in results)
+    """One table row: the runs' ARCH summary with the spec, method and FalCAuN 2026 ratio."""
+    row = summarise_runs(results)
     return {
         "spec": spec_name,
         "method": method,
-        "runs": len(results),
-        "falsified": len(hits),
-        "mean_simulations": statistics.fmean(hits) if hits else None,
-        "median_simulations": statistics.median(hits) if hits else None,
-        "simulations_per_run": [r.simulations_to_falsification or r.simulations for r in results],
-        "corners": results[0].corners,
-        "ratio_to_falcaun_2026": _ratio(spec_name, hits),
-        "min_robustness": min(r.robustness for r in results),
-        "ms_per_simulation": {
-            "simulator": 1e3 * sum(r.simulation_time for r in results) / simulations,
-            "monitor": 1e3 * sum(r.robustness_time for r in results) / simulations,
-            "falsifier": 1e3 * sum(r.falsifier_time for r in results) / simulations,
-        },
-        "wall_time_s": sum(r.wall_time for r in results),
+        **row,
+        "ratio_to_falcaun_2026": _ratio(spec_name, row["mean_simulations"]),
     }
 
 
-def _ratio(spec, hits):
+def _ratio(spec, mean):
     """Our mean simulations over FalCAuN 2026's, None where either has no mean."""
     published = FALCAUN_ARCH2026.get(spec, (None, None, None))[2]
-    return statistics.fmean(hits) / published if hits and published else None
+    return mean / published if mean is not None and published else None
 
 
 def _published(table, spec):
