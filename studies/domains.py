@@ -73,6 +73,8 @@ class Domain:
         n_envs: Training envs; ``ppo`` SB3 PPO keywords beyond ``MlpPolicy`` and the seed.
         frarl: ``frarl.FrarlCallback`` keywords of the round (schedule, budget, pool); the
             method, warm-up (a quarter of the steps), seed, log and certificate are the study's.
+        adversary_spaces: The search spaces FRARL's rounds attack in turn (None: ``space``
+            alone); the measurement always attacks ``space``.
     """
 
     name: str
@@ -95,6 +97,7 @@ class Domain:
             "pool_size": 50,
         }
     )
+    adversary_spaces: Callable[[], list[Any]] | None = None
 
 
 def builtin_domains() -> dict[str, Domain]:
@@ -109,6 +112,7 @@ def builtin_domains() -> dict[str, Domain]:
         "lane_keeping": Domain(
             "lane_keeping", "frarl/LaneKeeping-v0", lane_keeping.SPEC_PATH, "in_lane",
             lane_keeping.search_space, lane_keeping.held_out_scenarios,
+            adversary_spaces=lane_keeping.adversary_spaces,
         ),
     }  # fmt: skip
 
@@ -234,8 +238,9 @@ def frarl_callback(
         def _on_step(self) -> bool:
             return True  # past the certificate too: the study compares equal steps
 
+    spaces = domain.adversary_spaces() if domain.adversary_spaces else domain.space()
     return Watched(
-        str(domain.spec), domain.space(), spec_name=domain.spec_name,
+        str(domain.spec), spaces, spec_name=domain.spec_name,
         method=list(PORTFOLIO) if method == "frarl" else "cross-entropy",
         warmup_steps=steps // 4, seed=seed, log_csv=log, certify_rounds=certify, **domain.frarl,
     )  # fmt: skip

@@ -115,8 +115,9 @@ def search_space(
     control_points: int = 8,
     offset_bound: float = 0.3,
     heading_bound: float = 0.02,
+    interpolation: str = "pchip",
 ) -> SearchSpace:
-    """The falsifier's space: the initial offset and heading, curvature and wind (pchip).
+    """The falsifier's space: the initial offset and heading, curvature and wind (pchip default).
 
     Curvature within +-0.02 1/m (radius >= 50 m, 8 m/s^2 at 20 m/s: the dry-road friction
     limit, beyond the naturalistic roads; an adversary's envelope, in which
@@ -128,12 +129,24 @@ def search_space(
             "heading0": (-heading_bound, heading_bound),
         },
         inputs={
-            "curvature": InputSignal((-curvature_bound, curvature_bound), control_points, "pchip"),
-            "wind": InputSignal((-wind_bound, wind_bound), control_points, "pchip"),
+            "curvature": InputSignal((-curvature_bound, curvature_bound), control_points,
+                                     interpolation),
+            "wind": InputSignal((-wind_bound, wind_bound), control_points, interpolation),
         },
         horizon=STEPS * DT,
         dt=DT,
     )  # fmt: skip
+
+
+def adversary_spaces() -> list[SearchSpace]:
+    """The spaces a FRARL adversary attacks in turn: :func:`search_space`, smooth and stepped.
+
+    The first is :func:`search_space` (pchip); the second has the same bounds and knots,
+    piecewise constant (steps of curvature and wind at 8 instants). A policy hardened
+    against smooth signals alone was broken by steps (docs/frarl_domains.md);
+    :func:`reference_controller` keeps the lane under both.
+    """
+    return [search_space(), search_space(interpolation="constant")]
 
 
 def road_curvature(

@@ -245,3 +245,14 @@ def test_the_reference_controller_keeps_the_lane_on_the_whole_space():
     )
     assert report["violation_rate"] == 0.0
     assert report["min_robustness"] > 0.2
+
+
+def test_the_adversary_attacks_smooth_and_stepped_signals_of_one_box():
+    smooth, stepped = lk.adversary_spaces()
+    assert smooth.inputs == lk.search_space().inputs
+    for name, signal in stepped.inputs.items():
+        assert signal.interpolation == "constant"
+        assert signal.bounds == smooth.inputs[name].bounds
+    assert stepped.initial == smooth.initial
+    spec = load(str(lk.SPEC_PATH))
+    frarl.check_scenario_env("frarl/LaneKeeping-v0", [smooth, stepped], spec)
