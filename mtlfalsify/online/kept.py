@@ -32,27 +32,53 @@ class KeptSamples:
         signals: The signal names, in column order.
         rows: Values per signal and sample (1, or B for a batch).
         limit: The count at which :attr:`due` turns true (the owner forgets or syncs).
+        batched: Samples of a batch (``(B,)`` arrays, B possibly 1), not of one stream.
     """
 
-    def __init__(self, signals: tuple[str, ...], rows: int, limit: int) -> None:
+    def __init__(
+        self, signals: tuple[str, ...], rows: int, limit: int, batched: bool = False
+    ) -> None:
         self.signals = signals
         self.rows = rows
+        self.batched = batched
+        self._columns = tuple((1 + j, name) for j, name in enumerate(signals))  # (one stream)
         self.base = 0
         self.meta = np.zeros(2, np.int64)
-        self.meta[LIMIT] = limit
-        self.table = np.empty((min(limit, 64), 1 + len(signals) * rows))
+        self._meta = memoryview(self.meta)  # (Python ints in and out, without numpy scalars)
+        self._meta[LIMIT] = limit
         self.header: NDArray[np.int64] | None = None  # the compiled step's, if any
         self.slot = 0  # where the table's address and size go in the header
+        self._place(np.empty((min(limit, 64), 1 + len(signals) * rows)))
 
     @property
     def count(self) -> int:
         """Rows kept."""
-        return int(self.meta[COUNT])
+        return self._meta[COUNT]
 
     @property
     def due(self) -> bool:
         """Whether the count has reached the limit."""
-        return bool(self.meta[COUNT] >= self.meta[LIMIT])
+        meta = self._meta
+        return meta[COUNT] >= meta[LIMIT]
+
+    def __getstate__(self) -> dict:
+        """The state without the memoryviews (remade by :meth:`__setstate__`)."""
+        state = self.__dict__.copy()
+        del state["_meta"], state["_rows"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        """:meth:`__getstate__`'s state, with the views remade over its own arrays."""
+        self.__dict__.update(state)
+        self._meta = memoryview(self.meta)
+        self._rows = memoryview(self.table)
+
+    def _place(self, table: FloatArray) -> None:
+        """Keep the rows in ``table`` from now on (a memoryview for one-row writes)."""
+        self.table = table
+        self._rows = memoryview(table)
+        self._capacity = table.shape[0]
+        self.publish()
 
     def publish(self) -> None:
         """Write the table's address and capacity into the compiled step's header."""
@@ -70,28 +96,42 @@ class KeptSamples:
             capacity *= 2
         table = np.empty((capacity, self.table.shape[1]))
         table[:count] = self.table[:count]
-        self.table = table
-        self.publish()
+        self._place(table)
 
-    def append(self, time: float, sample: dict) -> None:
-        """Keep one sample (values: floats, or ``(B,)`` arrays for a batch)."""
-        self.reserve(1)
-        row = self.table[self.count]
-        row[0] = time
+    def append(self, time: float, sample: dict) -> bool:
+        """Keep one sample (values: floats, or ``(B,)`` arrays for a batch).
+
+        Returns:
+            :attr:`due` after it.
+        """
+        meta = self._meta
+        count = meta[COUNT]
+        if count == self._capacity:
+            self.reserve(1)
         rows = self.rows
-        for j, name in enumerate(self.signals):
-            row[1 + j * rows : 1 + (j + 1) * rows] = sample[name]
-        self.meta[COUNT] += 1
+        if not self.batched:  # (floats: through the memoryview, one store each)
+            table = self._rows
+            table[count, 0] = time
+            for column, name in self._columns:
+                table[count, column] = sample[name]
+        else:
+            row = self.table[count]
+            row[0] = time
+            for j, name in enumerate(self.signals):
+                row[1 + j * rows : 1 + (j + 1) * rows] = sample[name]
+        meta[COUNT] = count + 1
+        return count + 1 >= meta[LIMIT]
 
     def extend(self, times: FloatArray, chunk: dict[str, FloatArray]) -> None:
         """Keep a chunk of one stream: ``times`` ``(K,)``, each signal ``(K,)``."""
+        assert not self.batched, "a batch keeps its samples one at a time"
         self.reserve(times.size)
         count = self.count
         rows = self.table[count : count + times.size]
         rows[:, 0] = times
         for j, name in enumerate(self.signals):
             rows[:, 1 + j] = chunk[name]
-        self.meta[COUNT] += times.size
+        self._meta[COUNT] = count + times.size
 
     def skip(self, count: int) -> None:
         """Keep none of the next ``count`` samples (all before the first one still needed)."""
@@ -109,8 +149,8 @@ class KeptSamples:
             self.table[: count - drop] = self.table[drop:count]
             self.base += drop
             count -= drop
-            self.meta[COUNT] = count
-        self.meta[LIMIT] = count + limit
+            self._meta[COUNT] = count
+        self._meta[LIMIT] = count + limit
 
     def take(self, limit: int) -> tuple[FloatArray, dict[str, FloatArray]]:
         """Every kept sample as a chunk (times, signals ``(K,)`` or ``(B, K)``); none remain.
@@ -124,8 +164,8 @@ class KeptSamples:
         chunk = {}
         for j, name in enumerate(self.signals):
             values = table[:, 1 + j * rows : 1 + (j + 1) * rows]
-            chunk[name] = values[:, 0].copy() if rows == 1 else np.ascontiguousarray(values.T)
+            chunk[name] = np.ascontiguousarray(values.T) if self.batched else values[:, 0].copy()
         self.base += count
-        self.meta[COUNT] = 0
-        self.meta[LIMIT] = limit
+        self._meta[COUNT] = 0
+        self._meta[LIMIT] = limit
         return times, chunk

@@ -66,6 +66,9 @@ _NUMBERS = frozenset(
     (int, np.float64, np.float32, np.float16, *(np.dtype(code).type for code in "bhilqBHILQ"))
 )
 
+#: The native float64 dtype (one object: ``is`` instead of a comparison that converts).
+_FLOAT64 = np.dtype(np.float64)
+
 #: What :meth:`OnlineMonitor.status` answers.
 STATUSES = ("violated", "satisfied", "open")
 
@@ -191,6 +194,7 @@ class OnlineMonitor:
         self._emitted = 0
         # root verdicts returned so far (by any path; the compiled step counts its own)
         self._counts = np.zeros(1, np.int64)
+        self._count_view = memoryview(self._counts)  # (Python ints, not numpy scalars)
         self._first: FloatArray | None = None  # root value at sample 0, once final
         self._last_time = -math.inf
         # update() stages samples and evaluates them ``block`` at a time
@@ -206,7 +210,7 @@ class OnlineMonitor:
         self._lazy = self._fast is not None and not plan.reads_past
         self._offset = 0
         # the samples the fast path took, for the chunk engine (from absolute sample base)
-        self._kept = KeptSamples(self.signals, rows, self._sync_block)
+        self._kept = KeptSamples(self.signals, rows, self._sync_block, batched=batch is not None)
         self._fast_last = -math.inf  # (the Python nodes'; the compiled engine knows its own)
         # the compiled engine's per-sample call (made at its first sample or chunk)
         self._stepper: Stepper | None = None
@@ -226,16 +230,22 @@ class OnlineMonitor:
         state = self.__dict__.copy()
         state.pop("update", None)  # (the function bound to this monitor's arrays)
         state["_stepper"] = None
+        del state["_count_view"]  # (memoryviews neither copy nor pickle: remade)
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        """:meth:`__getstate__`'s state, with the views remade over its own arrays."""
+        self.__dict__.update(state)
+        self._count_view = memoryview(self._counts)
 
     @property
     def _delivered(self) -> int:
         """Root verdicts returned so far, by any path."""
-        return int(self._counts[0])
+        return self._count_view[0]
 
     @_delivered.setter
     def _delivered(self, count: int) -> None:
-        self._counts[0] = count
+        self._count_view[0] = count
 
     # ------------------------------------------------------------------ feeding
 
@@ -324,11 +334,11 @@ class OnlineMonitor:
             return self._update_slow(time, signals)
         fast.sample = sample
         # ---- valid: keep it for the chunk engine, then step the fast nodes
-        self._kept.append(t, sample)
+        due = self._kept.append(t, sample)
         self._fast_last = t
         out = fast.step(t)
         verdicts = self._fast_verdicts(out) if out else self._empty
-        return self._after_fast_step(verdicts)
+        return self._after_fast_step(verdicts, due)
 
     def _update_scalar(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
         """:meth:`_update_fast` for one stream, with Python floats only (the common case)."""
@@ -346,21 +356,22 @@ class OnlineMonitor:
         except TraceError:
             return self._update_slow(time, signals)
         fast.sample = signals
-        self._kept.append(t, signals)
+        due = self._kept.append(t, signals)
         self._fast_last = t
         out = fast.step(t)
         verdicts = self._empty
         if out:
             first = fast.root.done - 1
-            if len(out) == 1 and first >= self._delivered and first:  # the steady state
+            delivered = self._count_view  # (the _delivered property, without its calls)
+            if len(out) == 1 and first >= delivered[0] and first:  # the steady state
                 times, values = np.empty(1), np.empty(1)
                 times[0] = fast.time_at(first)
                 values[0] = out[0]
-                self._delivered = first + 1
+                delivered[0] = first + 1
                 verdicts = _verdicts(times, values)
             else:
                 verdicts = self._fast_verdicts(out)
-        return self._after_fast_step(verdicts)
+        return self._after_fast_step(verdicts, due)
 
     def _update_converted(self, time: object, signals: Mapping[str, object]) -> Verdicts:
         """:meth:`update` on the compiled engine, for a sample its inline path did not take.
@@ -442,10 +453,10 @@ class OnlineMonitor:
             return self._update_slow(time, signals)
         return self.update(time, **signals)
 
-    def _after_fast_step(self, verdicts: Verdicts) -> Verdicts:
-        """Trim the fast nodes, hand kept samples to the chunk engine when due, deliver."""
+    def _after_fast_step(self, verdicts: Verdicts, due: bool) -> Verdicts:
+        """Trim the fast nodes, hand kept samples to the chunk engine when ``due``, deliver."""
         self._fast.maybe_trim()
-        if self._kept.due:
+        if due:
             self._forget_kept() if self._lazy else self._flush()
         if self._pending is not self._empty:
             return self._deliver(verdicts)
@@ -640,7 +651,7 @@ class OnlineMonitor:
         chunk = {}
         for name in fast.signals:  # the common case in one compiled pass (fast.valid_chunk)
             values = signals.get(name)
-            if values.__class__ is not np.ndarray or values.dtype != np.float64:
+            if values.__class__ is not np.ndarray or values.dtype is not _FLOAT64:
                 try:  # (anything unusual: the chunk engine's validation names it)
                     values = _real_array(values, "", "")
                 except TraceError:

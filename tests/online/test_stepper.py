@@ -212,13 +212,14 @@ def test_kept_table_forgets_skips_grows_and_takes():
     assert kept.base == 10
 
 
-def test_kept_table_of_a_batch_takes_streams_as_rows():
-    kept = KeptSamples(("x",), 2, limit=8)
-    kept.append(0.0, {"x": np.array([1.0, 2.0])})
-    kept.append(1.0, {"x": np.array([3.0, 4.0])})
+@pytest.mark.parametrize("streams", [1, 2])
+def test_kept_table_of_a_batch_takes_streams_as_rows(streams):
+    kept = KeptSamples(("x",), streams, limit=8, batched=True)
+    kept.append(0.0, {"x": np.arange(1.0, 1.0 + streams)})
+    kept.append(1.0, {"x": np.arange(3.0, 3.0 + streams)})
     times, chunk = kept.take(limit=8)
     assert times.tolist() == [0.0, 1.0]
-    assert chunk["x"].tolist() == [[1.0, 3.0], [2.0, 4.0]]  # (B, K)
+    assert chunk["x"].tolist() == [[1.0, 3.0], [2.0, 4.0]][:streams]  # (B, K)
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
