@@ -38,10 +38,9 @@ from frarl.counterexamples import CounterexamplePool, collect_counterexamples
 from frarl.gym_loop import model_closed_loop, torch_threads
 from frarl.portfolio import Portfolio, members
 from frarl.replay import replay_set, space_bounds
+from frarl.scenario_env import POOL_HOOK
 from mtlfalsify.errors import ConfigError, MtlError
 from mtlfalsify.falsify.space import SearchSpace
-
-POOL_HOOK = "set_scenario_pool"
 
 
 def load_spec(spec: Any, name: str | None = None) -> Any:
@@ -313,15 +312,37 @@ class FrarlCallback(BaseCallback):
         """Check the env, the spaces and the spec together (:func:`frarl.check_scenario_env`).
 
         One candidate of every search space through the closed loop the rounds falsify, and
-        one reset of a copy of the first training env: unknown or unread scenario names,
-        missing signals, a step that is not the space's, a scenario that does not replay, or
-        spaces that do not fit the policy raise before the first step.
+        one reset of the first training env (a copy, or a ``SubprocVecEnv``'s sub-env 0
+        itself before step 0, after which the training envs are reset again): unknown or
+        unread scenario names, missing signals, a step that is not the space's, a scenario
+        that does not replay, or spaces that do not fit the policy raise before the first
+        step.
         """
-        from frarl.env_checker import check_scenario_env
+        from frarl.env_checker import check_scenario_env, in_other_processes
 
+        fresh = self.model.num_timesteps == 0
         check_scenario_env(
-            self.training_env, self.spaces, self.spec, model=self.model, env_fn=self.env_fn
+            self.training_env,
+            self.spaces,
+            self.spec,
+            model=self.model,
+            env_fn=self.env_fn,
+            reset_remote_env=fresh,
         )
+        if fresh and in_other_processes(self.training_env):
+            self._reset_training_envs()
+
+    def _reset_training_envs(self) -> None:
+        """Reset the training envs again after the check reset one in its process.
+
+        As SB3's ``_setup_learn`` does before step 0: the policy's first observation is the
+        envs' (through their VecEnv wrappers), and every env starts an episode.
+        """
+        model = self.model
+        model._last_obs = self.training_env.reset()
+        model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
+        if getattr(model, "_vec_normalize_env", None) is not None:
+            model._last_original_obs = model._vec_normalize_env.get_original_obs()
 
     def _check_falsifier(self) -> None:
         """Fail at the start of training, not at the first round after the warm-up.

@@ -20,10 +20,13 @@ in this order:
 4. **signals**: the closed loop's trace has every signal the spec reads, finite everywhere;
 5. **replay**: simulating the same candidate again gives the same trace, sample for sample
    (the falsifier's counterexample must replay in training);
-6. **training reset**: a copy of the first training env (a ``DummyVecEnv``'s, when it can be
-   deep-copied), reset with the candidate in ``options["scenario"]`` and again through its
-   ``set_scenario_pool`` hook (as training plays a pooled counterexample), starts with the
-   signals the closed loop starts with.
+6. **training reset**: the first training env, reset with the candidate in
+   ``options["scenario"]`` and again through its ``set_scenario_pool`` hook (as training
+   plays a pooled counterexample), starts with the signals the closed loop starts with: a
+   deep copy of a ``DummyVecEnv``'s first env (skipped when it cannot be copied), or a
+   ``SubprocVecEnv``'s sub-env 0 itself through ``env_method`` (its envs live in other
+   processes, so there is nothing to copy: the check leaves it in that episode with no pool,
+   and :class:`frarl.FrarlCallback` resets the training envs again before step 0).
 
 Each misfit raises :class:`ScenarioEnvError` with a sentence that names the fix.
 
@@ -35,6 +38,7 @@ Each misfit raises :class:`ScenarioEnvError` with a sentence that names the fix.
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
@@ -49,7 +53,7 @@ from frarl.gym_loop import (
     model_closed_loop,
     unwrap_vec_env,
 )
-from frarl.scenario_env import scenario_row
+from frarl.scenario_env import POOL_HOOK, scenario_row
 from mtlfalsify.errors import ConfigError, TraceError
 from mtlfalsify.falsify.space import SearchSpace
 from mtlfalsify.trace import Trace
@@ -147,6 +151,7 @@ def check_scenario_env(
     env_fn: Callable[[], gym.Env] | None = None,
     spec_name: str | None = None,
     seed: int = 0,
+    reset_remote_env: bool = True,
 ) -> None:
     """Check that ``env``, ``space`` and ``spec`` make a falsification problem (module doc).
 
@@ -160,6 +165,9 @@ def check_scenario_env(
         env_fn: Builds one scenario env for the closed loop, as for :class:`FrarlCallback`.
         spec_name: The spec inside the file when ``spec`` is a path.
         seed: Draws the candidate of each space.
+        reset_remote_env: Whether check 6 may reset sub-env 0 of a VecEnv whose envs live in
+            other processes (a ``SubprocVecEnv``), which leaves it in the checked episode:
+            reset the VecEnv before stepping it. False skips check 6 there with a warning.
 
     Raises:
         ScenarioEnvError: On the first misfit, with a sentence naming the fix.
@@ -191,7 +199,9 @@ def check_scenario_env(
         _check_signals(first, spec, label)
         _check_replay(first, _simulate(system, x0, inputs, one, label), label)
         if copies is not None:
-            _check_training_reset(venv, first, {**x0, **inputs}, label, system.seed)
+            _check_training_reset(
+                venv, first, {**x0, **inputs}, label, system.seed, reset_remote_env
+            )
 
 
 def scenario_names(space: SearchSpace) -> list[str]:
@@ -398,46 +408,116 @@ def _check_replay(first: Trace, again: Trace, label: str) -> None:
             )
 
 
-def _check_training_reset(
-    venv: VecEnv, trace: Trace, scenario: Mapping[str, np.ndarray], label: str, seed: int
-) -> None:
-    """A copy of the first training env starts the candidate as the closed loop does (6)."""
-    envs = getattr(unwrap_vec_env(venv), "envs", None)
-    if not envs:
-        return  # a SubprocVecEnv's envs live in other processes: nothing to copy here
-    try:
-        twin = copy.deepcopy(envs[0])
-    except Exception:  # an env holding a window, a socket, ...: the check is skipped
-        return
-    row = scenario_row(scenario, 0)
-    starts: dict[str, Callable[[], Any]] = {
-        "options['scenario']": lambda: twin.reset(seed=seed, options={"scenario": row})
+def in_other_processes(venv: VecEnv) -> bool:
+    """Whether ``venv``'s envs live in other processes (a ``SubprocVecEnv``: no ``envs`` here)."""
+    return not getattr(unwrap_vec_env(venv), "envs", None)
+
+
+Start = Callable[[], tuple[Any, dict[str, Any]]]
+
+
+def _local_starts(
+    env: gym.Env, row: Mapping[str, Any], pool: Mapping[str, np.ndarray], seed: int
+) -> dict[str, Start]:
+    """The two ways a training env in this process starts a scenario (check 6)."""
+    starts: dict[str, Start] = {
+        "options['scenario']": lambda: env.reset(seed=seed, options={"scenario": row})
     }
     try:
-        hook = twin.get_wrapper_attr("set_scenario_pool")
+        hook = env.get_wrapper_attr(POOL_HOOK)
     except AttributeError:
-        hook = None
-    if hook is not None:
+        return starts
 
-        def pooled() -> Any:
-            hook({k: np.asarray(v)[:1] for k, v in scenario.items()}, 1.0)
-            return twin.reset(seed=seed)
+    def pooled() -> tuple[Any, dict[str, Any]]:
+        hook(pool, 1.0)
+        return env.reset(seed=seed)
 
-        starts["set_scenario_pool"] = pooled
-    for how, start in starts.items():
+    starts[POOL_HOOK] = pooled
+    return starts
+
+
+def _remote_starts(
+    base: VecEnv, row: Mapping[str, Any], pool: Mapping[str, np.ndarray], seed: int
+) -> dict[str, Start]:
+    """The same starts on sub-env 0 of a VecEnv in other processes, through ``env_method``.
+
+    The pooled start sets the pool back to none afterwards, so the env plays its own
+    scenarios until FRARL's callback hands it the real pool.
+    """
+
+    def reset(**kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        result: tuple[Any, dict[str, Any]] = base.env_method("reset", indices=[0], **kwargs)[0]
+        return result
+
+    starts: dict[str, Start] = {
+        "options['scenario']": lambda: reset(seed=seed, options={"scenario": dict(row)})
+    }
+    if not base.has_attr(POOL_HOOK):
+        return starts
+
+    def pooled() -> tuple[Any, dict[str, Any]]:
+        base.env_method(POOL_HOOK, dict(pool), 1.0, indices=[0])
         try:
-            _, info = start()
-        except Exception as exc:
-            who = f"the training env's reset (through {how})"
-            raise _raised(exc, who, list(row), label) from exc
-        signals = info.get("signals") or {}
-        for name in trace.names:
-            ours, theirs = float(trace[name][0, 0]), signals.get(name)
-            if theirs is None or not np.isclose(float(theirs), ours, rtol=1e-9, atol=1e-12):
-                raise ScenarioEnvError(
-                    f"the training env starts a scenario of {label} (through {how}) with "
-                    f"{name} = {theirs}, the falsifier's closed loop with {ours}: the loop's "
-                    "env copies must be the training env (pass env_fn= building it) and it "
-                    "must play the scenario it is given"
-                )
-    twin.close()
+            return reset(seed=seed)
+        finally:
+            base.env_method(POOL_HOOK, None, indices=[0])
+
+    starts[POOL_HOOK] = pooled
+    return starts
+
+
+def _check_training_reset(
+    venv: VecEnv,
+    trace: Trace,
+    scenario: Mapping[str, np.ndarray],
+    label: str,
+    seed: int,
+    reset_remote_env: bool,
+) -> None:
+    """The first training env starts the candidate as the closed loop does (check 6).
+
+    A ``DummyVecEnv``'s first env is deep-copied and the copy reset; a VecEnv whose envs
+    live in other processes has nothing to copy here, so its sub-env 0 itself is reset
+    through ``env_method`` (with ``reset_remote_env``; the check is skipped with a warning
+    otherwise) and left in that episode: reset the VecEnv before stepping it.
+    """
+    base = unwrap_vec_env(venv)
+    row = scenario_row(scenario, 0)
+    pool = {k: np.asarray(v)[:1] for k, v in scenario.items()}
+    twin = None
+    if in_other_processes(venv):
+        if not reset_remote_env:
+            warnings.warn(
+                f"check 6 (training reset) skipped: the envs of the {type(base).__name__} "
+                "live in other processes and were not to be reset; it ran when training "
+                "started",
+                stacklevel=3,
+            )
+            return
+        starts = _remote_starts(base, row, pool, seed)
+    else:
+        try:
+            twin = copy.deepcopy(base.envs[0])  # type: ignore[attr-defined]
+        except Exception:  # an env holding a window, a socket, ...: the check is skipped
+            return
+        starts = _local_starts(twin, row, pool, seed)
+    try:
+        for how, start in starts.items():
+            try:
+                _, info = start()
+            except Exception as exc:
+                who = f"the training env's reset (through {how})"
+                raise _raised(exc, who, list(row), label) from exc
+            signals = info.get("signals") or {}
+            for name in trace.names:
+                ours, theirs = float(trace[name][0, 0]), signals.get(name)
+                if theirs is None or not np.isclose(float(theirs), ours, rtol=1e-9, atol=1e-12):
+                    raise ScenarioEnvError(
+                        f"the training env starts a scenario of {label} (through {how}) with "
+                        f"{name} = {theirs}, the falsifier's closed loop with {ours}: the "
+                        "loop's env copies must be the training env (pass env_fn= building "
+                        "it) and it must play the scenario it is given"
+                    )
+    finally:
+        if twin is not None:
+            twin.close()

@@ -22,8 +22,10 @@ and a run continued from its saved models resumes inside its round (:func:`learn
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -64,6 +66,8 @@ class InputControlledVecEnv(VecEnvWrapper):
     ) -> None:
         if role not in ROLES:
             raise ConfigError(f"role must be one of {ROLES}, got {role!r}")
+        #: The search space the inputs come from (what :func:`learn` checks), or None.
+        self.space = inputs if isinstance(inputs, SearchSpace) else None
         if isinstance(inputs, SearchSpace):
             inputs = {name: signal.bounds for name, signal in inputs.inputs.items()}
         if not inputs:
@@ -200,6 +204,10 @@ def learn(
     protagonist_iterations: int = 10,
     adversary_iterations: int = 1,
     callback: BaseCallback | list[BaseCallback] | None = None,
+    space: SearchSpace | Sequence[SearchSpace] | None = None,
+    spec: Any = None,
+    spec_name: str | None = None,
+    env_fn: Callable[[], gym.Env] | None = None,
 ) -> Any:
     """Train ``protagonist`` against ``adversary`` with RARL's alternation (module docstring).
 
@@ -214,6 +222,13 @@ def learn(
     arguments) resumes inside the round it stopped in, without training the adversary twice;
     pass an adversary that has trained only in this schedule.
 
+    Before step 0 (a protagonist with ``num_timesteps == 0``) the protagonist's env, ``space``
+    and ``spec`` are checked as :class:`frarl.FrarlCallback` checks them
+    (:func:`frarl.check_scenario_env`, with the protagonist as the policy), so a misfit raises
+    before any training. Without a search space (``space`` None and a protagonist env built
+    from input bounds alone, as the car-following one is) nothing is checked: the bounds say
+    nothing about the scenarios the env reads.
+
     Args:
         protagonist: An SB3 on-policy model on a ``role="protagonist"`` env.
         adversary: An SB3 on-policy model on a ``role="adversary"`` env.
@@ -224,6 +239,13 @@ def learn(
         adversary_iterations: N_nu per round (paper: 1).
         callback: The protagonist's callback(s). Training stops early, as in SB3, once one
             returns False from ``on_step``.
+        space: The search space(s) to check the env against; default: the SearchSpace the
+            protagonist's :class:`InputControlledVecEnv` was built from (None if bounds).
+        spec: The spec (a :class:`mtlfalsify.Spec` or a ``.mtl`` path) whose signals the env
+            must report, or None to skip that check (RARL itself needs no spec).
+        spec_name: The spec inside the file when ``spec`` is a path.
+        env_fn: Builds one scenario env for the checked closed loop, as for
+            :class:`frarl.FrarlCallback` (default: ``gymnasium.make`` of the env's id).
 
     Returns:
         The protagonist.
@@ -231,6 +253,7 @@ def learn(
     Raises:
         ConfigError: If an iteration count is below 1, ``warmup_steps`` is negative, or a
             model's env is not an :class:`InputControlledVecEnv` of the right role.
+        ScenarioEnvError: If the env, the space, the spec and the protagonist do not fit.
     """
     if protagonist_iterations < 1 or adversary_iterations < 1 or warmup_steps < 0:
         raise ConfigError(
@@ -239,6 +262,18 @@ def learn(
     pro_env, adv_env = controlled(protagonist.get_env()), controlled(adversary.get_env())
     if (pro_env.role, adv_env.role) != ROLES:
         raise ConfigError("learn(protagonist, adversary): their envs have the roles swapped")
+    space = pro_env.space if space is None else space
+    if space is not None and protagonist.num_timesteps == 0:
+        from frarl.env_checker import check_scenario_env
+
+        check_scenario_env(
+            protagonist.get_env(),
+            space,
+            spec,
+            model=protagonist,
+            env_fn=env_fn,
+            spec_name=spec_name,
+        )
     adv_env.opponent = protagonist
     rollout = protagonist.n_steps * protagonist.get_env().num_envs
     per_round = adversary_iterations * adversary.n_steps * adversary.get_env().num_envs

@@ -30,6 +30,9 @@ import numpy as np
 
 from mtlfalsify.errors import ConfigError
 
+#: The training envs' hook that takes a scenario pool (``env_method`` calls it by this name).
+POOL_HOOK = "set_scenario_pool"
+
 
 def scenario_row(pool: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
     """Scenario ``row`` of a batched pool: floats for ``(N,)`` entries, arrays for ``(N, T)``."""

@@ -166,7 +166,7 @@ class Trainer:
         f = cfg.falsification
         self.space = SearchSpace.from_dict(f.space, KEY) if f.space else None
         self.env = user_vec_env(cfg, cfg.seed)
-        if self.space is not None and cfg.method != "frarl":  # FrarlCallback checks its own
+        if self.space is not None and cfg.method == "ppo":  # FrarlCallback, rarl.learn check
             check_scenario_env(self.env, self.space, f.spec, spec_name=spec_name(f))
         if cfg.method == "rarl":
             assert self.space is not None  # USER_ENV_NEEDS in the config checks

@@ -121,6 +121,8 @@ class RarlAdversary:
             protagonist_iterations=cfg.rarl.protagonist_iterations,
             adversary_iterations=cfg.rarl.adversary_iterations,
             callback=callback,
+            spec=cfg.falsification.spec,
+            spec_name=spec_name(cfg.falsification),
         )
 
 

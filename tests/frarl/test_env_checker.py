@@ -6,7 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import frarl
 from frarl.env_checker import ScenarioEnvError
@@ -169,3 +171,76 @@ def test_the_docs_list_exactly_the_checks_the_module_runs():
     listed = re.findall(r"^\d\. \*\*([a-z ]+)\*\*", section, flags=re.M)
     ran = re.findall(r"^\d\. \*\*([a-z ]+)\*\*", env_checker.__doc__, flags=re.M)
     assert listed == ran == ["spaces", "step", "names", "signals", "replay", "training reset"]
+
+
+class PlaysItsOwn(gym.Wrapper):
+    """A training env that drops ``options`` at reset, so it never plays a given scenario."""
+
+    def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=seed)
+
+
+def own_scenarios(env):
+    return frarl.ScenarioWrapper(PlaysItsOwn(env))
+
+
+def subprocess_pendulums(wrapper_class=frarl.ScenarioWrapper):
+    return make_vec_env(
+        "frarl/Pendulum-v0", 2, seed=0, vec_env_cls=SubprocVecEnv, wrapper_class=wrapper_class
+    )
+
+
+def test_a_subprocess_training_env_that_ignores_the_scenario():
+    venv = subprocess_pendulums(own_scenarios)
+    try:
+        with pytest.raises(
+            ScenarioEnvError,
+            match=r"the training env starts a scenario of the search space \(through "
+            r"options\['scenario'\]\) with gust = .*, the falsifier.s closed loop with ",
+        ):
+            frarl.check_scenario_env(venv, pendulum.search_space(), pendulum.SPEC_PATH)
+    finally:
+        venv.close()
+
+
+def test_check_6_resets_sub_env_0_of_a_subprocess_vec_env_and_the_callback_resets_again():
+    """The check plays the candidate on sub-env 0 itself; FrarlCallback then resets all envs."""
+    space = pendulum.search_space()
+    venv = subprocess_pendulums()
+    try:
+        frarl.check_scenario_env(venv, space, pendulum.SPEC_PATH)
+        x0, _ = space.decode(np.random.default_rng(0).random((1, space.dim)))
+        assert venv.get_attr("theta", indices=[0]) == [float(x0["theta0"][0])]
+        assert venv.get_attr("_n", indices=[0]) == [0]  # the pool set back to none
+
+        seen = {}
+
+        class Probe(BaseCallback):
+            def _on_training_start(self):
+                seen["obs"] = self.model._last_obs[:, 0].copy()
+                seen["theta"] = np.float32(venv.get_attr("theta"))
+
+            def _on_step(self):
+                return True
+
+        model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0)
+        callback = frarl.FrarlCallback(pendulum.SPEC_PATH, space)
+        model.learn(64, callback=CallbackList([callback, Probe()]))
+        assert model.num_timesteps == 64
+        assert np.array_equal(seen["obs"], seen["theta"])  # the policy saw the envs' state
+    finally:
+        venv.close()
+
+
+def test_check_6_on_a_subprocess_vec_env_is_skipped_with_a_warning_when_asked():
+    venv = subprocess_pendulums(own_scenarios)
+    try:
+        with pytest.warns(UserWarning, match=r"check 6 \(training reset\) skipped: the envs "):
+            frarl.check_scenario_env(
+                venv,
+                pendulum.search_space(),
+                pendulum.SPEC_PATH,
+                reset_remote_env=False,
+            )
+    finally:
+        venv.close()

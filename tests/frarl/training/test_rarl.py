@@ -19,11 +19,14 @@ from stable_baselines3.common.vec_env import VecMonitor
 from frarl import rarl
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 from frarl.car_following.training.data import scenario_set
+from frarl.env_checker import ScenarioEnvError
 from frarl.examples import pendulum
 from frarl.training.ppo import make_ppo, use_one_torch_thread
 from frarl.training.run_folder import RunFolder
 from frarl.training.trainer import resume, train
+from mtlfalsify import parse
 from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify import SearchSpace
 
 
 def assert_same_policy(a, b):
@@ -159,3 +162,35 @@ def test_learn_rejects_swapped_roles_and_bad_counts():
         rarl.learn(protagonist, adversary, 256, protagonist_iterations=0)
     with pytest.raises(ConfigError, match="InputControlledVecEnv"):
         rarl.learn(PPO("MlpPolicy", "Pendulum-v1", n_steps=64), adversary, 256)
+
+
+def _pair_on(space):
+    """A protagonist and an adversary on pendulums whose inputs come from ``space``."""
+    kwargs = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "seed": 0}
+    pro, adv = (
+        rarl.InputControlledVecEnv(make_vec_env("frarl/Pendulum-v0", n_envs=2, seed=0), space, r)
+        for r in rarl.ROLES
+    )
+    return PPO("MlpPolicy", pro, **kwargs), PPO("MlpPolicy", adv, **kwargs)
+
+
+def test_learn_checks_the_env_its_space_and_spec_before_step_0():
+    """rarl.learn runs frarl.check_scenario_env: each misfit raises before any step."""
+    base = pendulum.search_space()
+    wrong_step = SearchSpace(
+        initial=dict(base.initial), inputs=dict(base.inputs), horizon=5.0, dt=0.1
+    )
+    protagonist, adversary = _pair_on(wrong_step)
+    with pytest.raises(ScenarioEnvError, match=r"steps dt = 0\.05 s but the search space"):
+        rarl.learn(protagonist, adversary, 256)
+    protagonist, adversary = _pair_on(pendulum.search_space())
+    with pytest.raises(ScenarioEnvError, match=r"the spec reads \['phi'\], which the env"):
+        rarl.learn(protagonist, adversary, 256, spec=parse("G (abs(phi) < 1)"))
+    renamed = SearchSpace(
+        initial={"theta_0": (-0.1, 0.1)}, inputs=dict(base.inputs), horizon=5.0, dt=0.05
+    )
+    with pytest.raises(ScenarioEnvError, match=r"names: \['theta_0', 'gust'\]\): make the env"):
+        rarl.learn(protagonist, adversary, 256, space=renamed)
+    assert (protagonist.num_timesteps, adversary.num_timesteps) == (0, 0)
+    rarl.learn(protagonist, adversary, 128, spec=pendulum.SPEC_PATH)  # a fit passes
+    assert protagonist.num_timesteps == 128
