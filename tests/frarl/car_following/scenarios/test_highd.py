@@ -10,7 +10,7 @@ import pytest
 from frarl.car_following.scenarios.highd import highd_split, load_highd
 from mtlfalsify.errors import ConfigError
 
-FIXTURE = Path(__file__).parent.parent / "data" / "highd"
+FIXTURE = Path(__file__).parents[2] / "data" / "highd"
 
 
 @pytest.fixture(scope="module")
