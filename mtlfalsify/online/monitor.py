@@ -1155,11 +1155,11 @@ def _verdicts(times: FloatArray, robustness: FloatArray) -> Verdicts:
 class _Single(Verdicts):
     """One verdict whose ``times`` and ``robustness`` arrays are built when first read.
 
-    The compiled per-sample path returns one of these per steady-state verdict: the
-    ``times`` slot of :class:`Verdicts` holds the compiled step's result ``(code, 1, time,
-    value)`` until either array is read (then both ``(1,)`` arrays, kept). One object and
-    one slot write per verdict; no ``__dict__``: a small object for the garbage collector,
-    which a caller keeping every verdict otherwise pays for in full collections.
+    The compiled per-sample path returns one of these per steady-state verdict: both slots
+    of :class:`Verdicts` hold the compiled step's result ``(code, 1, time, value)`` until
+    read, when each becomes its ``(1,)`` array (kept). One object per verdict and no
+    ``__dict__``: a small object for the garbage collector, which a caller keeping every
+    verdict otherwise pays for in full collections.
     """
 
     __slots__ = ()
@@ -1173,29 +1173,30 @@ class _Single(Verdicts):
     @property
     def times(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        _as_arrays(self)
-        return _TIMES.__get__(self, Verdicts)
+        value = _get_times(self, Verdicts)
+        if value.__class__ is tuple:  # (the step's result: made into the array once)
+            time = value[2]
+            value = np.empty(1)
+            value[0] = time
+            _set_times(self, value)
+        return value
 
     @property
     def robustness(self) -> FloatArray:  # type: ignore[override]
         """Shape ``(1,)``."""
-        _as_arrays(self)
-        return _ROBUSTNESS.__get__(self, Verdicts)
+        value = _get_robustness(self, Verdicts)
+        if value.__class__ is tuple:
+            robustness = value[3]
+            value = np.empty(1)
+            value[0] = robustness
+            _set_robustness(self, value)
+        return value
 
 
-#: The slots of :class:`Verdicts` (set directly: it is frozen).
+#: The slots of :class:`Verdicts` (set directly: it is frozen), their accessors bound once.
 _TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness
-_set_result = _TIMES.__set__  # (a _Single's step result, bound once: one call per verdict)
-
-
-def _as_arrays(verdicts: _Single) -> None:
-    """Make a :class:`_Single`'s two ``(1,)`` arrays from its step result, on first read."""
-    result = _TIMES.__get__(verdicts, Verdicts)
-    if result.__class__ is tuple:
-        times, values = np.empty(1), np.empty(1)
-        times[0], values[0] = result[2], result[3]
-        _TIMES.__set__(verdicts, times)
-        _ROBUSTNESS.__set__(verdicts, values)
+_get_times, _set_times = _TIMES.__get__, _TIMES.__set__
+_get_robustness, _set_robustness = _ROBUSTNESS.__get__, _ROBUSTNESS.__set__
 
 
 def _compiled_update(monitor: OnlineMonitor, stepper: Stepper):
@@ -1268,7 +1269,8 @@ def _update_factory(signals: int, derived: bool):
         "        code = result[0]",
         "        if code == NEXT:",
         "            verdicts = _new(_Single)",
-        "            _set_result(verdicts, result)",
+        "            _set_times(verdicts, result)",
+        "            _set_robustness(verdicts, result)",
         "        elif not code:",
         "            verdicts = empty",
         "        elif code > 0:",
@@ -1288,7 +1290,8 @@ def _update_factory(signals: int, derived: bool):
         "_NUMBERS": _NUMBERS,
         "_new": _new,
         "_Single": _Single,
-        "_set_result": _set_result,
+        "_set_times": _set_times,
+        "_set_robustness": _set_robustness,
     }
     exec("\n".join(lines), namespace)  # (our own code, over our own names)
     return namespace["make"]
