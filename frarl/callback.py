@@ -445,7 +445,8 @@ class FrarlCallback(BaseCallback):
         The round's falsifiers are the portfolio's choice (:meth:`Portfolio.choose`); each
         runs :func:`frarl.counterexamples.collect_counterexamples` with its own options and
         the round's seeds (``seed + 1000 * round + j``) and logs a row of its own (``method``
-        column). Returns the round's last row.
+        column); only the first runs mtlfalsify's corner phase, which is the same for every
+        falsifier. Returns the round's last row.
         """
         step = self.model.num_timesteps
         system = self.closed_loop()
@@ -453,8 +454,9 @@ class FrarlCallback(BaseCallback):
         space = self.spaces[index]
         chosen = self.portfolio.choose(self.rounds, self.clean_rounds)
         results, rows = [], []
-        for member_index in chosen:
+        for position, member_index in enumerate(chosen):
             member = self.portfolio.members[member_index]
+            # the corner phase is the same for every falsifier: the round's first member runs it
             found, robustness, cost = collect_counterexamples(
                 system,
                 self.spec,
@@ -465,6 +467,7 @@ class FrarlCallback(BaseCallback):
                 max_runs=self.max_runs,
                 seed=self.seed + 1000 * self.rounds,
                 options=member.options,
+                corners=None if position == 0 else 0,
             )
             if found is not None:
                 self.pool.add(found, robustness)

@@ -25,7 +25,7 @@ import numpy as np
 from frarl.scenario_env import pool_size
 from mtlfalsify.atomic import write_with
 from mtlfalsify.errors import ConfigError
-from mtlfalsify.falsify.candidates import CandidateLog
+from mtlfalsify.falsify.candidates import CandidateLog, RoundCandidates
 from mtlfalsify.falsify.run import falsify
 from mtlfalsify.falsify.space import SearchSpace
 
@@ -52,10 +52,14 @@ def collect_counterexamples(
     max_runs: int = 20,
     seed: int = 0,
     options: dict[str, Any] | None = None,
+    corners: int | None = None,
 ) -> tuple[dict[str, np.ndarray] | None, np.ndarray, dict[str, Any]]:
-    """Collect up to ``n`` verified counterexamples of ``system`` (one FRARL round).
+    """Collect up to ``n`` verified, distinct counterexamples of ``system`` (one FRARL round).
 
-    Run r uses seed ``seed + r``.
+    Run r uses seed ``seed + r``. Only the first run has mtlfalsify's corner phase (``corners``
+    long, None: its default): the phase's signal corners and faces are the same for every
+    seed, so later runs would only collect copies of them. A candidate proposed twice (the
+    same unit-box point) counts once.
 
     Returns:
         The counterexamples as a batched pool (x0 names -> ``(N,)``, input names ->
@@ -67,15 +71,16 @@ def collect_counterexamples(
     log = CandidateLog()
     runs = simulations = 0
     best = math.inf
-    while runs < max_runs and sum(len(r) for r in log.rounds) < n:
+    found = None
+    while runs < max_runs and (0 if found is None else len(found)) < n:
         result = falsify(
             system, spec, space, method=method, budget=budget, seed=seed + runs,
-            options=options, on_round=log,
+            options=options, on_round=log, corners=corners if runs == 0 else 0,
         )  # fmt: skip
         runs += 1
         simulations += result.simulations
         best = min(best, result.robustness)
-    found = log.falsifying()
+        found = _distinct(log.falsifying())
     pool, n_found, verified = None, 0, 0
     robustness = np.empty(0)
     if found is not None:
@@ -98,6 +103,14 @@ def collect_counterexamples(
         "wall_time_s": time.perf_counter() - started,
     }
     return pool, robustness, cost
+
+
+def _distinct(found: RoundCandidates | None) -> RoundCandidates | None:
+    """``found`` without repeated unit-box points (the first of each kept, in order)."""
+    if found is None:
+        return None
+    _, first = np.unique(found.points, axis=0, return_index=True)
+    return found.select(np.sort(first))
 
 
 def _problem(

@@ -218,3 +218,28 @@ def test_rarl_protagonist_faces_the_adversary_after_warmup(tiny):
     assert adversary.model.num_timesteps == 256  # N_nu = 1 iteration of 8 x 32 steps
     assert inner.opponent is adversary.model  # after the warm-up nu drives the leader
     assert adversary.env.venv.opponent is model  # the adversary trains against mu
+
+
+def test_a_round_pools_distinct_counterexamples_when_a_corner_falsifies():
+    # every run of a round used to open with the same corner phase, so a spec that only the
+    # (1, 1) corner of the box violated filled the pool with copies of that one corner
+    from frarl.counterexamples import collect_counterexamples
+    from mtlfalsify import parse
+    from mtlfalsify.falsify import SearchSpace
+    from mtlfalsify.trace import Trace
+
+    space = SearchSpace(initial={"a": (0.0, 1.0), "b": (0.0, 1.0)}, inputs={}, horizon=0.5, dt=0.1)
+
+    class Sum:
+        def simulate(self, x0, inputs, times):
+            total = np.asarray(x0["a"]) + np.asarray(x0["b"])
+            return Trace(times, {"s": total[:, None] * np.ones(len(times))})
+
+    pool, robustness, cost = collect_counterexamples(
+        Sum(), parse("G (s < 1.5)"), space, n=10, budget=40, max_runs=5, seed=0
+    )
+    rows = np.stack([pool["a"], pool["b"]], axis=1)
+    assert len(rows) == cost["verified"] == 10
+    assert len(np.unique(rows, axis=0)) == 10
+    assert (robustness < 0).all()
+    assert ((rows == 1.0).all(axis=1)).sum() == 1  # the corner once, from the first run
