@@ -27,13 +27,9 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
-from frarl.registration import STANDSTILL_MODES
+from frarl.world_options import add_world_options, given_options
 from mtlfalsify.cli import silence_stdout
 from mtlfalsify.errors import ConfigError, MtlError
-
-#: ``frarl falsify --space`` names: frarl.training.config.SEARCH_SPACES (a test checks they
-#: agree; the training package is not imported just to build the parser).
-SPACES = ("train", "rich")
 
 
 def _at_least(lo: int) -> Callable[[str], int]:
@@ -117,16 +113,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", choices=("test", "random"), default="test")
     p.add_argument("--n", type=POSITIVE, help="evaluate on a fixed subset of N scenarios")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    p.add_argument(
-        "--standstill",
-        choices=STANDSTILL_MODES,
-        help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
-    )
-    p.add_argument(
-        "--shield",
-        action="store_true",
-        help="the policy behind the safety shield (a baseline: evaluation/<set>_shield.json)",
-    )
+    add_world_options(p, "evaluate")
 
     p = command("falsify", help="falsify a run's deterministic policy", parents=[common, parallel])
     p.add_argument("run", help="run folder")
@@ -135,22 +122,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--budget", type=POSITIVE, help="simulations per run (default: the config's)")
     p.add_argument("--method", help="falsifier (default: the config's, cross-entropy)")
-    p.add_argument(
-        "--space",
-        choices=SPACES,
-        default="train",
-        help="search space: the config's (train) or issue 12's richer one (rich)",
-    )
-    p.add_argument(
-        "--standstill",
-        choices=STANDSTILL_MODES,
-        help="braking at v_ego = 0: reverse or hold (default: the run's env.standstill)",
-    )
-    p.add_argument(
-        "--shield",
-        action="store_true",
-        help="the policy behind the safety shield (a baseline: RUN/falsification_shield)",
-    )
+    add_world_options(p, "falsify")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", help="output folder (default RUN/falsification)")
     p.add_argument("--force", action="store_true", help="overwrite the output folder")
@@ -227,9 +199,7 @@ def _metrics_line(scenarios: str, m: dict) -> str:
 def _evaluate(args: argparse.Namespace) -> int:
     from frarl.training.post import evaluate_run
 
-    metrics = evaluate_run(
-        args.run, args.scenarios, n=args.n, standstill=args.standstill, shield=args.shield
-    )
+    metrics = evaluate_run(args.run, args.scenarios, n=args.n, **given_options(args, "evaluate"))
     print(
         json.dumps(metrics, indent=2, allow_nan=False)
         if args.json
@@ -253,9 +223,7 @@ def _falsify(args: argparse.Namespace) -> int:
         backend=args.backend,
         address=args.address,
         connect_timeout=args.connect_timeout,
-        space=args.space,
-        standstill=args.standstill,
-        shield=args.shield,
+        **given_options(args, "falsify"),
     )
     if args.json:
         print(json.dumps(summary, indent=2, allow_nan=False))

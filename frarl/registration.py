@@ -9,7 +9,9 @@ registry holds ``"module:Class"`` strings until ``gymnasium.make``:
   :data:`CAR_FOLLOWING_MAX_STEPS` (gymnasium's ``TimeLimit`` needs it at registration);
 - the systems a run config may name (``system: ba|acc``) and the entry point of each one's
   :class:`frarl.training.world.World` (its trainer, evaluation and falsification problem);
-- the car-following config values the core's schema checks (:data:`STANDSTILL_MODES`).
+- the car-following config values the core's schema checks (:data:`STANDSTILL_MODES`);
+- the modules of the options each client adds to ``frarl evaluate`` / ``frarl falsify``
+  (:data:`WORLD_OPTIONS`, :mod:`frarl.world_options`).
 
 The car-following client reads :data:`CAR_FOLLOWING_MAX_STEPS` and :data:`STANDSTILL_MODES`
 from here (one definition). Registering here rather than letting the client register itself
@@ -55,6 +57,9 @@ SYSTEM_WORLDS: dict[str, str] = {
     "ba": "frarl.car_following.training.world:CarFollowingWorld",
     "acc": "frarl.car_following.training.world:CarFollowingWorld",
 }
+
+#: Entry points of each client's :class:`frarl.world_options.WorldOption` tuple.
+WORLD_OPTIONS: tuple[str, ...] = ("frarl.car_following.cli_options:OPTIONS",)
 
 
 def register_envs() -> None:

@@ -110,7 +110,7 @@ def deepest(run: Path, space: str, budget: int, world: str | None = None) -> dic
     from frarl.training.post import load_run_policy
     from mtlfalsify.falsify.run import falsify
 
-    cfg, model = load_run_policy(run, world)
+    cfg, model = load_run_policy(run, standstill=world)
     system = closed_loop_system(model, cfg.system, world_params(cfg.env))
     result = falsify(
         system,

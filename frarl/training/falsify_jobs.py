@@ -14,7 +14,7 @@ import concurrent.futures as cf
 import dataclasses
 import multiprocessing
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,10 +35,8 @@ class FalsifyJob:
         method: Falsifier name.
         budget: Simulations at most.
         seed: Falsifier seed.
-        space: The named search space (:data:`frarl.car_following.training.envs.SPACES`; ``train``:
-            the run config's).
-        shield: Falsify the policy behind the safety shield
-            (the World's ``policy``).
+        options: The run's World options (:mod:`frarl.world_options`: the search space,
+            policy and closed loop the World's ``falsification_problem`` makes of them).
     """
 
     config: dict[str, Any]
@@ -46,16 +44,15 @@ class FalsifyJob:
     method: str
     budget: int
     seed: int
-    space: str = "train"
-    shield: bool = False
+    options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def run_job(job: FalsifyJob) -> FalsificationResult:
     """Run one falsifier run (it stops at its first counterexample) of the job's policy.
 
-    The system and spec are the run config's, as in training; the search space is the job's
-    named one of the run config (the run's World, :mod:`frarl.training.world`, for every kind
-    of run), the policy behind the shield if the job asks.
+    The system and spec are the run config's, as in training; the search space, closed loop
+    and policy are what the run's World makes of the job's options
+    (:mod:`frarl.training.world`, for every kind of run).
     """
     from frarl.training.world import world_of
     from mtlfalsify.falsify.run import falsify
@@ -66,7 +63,7 @@ def run_job(job: FalsifyJob) -> FalsificationResult:
         path = Path(tmp) / "model.zip"  # SB3 loads from a path; a private scratch copy
         path.write_bytes(job.model)
         model = world.load_policy(path, cfg)
-    system, spec, space = world.falsification_problem(cfg, model, job.space, job.shield)
+    system, spec, space = world.falsification_problem(cfg, model, job.options)
     return falsify(
         system,
         spec,

@@ -29,23 +29,23 @@ from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
 
 
-def load_run_policy(out: str | Path, standstill: str | None = None) -> tuple[TrainConfig, Any]:
+def load_run_policy(out: str | Path, **options: Any) -> tuple[TrainConfig, Any]:
     """The config and final PPO agent of a run (latest checkpoint if it has no final model).
 
-    ``standstill`` (``reverse`` or ``hold``) replaces the run's ``env.standstill`` in the
-    returned config: the same policy tested in the other world (issue 12).
+    ``options`` are the run's World options (:mod:`frarl.world_options`; the car-following
+    ``standstill="hold"`` replaces the run's ``env.standstill``: the same policy tested in the
+    other world, issue 12), applied to the returned config by the World's ``with_options``.
 
     Raises:
         ConfigError: If ``out`` is not a run folder, has neither model nor checkpoint, holds
-            a symbolic link or a damaged status, config or policy (naming the file), or
-            ``standstill`` is given for a user-env run or is not a standstill model.
+            a symbolic link or a damaged status, config or policy (naming the file), or an
+            option the run's World does not take or a bad value of one.
     """
     run = RunFolder(Path(out))
     run.read_status()  # refuses a folder with a link in it, and a damaged status
     cfg = run.read_config()
     world = world_of(cfg)
-    if standstill is not None:
-        cfg = world.with_standstill(cfg, standstill)
+    cfg = world.with_options(cfg, options)
     return cfg, world.load_policy(policy_file(run), cfg)
 
 
@@ -59,20 +59,17 @@ def evaluate_run(
     scenarios: str,
     *,
     n: int | None = None,
-    standstill: str | None = None,
-    shield: bool = False,
+    **options: Any,
 ) -> dict[str, Any]:
     """Evaluate a run's policy on ``test`` or ``random`` scenarios; return the metrics dict.
 
     With the full set (``n`` None) the metrics are also written to
     ``evaluation/<scenarios>.json``, so reports only ever show full-set numbers; ``n`` draws a
-    fixed subset (``evaluation.seed``). ``standstill`` evaluates a car-following policy in the
-    other standstill world (the World's ``with_standstill``); unless it is the run's own, the
-    full-set metrics go to ``evaluation/<scenarios>_<standstill>.json`` instead. ``shield``
-    evaluates the car-following policy behind the safety shield (a labelled baseline,
-    :meth:`frarl.car_following.training.world.CarFollowingWorld.policy`): the metrics record
-    ``"shield": true`` and are saved with ``_shield`` appended to the name
-    (``evaluation/test_shield.json``, ``evaluation/test_hold_shield.json``), never as the policy's
+    fixed subset (``evaluation.seed``). ``options`` are the run's World options
+    (:mod:`frarl.world_options`), and the World names the file they save under
+    (``evaluation_name``): the car-following ``standstill`` (the other standstill world) and
+    ``shield`` (the policy behind the safety shield, a labelled baseline) save as
+    ``evaluation/<scenarios>_<standstill>_shield.json`` and the like, never as the policy's
     own.
 
     A user-env run has one set, ``test``: ``n`` (default ``evaluation.n_scenarios``) seeded
@@ -80,16 +77,16 @@ def evaluate_run(
     with ``n`` None the metrics of that set are saved as ``evaluation/test.json``, as above.
 
     Raises:
-        ConfigError: On a bad run folder, or ``random``, ``shield`` or no search space on a
-            user-env run.
+        ConfigError: On a bad run folder, an option the run's World does not take, or
+            ``random`` or no search space on a user-env run.
     """
-    cfg, model = load_run_policy(out, standstill)
+    cfg, model = load_run_policy(out, **options)
     world = world_of(cfg)
-    metrics = world.evaluate(cfg, model, scenarios, n=n, shield=shield)
+    metrics = world.evaluate(cfg, model, scenarios, n=n, options=options)
     metrics["steps"] = int(model.num_timesteps)
     if n is None:
         run = RunFolder(Path(out))
-        name = world.evaluation_name(run.read_config(), scenarios, standstill, shield)
+        name = world.evaluation_name(run.read_config(), scenarios, options)
         write_json(run.evaluation(name), metrics)
     return metrics
 
@@ -123,26 +120,23 @@ def falsify_run(
     backend: str = "local",
     address: str | None = None,
     connect_timeout: float = 10.0,
-    space: str = "train",
-    standstill: str | None = None,
-    shield: bool = False,
+    **options: Any,
 ) -> dict[str, Any]:
     """Falsify a run's deterministic policy ``runs`` times; save every result and a summary.
 
     Each run is an independent falsifier run (seed ``seed + i``) that stops at its first
     counterexample, with the run config's spec, (unless given) method and budget, and the
-    search space ``space`` (``train``: the config's; ``rich``: issue 12's richer one,
-    :data:`frarl.car_following.training.envs.SPACES`; a user-env run has only ``train``, its
-    ``falsification.space``, and its closed loop is :func:`frarl.gym_loop.closed_loop_of`'s).
+    search space, closed loop and policy the run's World makes with ``options``
+    (:mod:`frarl.world_options`; a user-env run has its ``falsification.space`` and
+    :func:`frarl.gym_loop.closed_loop_of`'s loop; a car-following one takes ``space="rich"``,
+    ``standstill`` and ``shield``).
     Results go to ``<folder>/run_<i>/``
     (``result.json``, ``trace.csv``,
     ``spec.mtl``: ``mtlfalsify check trace.csv spec.mtl`` confirms a counterexample) and
-    ``<folder>/summary.json``; ``folder`` defaults to the run's ``falsification/``.
-    ``standstill`` falsifies a car-following policy in the other standstill world
-    (the World's ``with_standstill``; the summary records the one used). ``shield`` falsifies the
-    car-following policy behind the safety shield (a labelled baseline,
-    :meth:`frarl.car_following.training.world.CarFollowingWorld.policy`): ``folder`` defaults to the
-    run's ``falsification_shield/`` and the summary records ``"shield": true``.
+    ``<folder>/summary.json``; ``folder`` defaults to the World's ``falsification_folder``
+    (the run's ``falsification/``; a car-following shielded policy's ``falsification_shield/``)
+    and the summary records the World's ``summary_fields`` (the space; a car-following run's
+    standstill world and shield).
 
     Returns:
         The summary: n_runs, n_falsified, min_robustness, simulations (total), wall time.
@@ -155,29 +149,23 @@ def falsify_run(
     to this process and are written here, equal the serial ones.
 
     Raises:
-        ConfigError: If ``runs`` < 1, ``space`` is unknown, ``shield`` is asked for a
-            user-env run, or the output folder exists and ``force`` is false.
+        ConfigError: If ``runs`` < 1, an option is one the run's World does not take or has a
+            bad value, or the output folder exists and ``force`` is false.
         WriteError: If the folder cannot be written (full disk, read-only), with the path.
     """
     if runs < 1:
         raise ConfigError(f"runs must be >= 1, got {runs}")
-    cfg, model = load_run_policy(out, standstill)
+    cfg, model = load_run_policy(out, **options)
+    world = world_of(cfg)
     f = cfg.falsification
     budget = f.budget if budget is None else budget
     method = method or f.method
     run = RunFolder(Path(out))
-    default = run.root / "falsification_shield" if shield else run.falsification_dir
+    default = world.falsification_folder(run, options)
     target = Path(folder) if folder is not None else default
-    # a bad space (or a shield on a user env) fails before any work
-    _, spec, _ = world_of(cfg).falsification_problem(cfg, model, space, shield)
+    _, spec, _ = world.falsification_problem(cfg, model, options)  # a bad space: before work
     job = FalsifyJob(
-        config_to_dict(cfg),
-        policy_file(run).read_bytes(),
-        method,
-        budget,
-        0,
-        space=space,
-        shield=shield,
+        config_to_dict(cfg), policy_file(run).read_bytes(), method, budget, 0, options=options
     )
     jobs = [dataclasses.replace(job, seed=seed + i) for i in range(runs)]
     with staged_folder(target, force=force, ours=FALSIFICATION_LAYOUT) as staging:
@@ -192,9 +180,7 @@ def falsify_run(
             "method": method,
             "budget": budget,
             "spec": spec.name,
-            "space": space,
-            **world_of(cfg).summary_fields(cfg),
-            **({"shield": True} if shield else {}),
+            **world.summary_fields(cfg, options),
             "n_runs": runs,
             "n_falsified": sum(r.falsified for r in results),
             "min_robustness": min(r.robustness for r in results),

@@ -20,6 +20,7 @@ and falsification. The car-following client specialises it
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ from frarl.training.run_policy import (
     user_space,
     user_spec,
 )
+from frarl.world_options import WorldOption, refuse_options
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.spec import Spec
 
@@ -127,7 +129,14 @@ class RarlAdversary:
 
 
 class World:
-    """A run on a gymnasium scenario env (``env.id``): what it trains and is tested on."""
+    """A run on a gymnasium scenario env (``env.id``): what it trains and is tested on.
+
+    ``cli_options`` are the options the World adds to ``frarl evaluate`` / ``frarl falsify``
+    (:mod:`frarl.world_options`; a scenario env's: none). Every method that tests a policy
+    takes them as ``options`` (``{dest: value}``, those given).
+    """
+
+    cli_options: tuple[WorldOption, ...] = ()
 
     def trainer(self) -> type:
         """The run's trainer class (:class:`frarl.training.trainer.Trainer`)."""
@@ -160,48 +169,43 @@ class World:
         one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=1))
         return user_vec_env(one, cfg.seed)
 
-    def policy(self, cfg: TrainConfig, model: Any, shield: bool = False) -> Any:
-        """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's own.
+    def run_label(self, cfg: TrainConfig) -> str:
+        """The run in a refusal of an option (``env.id frarl/Pendulum-v0``)."""
+        return f"env.id {cfg.env.id}"
+
+    def with_options(self, cfg: TrainConfig, options: Mapping[str, Any]) -> TrainConfig:
+        """``cfg`` as ``options`` change it (a scenario env's: unchanged).
 
         Raises:
-            ConfigError: If ``shield`` is asked for (a safety shield is a client's baseline).
+            ConfigError: On an option the World does not declare, naming whose it is.
         """
-        if shield:
-            raise ConfigError(
-                f"--shield: a run on env.id {cfg.env.id} has no safety shield (it guards "
-                "car-following policies only)"
-            )
+        refuse_options(self.cli_options, options, self.run_label(cfg))
+        return cfg
+
+    def policy(self, cfg: TrainConfig, model: Any, options: Mapping[str, Any] | None = None) -> Any:
+        """The policy ``frarl evaluate`` and ``frarl falsify`` test: the run's own."""
         return model
 
-    def with_standstill(self, cfg: TrainConfig, standstill: str) -> TrainConfig:
-        """``cfg`` in another standstill world: a scenario env has none.
-
-        Raises:
-            ConfigError: Always.
-        """
-        raise ConfigError(f"--standstill: a run on env.id {cfg.env.id} has no standstill model")
+    def falsification_folder(self, run: Any, options: Mapping[str, Any]) -> Path:
+        """Where ``frarl falsify`` writes by default: the run's ``falsification/``."""
+        folder: Path = run.falsification_dir
+        return folder
 
     def falsification_problem(
-        self, cfg: TrainConfig, model: Any, space: str = "train", shield: bool = False
+        self, cfg: TrainConfig, model: Any, options: Mapping[str, Any] | None = None
     ) -> tuple[Any, Spec, Any]:
         """The closed loop (deterministic policy), spec and search space a run is falsified on.
 
         :func:`frarl.gym_loop.closed_loop_of` (the env's batched closed loop where it offers
         one, else :class:`frarl.gym_loop.GymClosedLoop`), the config's spec and
-        ``falsification.space`` (the only space, ``train``).
+        ``falsification.space``.
 
         Raises:
-            ConfigError: On another space, no spec or space, or ``shield``.
+            ConfigError: On no spec or space.
         """
         from frarl.gym_loop import closed_loop_of
         from frarl.policy import deterministic_policy
 
-        self.policy(cfg, model, shield)
-        if space != "train":
-            raise ConfigError(
-                f"--space {space}: a run on env.id {cfg.env.id} has only its config's search "
-                "space (train)"
-            )
         spec, search = user_spec(cfg), user_space(cfg, "falsify")  # config errors before work
         system = closed_loop_of(self._one_env(cfg), deterministic_policy(model), make_user_env(cfg))
         return system, spec, search
@@ -213,7 +217,7 @@ class World:
         scenarios: str,
         *,
         n: int | None = None,
-        shield: bool = False,
+        options: Mapping[str, Any] | None = None,
     ) -> dict[str, Any]:
         """The metrics of a run's policy on ``scenarios`` (``steps`` is added by the caller).
 
@@ -221,9 +225,8 @@ class World:
         search space (:func:`frarl.training.run_policy.evaluate_user_policy`).
 
         Raises:
-            ConfigError: On another set, ``shield``, or no spec or search space.
+            ConfigError: On another set, or no spec or search space.
         """
-        self.policy(cfg, model, shield)
         if scenarios != "test":
             raise ConfigError(
                 f"--scenarios {scenarios}: a run on env.id {cfg.env.id} has one evaluation set "
@@ -232,14 +235,16 @@ class World:
         return evaluate_user_policy(cfg, model, n)
 
     def evaluation_name(
-        self, cfg: TrainConfig, scenarios: str, standstill: str | None, shield: bool
+        self, cfg: TrainConfig, scenarios: str, options: Mapping[str, Any] | None = None
     ) -> str:
         """The name full-set metrics are saved under (``evaluation/<name>.json``): the set's."""
         return scenarios
 
-    def summary_fields(self, cfg: TrainConfig) -> dict[str, Any]:
-        """What the world adds to a ``frarl falsify`` summary: nothing for a scenario env."""
-        return {}
+    def summary_fields(
+        self, cfg: TrainConfig, options: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """What the world adds to a ``frarl falsify`` summary: the space (``train``)."""
+        return {"space": "train"}
 
 
 def world_of(cfg: TrainConfig) -> World:

@@ -12,9 +12,11 @@ batched closed loop with the system's spec and the named search spaces
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from frarl.car_following.cli_options import OPTIONS
 from frarl.registration import STANDSTILL_MODES
 from frarl.training.config import TrainConfig
 from frarl.training.world import World
@@ -38,6 +40,8 @@ def evaluation_name(
 
 class CarFollowingWorld(World):
     """A car-following run (``system: ba|acc``) on the native batched simulator."""
+
+    cli_options = OPTIONS
 
     def trainer(self) -> type:
         """:class:`frarl.car_following.training.trainer.CarFollowingTrainer`."""
@@ -63,36 +67,49 @@ class CarFollowingWorld(World):
         spaces = (observation_space(), action_space())
         return load_ppo(path, cfg.ppo, None, device=cfg.ppo.device, spaces=spaces)
 
-    def policy(self, cfg: TrainConfig, model: Any, shield: bool = False) -> Any:
+    def policy(self, cfg: TrainConfig, model: Any, options: Mapping[str, Any] | None = None) -> Any:
         """The run's policy, or with ``shield`` its deterministic policy behind the shield.
 
         The shield of :func:`frarl.car_following.shield.shielded` uses the run's world
         constants (:func:`~frarl.car_following.training.envs.world_params`): a labelled
         baseline (issue 12), never FRARL's own numbers.
         """
-        if not shield:
+        if not (options or {}).get("shield", False):
             return model
         from frarl.car_following.shield import shielded
         from frarl.car_following.training.envs import world_params
 
         return shielded(model, params=world_params(cfg.env))
 
-    def with_standstill(self, cfg: TrainConfig, standstill: str) -> TrainConfig:
-        """``cfg`` with ``env.standstill`` replaced: the same policy in the other world.
+    def run_label(self, cfg: TrainConfig) -> str:
+        """The run in a refusal of an option (``system ba``)."""
+        return f"system {cfg.system}"
+
+    def with_options(self, cfg: TrainConfig, options: Mapping[str, Any]) -> TrainConfig:
+        """``cfg`` with ``standstill`` replacing ``env.standstill``: the policy in that world.
 
         Raises:
-            ConfigError: On an unknown standstill model.
+            ConfigError: On an option of no car-following run, or an unknown standstill model.
         """
+        cfg = super().with_options(cfg, options)
+        standstill = options.get("standstill")
+        if standstill is None:
+            return cfg
         if standstill not in STANDSTILL_MODES:
             raise ConfigError(
                 f"--standstill must be one of {', '.join(STANDSTILL_MODES)}, got {standstill!r}"
             )
         return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, standstill=standstill))
 
+    def falsification_folder(self, run: Any, options: Mapping[str, Any]) -> Path:
+        """The run's ``falsification/``, or ``falsification_shield/`` for the shielded policy."""
+        folder: Path = run.falsification_dir
+        return run.root / "falsification_shield" if options.get("shield", False) else folder
+
     def falsification_problem(
-        self, cfg: TrainConfig, model: Any, space: str = "train", shield: bool = False
+        self, cfg: TrainConfig, model: Any, options: Mapping[str, Any] | None = None
     ) -> tuple[Any, Spec, Any]:
-        """The batched closed loop, the system's spec and the named search space.
+        """The batched closed loop, the system's spec and the search space ``space`` names.
 
         Raises:
             ConfigError: On an unknown space name.
@@ -104,11 +121,11 @@ class CarFollowingWorld(World):
             world_params,
         )
 
-        policy = self.policy(cfg, model, shield)
+        policy = self.policy(cfg, model, options)
         return (
             closed_loop_system(policy, cfg.system, world_params(cfg.env)),
             spec_for(cfg),
-            search_space(cfg.falsification, space),
+            search_space(cfg.falsification, (options or {}).get("space", "train")),
         )
 
     def evaluate(
@@ -118,7 +135,7 @@ class CarFollowingWorld(World):
         scenarios: str,
         *,
         n: int | None = None,
-        shield: bool = False,
+        options: Mapping[str, Any] | None = None,
     ) -> dict[str, Any]:
         """The paper's metrics on ``test`` or ``random`` (a fixed subset of ``n`` if given).
 
@@ -129,19 +146,26 @@ class CarFollowingWorld(World):
         from frarl.car_following.training.data import fixed_subset, scenario_set
         from frarl.car_following.training.envs import world_params
 
-        policy = self.policy(cfg, model, shield)
+        policy = self.policy(cfg, model, options)
         data = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
         params = world_params(cfg.env)
         metrics = evaluate(policy, data, system=cfg.system, name=scenarios, params=params)
-        extra = {"shield": True} if shield else {}
+        extra = {"shield": True} if (options or {}).get("shield", False) else {}
         return {**metrics.to_dict(), "standstill": params.standstill, **extra}
 
     def evaluation_name(
-        self, cfg: TrainConfig, scenarios: str, standstill: str | None, shield: bool
+        self, cfg: TrainConfig, scenarios: str, options: Mapping[str, Any] | None = None
     ) -> str:
         """:func:`evaluation_name`: the world and the shield in the name."""
-        return evaluation_name(cfg, scenarios, standstill, shield)
+        options = options or {}
+        return evaluation_name(
+            cfg, scenarios, options.get("standstill"), options.get("shield", False)
+        )
 
-    def summary_fields(self, cfg: TrainConfig) -> dict[str, Any]:
-        """The standstill model a ``frarl falsify`` summary records."""
-        return {"standstill": cfg.env.standstill}
+    def summary_fields(
+        self, cfg: TrainConfig, options: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """The space, the standstill model and (shielded) ``"shield": true`` of a summary."""
+        options = options or {}
+        shield = {"shield": True} if options.get("shield", False) else {}
+        return {"space": options.get("space", "train"), "standstill": cfg.env.standstill, **shield}

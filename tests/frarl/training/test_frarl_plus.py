@@ -48,8 +48,9 @@ def test_unknown_space_is_a_located_config_error(tmp_path):
 
 
 def test_cli_space_names_are_the_configs():
+    from frarl.car_following.cli_options import SPACES
     from frarl.car_following.envs.dynamics import STANDSTILL_MODES as MODES
-    from frarl.cli import SPACES, STANDSTILL_MODES
+    from frarl.registration import STANDSTILL_MODES
 
     assert SPACES == SEARCH_SPACES
     assert STANDSTILL_MODES == MODES

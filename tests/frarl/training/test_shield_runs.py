@@ -102,7 +102,7 @@ def test_evaluate_shield_saves_under_its_own_name(reckless, capsys, argv, name):
 
 
 def test_evaluate_shield_is_the_shielded_policy_and_the_default_is_unchanged(reckless):
-    cfg, model = load_run_policy(reckless, "hold")
+    cfg, model = load_run_policy(reckless, standstill="hold")
     data = scenario_set(cfg.env, "test")
     params = world_params(cfg.env)
     by_hand = evaluate(shielded(model, params=params), data, system=cfg.system, name="test")

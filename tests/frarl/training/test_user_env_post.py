@@ -92,9 +92,14 @@ def test_falsify_writes_a_counterexample_mtlfalsify_check_confirms(run, capsys, 
     ("argv", "message"),
     [
         (["evaluate", "RUN", "--scenarios", "random"], "one evaluation set"),
-        (["falsify", "RUN", "--space", "rich", "--runs", "1"], "only its config's search space"),
+        (
+            ["falsify", "RUN", "--space", "rich", "--runs", "1"],
+            "--space: a run on env.id frarl/Pendulum-v0 does not take it (an option of "
+            "car-following runs (system: ba|acc))",
+        ),
         (["evaluate", "RUN", "--shield"], "--shield: a run on env.id frarl/Pendulum-v0"),
-        (["falsify", "RUN", "--shield", "--runs", "1"], "has no safety shield"),
+        (["falsify", "RUN", "--shield", "--runs", "1"], "--shield: a run on env.id"),
+        (["evaluate", "RUN", "--standstill", "hold"], "--standstill: a run on env.id"),
     ],
 )
 def test_car_following_only_options_are_clear_errors(run, capsys, argv, message):
