@@ -20,7 +20,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: setup
-	$(BIN)/python -m frarl.demo
+	$(BIN)/python -m frarl.car_following.demo
 
 test: setup
 	$(BIN)/python -m pytest -q

@@ -58,6 +58,13 @@ SYSTEM_WORLDS: dict[str, str] = {
     "acc": "frarl.car_following.training.world:CarFollowingWorld",
 }
 
+#: System name -> entry point of how ``frarl report`` shows its runs
+#: (a :class:`frarl.reporting.ReportKind`).
+SYSTEM_REPORTS: dict[str, str] = {
+    "ba": "frarl.car_following.report:REPORT",
+    "acc": "frarl.car_following.report:REPORT",
+}
+
 #: Entry points of each client's :class:`frarl.world_options.WorldOption` tuple.
 WORLD_OPTIONS: tuple[str, ...] = ("frarl.car_following.cli_options:OPTIONS",)
 

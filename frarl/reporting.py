@@ -1,16 +1,15 @@
-"""Reports over run folders: tables shaped like the paper's Tables II/III and learning curves.
+"""Reports over run folders: each kind of run's tables, falsification results, learning curves.
 
-The paper reports, per system (BA, ACC) and method (PPO, RARL, FRARL), the average rate of
-reverse driving and collisions over the test scenarios (Table II: HighD, Table III: random), and
-learning curves of episode reward and safe-distance violations versus training steps with the
-spread over 10 seeds (Figs. 4, 5). :func:`write_report` renders the same from run folders:
-cells are ``mean ± std`` over seeds (sample std, ``ddof=1``; 0 for a single seed), curves show
-the seed median with a min-max band over seeds (never below a rate's 0, unlike mean ± std),
-with a third panel for the failure rate (collision + reverse, the tables' headline numbers).
+:func:`write_report` renders from run folders, per kind of run (:class:`ReportKind`), its
+tables and learning curves: cells are ``mean ± std`` over seeds (sample std, ``ddof=1``; 0 for
+a single seed), curves show the seed median with a min-max band over seeds (never below a
+rate's 0, unlike mean ± std); then the falsification table of every run.
 
-Runs on a user's env (``env: {id: ...}``) are reported by their env id: a table of the spec's
-violation rate, robustness and return on their ``test`` draw (``evaluation/test.json``), the
-falsification table, and learning curves of the same three (:data:`USER_CURVE_METRICS`).
+Runs on a scenario env (``env: {id: ...}``) are this module's kind: reported by their env id, a
+table of the spec's violation rate, robustness and return on their ``test`` draw
+(``evaluation/test.json``) and learning curves of the same three (:data:`USER_CURVE_METRICS`).
+A client's runs are the client's kind, named by :data:`frarl.registration.SYSTEM_REPORTS`
+(car following: the paper's Tables II/III and Figs. 4/5, :mod:`frarl.car_following.report`).
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ import pandas as pd
 import yaml
 
 from frarl.output_folder import FILE, Layout, staged_folder
+from frarl.registration import SYSTEM_REPORTS, load_entry_point
 from frarl.training.run_folder import (
     RUN_CONFIG_KEYS,
     RunFolder,
@@ -36,18 +36,11 @@ from frarl.training.run_folder import (
     refuse_links,
 )
 from mtlfalsify.atomic import atomic_write_text, write_with
-from mtlfalsify.errors import ConfigError
+from mtlfalsify.errors import ConfigError, did_you_mean
 
 METHOD_ORDER = ("ppo", "rarl", "frarl")
 #: What a report folder holds (``--force`` replaces only such a folder).
 REPORT_LAYOUT: Layout = {r"report\.md": FILE, r"curves_\w+\.png": FILE}
-SYSTEM_ORDER = ("ba", "acc")
-SCENARIO_TITLES = {"test": "test-split", "random": "random"}
-CURVE_METRICS = {
-    "mean_reward": "episode reward",
-    "mean_safe_distance_violations": "safe-distance violations (steps)",
-    "failure_rate": "collision + reverse rate (%)",
-}
 #: The learning-curve panels of a user-env run (its ``curves.csv`` columns).
 USER_CURVE_METRICS = {
     "mean_return": "episode return",
@@ -61,15 +54,6 @@ USER_COLUMNS = {
     "min_robustness": "min robustness",
     "mean_return": "mean return",
 }
-
-
-def curve_values(curves: pd.DataFrame, key: str) -> pd.Series | None:
-    """A learning-curve column (None if absent); ``failure_rate``: collision + reverse, in %."""
-    if key == "failure_rate":
-        if not {"collision_rate", "reverse_rate"} <= set(curves.columns):
-            return None
-        return 100 * (curves["collision_rate"] + curves["reverse_rate"])
-    return curves[key] if key in curves.columns else None
 
 
 def steps_label(value: float, _position: Any = None) -> str:
@@ -97,6 +81,7 @@ class RunSummary:
         falsification: ``falsification/summary.json`` of ``frarl falsify``, or None.
         warmup_steps: t_f of the run (marked on the curves of adversarial methods).
         user_env: The run trained on a user's env; ``system`` is then its ``env.id``.
+        kind: How the report shows it (:class:`ReportKind`).
     """
 
     root: Path
@@ -108,11 +93,61 @@ class RunSummary:
     falsification: dict[str, Any] | None
     warmup_steps: int = 0
     user_env: bool = False
+    kind: ReportKind = dataclasses.field(default_factory=lambda: ReportKind())
 
 
-#: The metrics each table reads from a run's ``evaluation/<set>.json`` (numbers).
-REQUIRED_METRICS = ("collision_rate", "reverse_rate")
-REQUIRED_USER_METRICS = ("violation_rate",)
+class ReportKind:
+    """How a report shows the runs of one kind of World: a scenario env's (``env.id``) here.
+
+    A client's kind subclasses it (:data:`frarl.registration.SYSTEM_REPORTS`).
+
+    Attributes:
+        sets: The evaluation sets read (``evaluation/<set>.json``) and plotted.
+        required_metrics: The numbers every such file must hold.
+        curve_panels: Learning-curve panels: curve key -> axis label.
+        order: The systems first in the report, in this order (others sorted after).
+    """
+
+    sets: tuple[str, ...] = ("test",)
+    required_metrics: tuple[str, ...] = ("violation_rate",)
+    curve_panels: dict[str, str] = USER_CURVE_METRICS
+    order: tuple[str, ...] = ()
+
+    def label(self, system: str) -> str:
+        """The system in the falsification table: the env id."""
+        return system
+
+    def curve_values(self, curves: pd.DataFrame, key: str) -> pd.Series | None:
+        """A learning-curve column (None if absent, as in an older ``curves.csv``)."""
+        return curves[key] if key in curves.columns else None
+
+    def curve_title(self, system: str, scenarios: str) -> str:
+        """The learning-curve figure's title."""
+        return f"{system}: learning curves on the seeded draws of its search space"
+
+    def sections(self, runs: Sequence[RunSummary]) -> list[str]:
+        """The report's Markdown parts for ``runs`` (all of this kind)."""
+        return [
+            "\n## Runs on user environments (test: seeded draws of their space)\n",
+            user_env_table(runs),
+        ]
+
+
+def kind_of_system(system: str, where: Path) -> ReportKind:
+    """The report kind of a client's ``system`` (:data:`~frarl.registration.SYSTEM_REPORTS`).
+
+    Raises:
+        ConfigError: If no client reports ``system``, naming the config file.
+    """
+    if system not in SYSTEM_REPORTS:
+        raise ConfigError(
+            f"{where}: not a run's config: unknown system {system!r}"
+            f"{did_you_mean(system, SYSTEM_REPORTS)}"
+        )
+    kind: ReportKind = load_entry_point(SYSTEM_REPORTS[system])
+    return kind
+
+
 #: What the falsification table reads from ``falsification/summary.json``, with its types.
 REQUIRED_SUMMARY = {
     "n_falsified": (int,),
@@ -254,12 +289,12 @@ def load_run(root: str | Path) -> RunSummary:
         raise ConfigError(f"{run.root}: not a frarl run folder (no config.yaml)")
     cfg = _read_run_config(run.config)
     env_id = (cfg.get("env") or {}).get("id")
-    required = REQUIRED_USER_METRICS if env_id is not None else REQUIRED_METRICS
+    kind = ReportKind() if env_id is not None else kind_of_system(cfg["system"], run.config)
     metrics = {}
-    for name in SCENARIO_TITLES:
+    for name in kind.sets:
         path = run.evaluation(name)
         if path.is_file():
-            metrics[name] = _read_metrics(path, required)
+            metrics[name] = _read_metrics(path, kind.required_metrics)
     curves = _read_curves(run.curves_csv) if run.curves_csv.is_file() else pd.DataFrame()
     summary = run.falsification_dir / "summary.json"
     falsification = _read_summary(summary) if summary.is_file() else None
@@ -273,6 +308,7 @@ def load_run(root: str | Path) -> RunSummary:
         falsification,
         int(cfg.get("warmup_steps", 0)),
         env_id is not None,
+        kind,
     )
 
 
@@ -337,65 +373,6 @@ def _ordered(values: Iterable[str], order: Sequence[str]) -> list[str]:
     return [v for v in order if v in values] + sorted(values - set(order))
 
 
-def rate_table(runs: Sequence[RunSummary], scenarios: str) -> str:
-    """Markdown table shaped like the paper's Tables II/III: reverse and collision rates.
-
-    Rows are methods, column groups systems; each cell is the mean (± std) over seeds of the
-    fraction of scenarios that ended in reverse driving / a collision.
-    """
-    agg = aggregate(runs, scenarios)
-    if agg.empty:
-        return f"_no evaluation on {scenarios} scenarios_\n"
-    systems = _ordered(agg.index.get_level_values(0), SYSTEM_ORDER)
-    methods = _ordered(agg.index.get_level_values(1), METHOD_ORDER)
-    head = "| Violation | " + " | ".join(
-        f"{s.upper()} Reverse | {s.upper()} Collision" for s in systems
-    )
-    lines = [head + " |", "|---" * (1 + 2 * len(systems)) + "|"]
-    for method in methods:
-        cells = [method.upper()]
-        for system in systems:
-            if (system, method) not in agg.index:
-                cells += ["-", "-"]
-                continue
-            row = agg.loc[(system, method)]
-            n = int(row["n_seeds"])
-            for key in ("reverse_rate", "collision_rate"):
-                cells.append(_percent(row[f"{key}_mean"], row[f"{key}_std"], n))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def metrics_table(runs: Sequence[RunSummary], scenarios: str) -> str:
-    """Markdown table of reward, safe-distance violations and spec robustness per system/method."""
-    agg = aggregate(runs, scenarios)
-    if agg.empty:
-        return f"_no evaluation on {scenarios} scenarios_\n"
-    columns = {
-        "mean_reward": "mean reward",
-        "mean_safe_distance_violations": "safe-distance violations/episode",
-        "min_robustness": "min robustness",
-        "violated_rate": "spec violated",
-    }
-    present = [c for c in columns if f"{c}_mean" in agg.columns]
-    lines = [
-        "| System | Method | seeds | " + " | ".join(columns[c] for c in present) + " |",
-        "|---" * (3 + len(present)) + "|",
-    ]
-    for system in _ordered(agg.index.get_level_values(0), SYSTEM_ORDER):
-        for method in _ordered(agg.index.get_level_values(1), METHOD_ORDER):
-            if (system, method) not in agg.index:
-                continue
-            row = agg.loc[(system, method)]
-            n = int(row["n_seeds"])
-            cells = [system.upper(), method.upper(), str(n)]
-            for c in present:
-                fmt = _percent if c.endswith("_rate") else _number
-                cells.append(fmt(row[f"{c}_mean"], row[f"{c}_std"], n))
-            lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
 def user_env_table(runs: Sequence[RunSummary]) -> str:
     """Markdown table of user-env runs on their ``test`` draw: violations, robustness, return."""
     agg = aggregate([r for r in runs if r.user_env], "test")
@@ -418,11 +395,6 @@ def user_env_table(runs: Sequence[RunSummary]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _system_label(run: RunSummary) -> str:
-    """``BA`` / ``ACC`` for car following, the env id of a user-env run."""
-    return run.system if run.user_env else run.system.upper()
-
-
 def falsification_table(runs: Sequence[RunSummary]) -> str:
     """Markdown table of ``frarl falsify`` results: runs falsified and minimum robustness."""
     rows = [r for r in runs if r.falsification is not None]
@@ -436,7 +408,7 @@ def falsification_table(runs: Sequence[RunSummary]) -> str:
         f = r.falsification
         assert f is not None
         lines.append(
-            f"| {_system_label(r)} | {r.method.upper()} | {r.seed} | "
+            f"| {r.kind.label(r.system)} | {r.method.upper()} | {r.seed} | "
             f"{f['n_falsified']}/{f['n_runs']} | {f['min_robustness']:.4g} | "
             f"{f['simulations']} |"
         )
@@ -444,12 +416,12 @@ def falsification_table(runs: Sequence[RunSummary]) -> str:
 
 
 def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str) -> Any:
-    """Figure like the paper's Figs. 4/5: reward, violations and failure rate vs steps.
+    """Learning curves of ``system``'s runs: one panel per curve of their kind's ``curve_panels``.
 
-    Each method's line is the median over seeds, its band the min-max over seeds.
+    Each method's line is the median over seeds, its band the min-max over seeds (car
+    following: the paper's Figs. 4/5, reward, violations and failure rate vs steps).
 
     A dotted vertical line marks the warm-up t_f after which RARL's and FRARL's adversaries act.
-    A user env's runs (``system`` its env id) get the panels of :data:`USER_CURVE_METRICS`.
 
     Seeds are aligned on the evaluation steps they share (linear interpolation onto the first
     seed's steps inside the common range), so runs of different length still average.
@@ -463,8 +435,8 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-    user_env = any(r.user_env for r in runs if r.system == system)
-    panels = USER_CURVE_METRICS if user_env else CURVE_METRICS
+    kind = next(r.kind for r in runs if r.system == system)
+    panels = kind.curve_panels
     fig, axes = plt.subplots(1, len(panels), figsize=(15, 3.8), constrained_layout=True)
     for method in _ordered({r.method for r in runs if r.system == system}, METHOD_ORDER):
         seeds = [
@@ -479,7 +451,7 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
         steps = seeds[0]["step"].to_numpy(float)
         steps = steps[steps <= end]
         for ax, (key, label) in zip(axes, panels.items(), strict=True):
-            columns = [curve_values(c, key) for c in seeds]
+            columns = [kind.curve_values(c, key) for c in seeds]
             if any(column is None for column in columns):
                 continue  # an older curves.csv without this column
             values = np.stack(
@@ -504,11 +476,17 @@ def plot_learning_curves(runs: Sequence[RunSummary], system: str, scenarios: str
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend()
-    if user_env:
-        fig.suptitle(f"{system}: learning curves on the seeded draws of its search space")
-    else:
-        fig.suptitle(f"{system.upper()}: learning curves on {SCENARIO_TITLES[scenarios]} scenarios")
+    fig.suptitle(kind.curve_title(system, scenarios))
     return fig
+
+
+def _kinds(runs: Sequence[RunSummary]) -> list[ReportKind]:
+    """The kinds of ``runs``, clients' first (in their systems' order), scenario envs' last."""
+    kinds: list[ReportKind] = []
+    for r in sorted(runs, key=lambda r: r.user_env):
+        if not any(r.kind is k for k in kinds):
+            kinds.append(r.kind)
+    return kinds
 
 
 def write_report(paths: Iterable[str | Path], out: str | Path, *, force: bool = False) -> Path:
@@ -535,27 +513,17 @@ def write_report(paths: Iterable[str | Path], out: str | Path, *, force: bool = 
     out = Path(out)
     with staged_folder(out, force=force, ours=REPORT_LAYOUT) as staging:
         parts = [f"# FRARL report ({len(runs)} runs)\n"]
-        cars = [r for r in runs if not r.user_env]
-        for number, (scenarios, title) in zip(("II", "III"), SCENARIO_TITLES.items(), strict=True):
-            if not cars:
-                break  # a report of user-env runs only
-            parts.append(
-                f"## Average rate of unsafe behaviours over {title} scenarios "
-                f"(shaped like Table {number})\n"
-            )
-            parts.append(rate_table(cars, scenarios))
-            parts.append(f"\n### Reward, safe-distance violations, robustness ({title})\n")
-            parts.append(metrics_table(cars, scenarios))
-        if len(cars) < len(runs):
-            parts.append("\n## Runs on user environments (test: seeded draws of their space)\n")
-            parts.append(user_env_table(runs))
+        kinds = _kinds(runs)
+        for kind in kinds:
+            parts += kind.sections([r for r in runs if r.kind is kind])
         parts.append("\n## Falsification of the final policies\n")
         parts.append(falsification_table(runs))
         parts.append("\n## Learning curves\n")
-        for system in _ordered({r.system for r in runs if not r.curves.empty}, SYSTEM_ORDER):
-            user_env = any(r.user_env for r in runs if r.system == system)
+        order = [system for kind in kinds for system in kind.order]
+        for system in _ordered({r.system for r in runs if not r.curves.empty}, order):
+            kind = next(r.kind for r in runs if r.system == system)
             stem = re.sub(r"\W+", "_", system)  # an env id: frarl/Pendulum-v0
-            for scenarios in ("test",) if user_env else SCENARIO_TITLES:
+            for scenarios in kind.sets:
                 fig = plot_learning_curves(runs, system, scenarios)
                 name = f"curves_{stem}_{scenarios}.png"
                 write_with(staging / name, functools.partial(fig.savefig, dpi=110))

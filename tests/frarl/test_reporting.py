@@ -3,7 +3,8 @@ import json
 import pandas as pd
 import pytest
 
-from frarl.reporting import aggregate, find_runs, rate_table, write_report
+from frarl.car_following.report import rate_table
+from frarl.reporting import aggregate, find_runs, write_report
 from frarl.training.config import config_from_dict, save_config
 from frarl.training.run_folder import RunFolder, write_json
 from mtlfalsify.errors import ConfigError

@@ -99,3 +99,11 @@ def test_an_option_no_world_declares_is_refused_with_the_worlds_own():
     with pytest.raises(ConfigError, match=r"unknown option 'shild' for a run on X \(it takes"):
         refuse_options(WINDY, {"shild": True}, "X")
     refuse_options(WINDY, {"shield": False, "standstill": None}, "X")  # defaults: not given
+
+
+def test_the_core_report_names_no_car_following_column():
+    """Tables II/III, their metrics and Figs. 4/5's panels are frarl.car_following.report's."""
+    words = code_words(Path(frarl.__file__).parent / "reporting.py")
+    named = [w for w in words for c in ("collision", "reverse", "safe_distance") if c in w]
+    assert sorted(named) == []
+    assert not {"ba", "acc", "BA", "ACC"} & words

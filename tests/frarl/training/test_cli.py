@@ -163,10 +163,10 @@ def test_sweep_on_ray_without_ray_exits_2_naming_the_extra(
 
 
 def test_demo_runs_end_to_end_on_tiny_configs(config_file, tmp_path, monkeypatch, capsys):
-    import frarl.demo
+    import frarl.car_following.demo
 
     monkeypatch.setattr(
-        frarl.demo,
+        frarl.car_following.demo,
         "CONFIGS",
         {
             "ppo": str(config_file("ppo", total_steps=512)),
@@ -175,7 +175,10 @@ def test_demo_runs_end_to_end_on_tiny_configs(config_file, tmp_path, monkeypatch
     )
     out = tmp_path / "demo"
     assert (
-        frarl.demo.main(["--out", str(out), "--falsify-runs", "1", "--falsify-budget", "50"]) == 0
+        frarl.car_following.demo.main(
+            ["--out", str(out), "--falsify-runs", "1", "--falsify-budget", "50"]
+        )
+        == 0
     )
     text = capsys.readouterr().out
     assert "| PPO |" in text
@@ -188,11 +191,11 @@ def test_demo_runs_end_to_end_on_tiny_configs(config_file, tmp_path, monkeypatch
 
 
 def test_demo_refuses_a_bad_steps_before_training_anything(tmp_path, capsys):
-    import frarl.demo
+    import frarl.car_following.demo
 
     out = tmp_path / "demo"
     # below FRARL's 40,000-step warm-up: the frarl config is refused before PPO trains
-    assert frarl.demo.main(["--out", str(out), "--steps", "4096"]) == 2
+    assert frarl.car_following.demo.main(["--out", str(out), "--steps", "4096"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("frarl demo: error: command line: --steps (4096) must exceed")
     assert "Traceback" not in err

@@ -9,10 +9,11 @@ import pytest
 import torch
 
 from frarl.callback import FrarlCallback
+from frarl.car_following.report import curve_values
 from frarl.car_following.training.envs import search_space
 from frarl.counterexamples import CounterexamplePool
 from frarl.replay import perturb, replay_set, space_bounds, worst_rows
-from frarl.reporting import curve_values, steps_label
+from frarl.reporting import steps_label
 from frarl.training.config import SEARCH_SPACES, config_from_dict, load_config
 from frarl.training.init_model import initial_model_path, load_initial_weights
 from frarl.training.schedules import LogStdSchedule, log_std_cap

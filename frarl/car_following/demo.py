@@ -24,7 +24,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from frarl.reporting import find_runs, rate_table, write_report
+from frarl.car_following.report import rate_table
+from frarl.reporting import find_runs, write_report
 from frarl.training.config import load_config, override
 from frarl.training.post import evaluate_run, falsify_run
 from frarl.training.trainer import train
@@ -41,7 +42,7 @@ def _say(message: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; ``--steps N`` shortens or lengthens both training runs."""
     parser = argparse.ArgumentParser(
-        prog="python -m frarl.demo", description=__doc__.split("\n")[0]
+        prog="python -m frarl.car_following.demo", description=__doc__.split("\n")[0]
     )
     parser.add_argument("--out", default="runs/demo", help="demo folder (default runs/demo)")
     parser.add_argument("--steps", type=int, help="training steps per run (default 200000)")
