@@ -44,7 +44,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
 from frarl.gym_loop import (
     GymClosedLoop,
@@ -409,8 +409,8 @@ def _check_replay(first: Trace, again: Trace, label: str) -> None:
 
 
 def in_other_processes(venv: VecEnv) -> bool:
-    """Whether ``venv``'s envs live in other processes (a ``SubprocVecEnv``: no ``envs`` here)."""
-    return not getattr(unwrap_vec_env(venv), "envs", None)
+    """Whether ``venv`` is (wraps) a ``SubprocVecEnv``, whose envs live in other processes."""
+    return isinstance(unwrap_vec_env(venv), SubprocVecEnv)
 
 
 Start = Callable[[], tuple[Any, dict[str, Any]]]
@@ -476,10 +476,12 @@ def _check_training_reset(
 ) -> None:
     """The first training env starts the candidate as the closed loop does (check 6).
 
-    A ``DummyVecEnv``'s first env is deep-copied and the copy reset; a VecEnv whose envs
-    live in other processes has nothing to copy here, so its sub-env 0 itself is reset
-    through ``env_method`` (with ``reset_remote_env``; the check is skipped with a warning
-    otherwise) and left in that episode: reset the VecEnv before stepping it.
+    A ``DummyVecEnv``'s first env is deep-copied and the copy reset; a ``SubprocVecEnv``'s
+    envs live in other processes and there is nothing to copy here, so its sub-env 0 itself
+    is reset through ``env_method`` (with ``reset_remote_env``; the check is skipped with a
+    warning otherwise) and left in that episode: reset the VecEnv before stepping it. Any
+    other VecEnv without ``envs`` here is not reset (its ``env_method`` may not reach a
+    gymnasium env's ``reset``).
     """
     base = unwrap_vec_env(venv)
     row = scenario_row(scenario, 0)
@@ -495,6 +497,8 @@ def _check_training_reset(
             )
             return
         starts = _remote_starts(base, row, pool, seed)
+    elif not getattr(base, "envs", None):
+        return  # another VecEnv without envs here (a batched one): nothing to reset safely
     else:
         try:
             twin = copy.deepcopy(base.envs[0])  # type: ignore[attr-defined]
