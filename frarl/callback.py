@@ -336,13 +336,26 @@ class FrarlCallback(BaseCallback):
         """Reset the training envs again after the check reset one in its process.
 
         As SB3's ``_setup_learn`` does before step 0: the policy's first observation is the
-        envs' (through their VecEnv wrappers), and every env starts an episode.
+        envs' (through their VecEnv wrappers), and every env starts an episode. The envs are
+        seeded again with the model's seed (SB3's first reset used it up) and a VecNormalize
+        does not count the repeated reset in its statistics, so training starts exactly as it
+        would have without the check.
         """
         model = self.model
-        model._last_obs = self.training_env.reset()
+        if model.seed is not None:
+            self.training_env.seed(model.seed)
+        normalize = getattr(model, "_vec_normalize_env", None)
+        learning = normalize is not None and normalize.training
+        if normalize is not None:
+            normalize.training = False
+        try:
+            model._last_obs = self.training_env.reset()
+        finally:
+            if normalize is not None:
+                normalize.training = learning
         model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
-        if getattr(model, "_vec_normalize_env", None) is not None:
-            model._last_original_obs = model._vec_normalize_env.get_original_obs()
+        if normalize is not None:
+            model._last_original_obs = normalize.get_original_obs()
 
     def _check_falsifier(self) -> None:
         """Fail at the start of training, not at the first round after the warm-up.

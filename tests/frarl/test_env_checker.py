@@ -244,3 +244,42 @@ def test_check_6_on_a_subprocess_vec_env_is_skipped_with_a_warning_when_asked():
             )
     finally:
         venv.close()
+
+
+def test_check_6_on_a_subprocess_vec_env_leaves_training_as_it_was_without_it():
+    """Same seed, with and without FrarlCallback: the first observation and VecNormalize's
+    statistics at step 0 are the same (the callback's second reset is seeded again and not
+    counted by VecNormalize)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    def first_state(with_callback):
+        venv = VecNormalize(subprocess_pendulums())
+        seen = {}
+
+        class Probe(BaseCallback):
+            def _on_training_start(self):
+                seen["obs"] = self.model._last_obs.copy()
+                seen["original"] = self.model._last_original_obs.copy()
+                seen["count"] = venv.obs_rms.count
+                seen["mean"] = venv.obs_rms.mean.copy()
+
+            def _on_step(self):
+                return True
+
+        try:
+            model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=3)
+            callbacks = [Probe()]
+            if with_callback:
+                callbacks.insert(
+                    0, frarl.FrarlCallback(pendulum.SPEC_PATH, pendulum.search_space())
+                )
+            model.learn(64, callback=CallbackList(callbacks))
+        finally:
+            venv.close()
+        return seen
+
+    plain, checked = first_state(False), first_state(True)
+    assert np.array_equal(plain["obs"], checked["obs"])
+    assert np.array_equal(plain["original"], checked["original"])
+    assert plain["count"] == checked["count"]
+    assert np.array_equal(plain["mean"], checked["mean"])
