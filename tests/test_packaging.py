@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata
 import importlib.resources
 import re
+import types
+from pathlib import Path
 
 import pytest
 
@@ -55,6 +58,36 @@ def test_the_packages_are_marked_typed():
         assert (importlib.resources.files(package) / "py.typed").is_file(), package
 
 
+def test_the_type_check_covers_the_public_surface():
+    """Issue 25 item 11: mypy (strict, [tool.mypy]) checks every module that defines a member of
+    the packages' __all__, and the test extra installs mypy for make typecheck."""
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    pyproject = tomllib.loads((REPOSITORY_ROOT / "pyproject.toml").read_text())
+    config = pyproject["tool"]["mypy"]
+    assert config["strict"] is True
+    checked = set(config["files"])
+    for path in checked:
+        assert (REPOSITORY_ROOT / path).is_file(), path
+    defining = set()
+    for package_name in ("mtlfalsify", "mtlfalsify.falsify", "mtlfalsify.online", "frarl"):
+        package = importlib.import_module(package_name)
+        defining.add(package.__name__)
+        for name in package.__all__:
+            value = getattr(package, name)
+            defining.add(getattr(value, "__module__", None) or package.__name__)
+            if isinstance(value, types.ModuleType):
+                defining.add(value.__name__)
+    for module_name in defining:
+        module = importlib.import_module(module_name)
+        path = Path(module.__file__).relative_to(REPOSITORY_ROOT).as_posix()
+        assert path in checked, f"{module_name} ({path}) is not type-checked"
+    test_extra = {
+        re.split(r"[<>=\[ ]", requirement)[0]
+        for requirement in pyproject["project"]["optional-dependencies"]["test"]
+    }
+    assert "mypy" in test_extra
+
+
 def test_readme_quick_start_is_the_two_make_commands():
     readme = (REPOSITORY_ROOT / "README.md").read_text()
     quick_start = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
@@ -75,7 +108,7 @@ def test_ci_runs_the_readme_test_command_then_the_linter():
     # torch goes in first, pinned, so that nothing later pulls another build
     setup = makefile.split("$(VENV)/.installed:", 1)[1]
     assert setup.index("torch==2.13.0") < setup.index("-e '.[")
-    assert re.search(r"^demo: setup\n\t\$\(BIN\)/python -m \w+\.demo$", makefile, re.MULTILINE)
+    assert re.search(r"^demo: setup\n\t\$\(BIN\)/python -m [\w.]+\.demo$", makefile, re.MULTILINE)
 
 
 def test_readme_links_point_at_existing_files():

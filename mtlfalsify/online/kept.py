@@ -16,6 +16,9 @@ whenever the table moves.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -98,7 +101,7 @@ class KeptSamples:
         table[:count] = self.table[:count]
         self._place(table)
 
-    def append(self, time: float, sample: dict) -> bool:
+    def append(self, time: float, sample: Mapping[str, Any]) -> bool:
         """Keep one sample (values: floats, or ``(B,)`` arrays for a batch).
 
         Returns:

@@ -25,9 +25,9 @@ import functools
 import math
 import re
 import reprlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,7 +36,7 @@ from mtlfalsify.errors import ConfigError, SpecSemanticError, TraceError, did_yo
 from mtlfalsify.online import fast as fast_path
 from mtlfalsify.online.compile import build_nodes, future_horizon
 from mtlfalsify.online.kept import KeptSamples
-from mtlfalsify.online.nodes import Atom, Node, Stream
+from mtlfalsify.online.nodes import Atom, Bounds, Node, Stream
 from mtlfalsify.semantics._common import check_until_variant
 from mtlfalsify.semantics.plan import Plan, UnsupportedKind, as_plan
 from mtlfalsify.syntax import ast
@@ -194,13 +194,15 @@ class OnlineMonitor:
         self._emitted = 0
         # root verdicts returned so far (by any path; the compiled step counts its own)
         self._counts = np.zeros(1, np.int64)
-        self._count_view = memoryview(self._counts)  # (Python ints, not numpy scalars)
+        # (Python ints, not numpy scalars; arg-type: numpy's stubs give ndarray the buffer
+        # protocol on Python >= 3.12 only, and the check targets 3.10)
+        self._count_view = memoryview(self._counts)  # type: ignore[arg-type]
         self._first: FloatArray | None = None  # root value at sample 0, once final
         self._last_time = -math.inf
         # update() stages samples and evaluates them ``block`` at a time
         self.block = block
         # per-sample fast path (block 1): verdicts at once; the chunk engine follows in blocks
-        self._fast = None
+        self._fast: Any = None  # (compiled.CompiledEngine or fast.FastEngine: duck-typed)
         if block == 1 and not boolean:
             self._fast = _fast_engine(plan, rows, self.until, batch is not None)
         self._sync_block = SYNC_BLOCK if batch is None else SYNC_BLOCK_BATCH
@@ -225,7 +227,7 @@ class OnlineMonitor:
     def __repr__(self) -> str:
         return f"OnlineMonitor({self.name!r}, batch={self.batch!r}, until={self.until!r})"
 
-    def __getstate__(self) -> dict:
+    def __getstate__(self) -> dict[str, Any]:
         """The state without the compiled call: a copy makes its own at its next sample."""
         state = self.__dict__.copy()
         state.pop("update", None)  # (the function bound to this monitor's arrays)
@@ -233,10 +235,10 @@ class OnlineMonitor:
         del state["_count_view"]  # (memoryviews neither copy nor pickle: remade)
         return state
 
-    def __setstate__(self, state: dict) -> None:
+    def __setstate__(self, state: dict[str, Any]) -> None:
         """:meth:`__getstate__`'s state, with the views remade over its own arrays."""
         self.__dict__.update(state)
-        self._count_view = memoryview(self._counts)
+        self._count_view = memoryview(self._counts)  # type: ignore[arg-type]  # (as __init__)
 
     @property
     def _delivered(self) -> int:
@@ -263,7 +265,8 @@ class OnlineMonitor:
             if fast.compiled:  # (the first sample, or a caller holding this bound method)
                 if self._stepper is None:
                     return self._update_converted(time, signals)
-                return self.__dict__["update"](time, **signals)
+                shadow: Verdicts = self.__dict__["update"](time, **signals)
+                return shadow
             if self.batch is None:
                 return self._update_scalar(time, signals)
             return self._update_fast(time, signals)
@@ -280,7 +283,7 @@ class OnlineMonitor:
             self._flush()
         return self._deliver(self._nothing())
 
-    def _update_fast(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
+    def _update_fast(self, time: float, signals: Mapping[str, Any]) -> Verdicts:
         """:meth:`update` through the fast nodes (:mod:`mtlfalsify.online.fast`).
 
         The sample is validated as :meth:`update_many` would; anything unusual (a bad value,
@@ -303,7 +306,7 @@ class OnlineMonitor:
         sample = {}
         batch = self.batch
         for name in self.signals:
-            value = signals.get(name)
+            value: Any = signals.get(name)
             if batch is None:
                 if value.__class__ is not float:
                     kind = value.__class__
@@ -340,7 +343,7 @@ class OnlineMonitor:
         verdicts = self._fast_verdicts(out) if out else self._empty
         return self._after_fast_step(verdicts, due)
 
-    def _update_scalar(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
+    def _update_scalar(self, time: float, signals: Mapping[str, Any]) -> Verdicts:
         """:meth:`_update_fast` for one stream, with Python floats only (the common case)."""
         fast = self._fast
         t = time
@@ -398,19 +401,23 @@ class OnlineMonitor:
 
         From then on :meth:`update` is :func:`_compiled_update`'s function for this monitor.
         """
-        if self._stepper is None:
+        stepper = self._stepper
+        if stepper is None:
             from mtlfalsify.online.stepper import Stepper  # (numba: a compiled formula's)
 
-            self._enter_compiled(Stepper(self._fast, self._kept, self._counts))
-        return self._stepper
+            stepper = Stepper(self._fast, self._kept, self._counts)
+            self._enter_compiled(stepper)
+        return stepper
 
     def _enter_compiled(self, stepper: Stepper) -> None:
         self._stepper = stepper
-        self.update = _compiled_update(self, stepper)  # (shadows the method: see there)
+        # (shadows the method: see there; mypy refuses assigning to a method)
+        self.update = _compiled_update(self, stepper)  # type: ignore[method-assign]
 
     def _other_verdicts(self, count: int) -> Verdicts:
         """The verdicts of the compiled step's ``count`` new root values (not the steady state)."""
         fast = self._fast
+        assert self._stepper is not None  # (called by the compiled engine's update)
         self._stepper.settle()
         return self._fast_verdicts(fast.values_between(fast.done - count, fast.done))
 
@@ -424,13 +431,13 @@ class OnlineMonitor:
         if mixed:  # (ints or numpy numbers: the atoms compute over the floats they became)
             signals = {name: slots[j] for j, name in stepper.named}
         for j, compute in stepper.derived:
-            value = compute(signals)
+            value = compute(signals)  # type: ignore[misc]  # (derived atoms are compiled)
             if value is None:
                 return False
             slots[j] = value
         return True
 
-    def _step_refused(self, code: int, time: float, signals: Mapping[str, object]) -> Verdicts:
+    def _step_refused(self, code: int, time: float, signals: Mapping[str, Any]) -> Verdicts:
         """The compiled step took nothing (``code``): make room and take it, or raise.
 
         Raises:
@@ -438,6 +445,7 @@ class OnlineMonitor:
                 value): the located error, nothing taken.
         """
         stepper = self._stepper
+        assert stepper is not None  # (called by the compiled engine's update)
         if code == stepper.GROW:
             stepper.grow()
         elif code == stepper.KEPT_FULL:
@@ -462,7 +470,7 @@ class OnlineMonitor:
             return self._deliver(verdicts)
         return verdicts
 
-    def _fast_verdicts(self, out: list) -> Verdicts:
+    def _fast_verdicts(self, out: list[Any]) -> Verdicts:
         """The verdicts of the fast path's new values ``out`` not returned yet."""
         fast = self._fast
         if self._stepper is not None:
@@ -497,7 +505,7 @@ class OnlineMonitor:
             del self.update  # (the method again)
         self._fast = self._stepper = None
 
-    def _update_slow(self, time: float, signals: Mapping[str, ArrayLike]) -> Verdicts:
+    def _update_slow(self, time: float, signals: Mapping[str, Any]) -> Verdicts:
         """One sample on the chunk path, after syncing the chunk engine.
 
         Raises for a bad sample (the fast path stays on), or takes the sample (the fast
@@ -528,7 +536,7 @@ class OnlineMonitor:
 
     def _sample(
         self, time: object, signals: Mapping[str, object], previous: float
-    ) -> tuple[float, dict]:
+    ) -> tuple[float, dict[str, Any]]:
         """One sample of :meth:`update`, validated: its time and its values.
 
         Values are floats for one stream, floats or ``(B,)`` float64 arrays for a batch.
@@ -541,13 +549,14 @@ class OnlineMonitor:
         t = _real(time, where, "sample time")
         if not math.isfinite(t) or not t > previous:
             self._raise_for_times(np.array([t]), previous, where)
-        sample: dict = {}
+        sample: dict[str, float | FloatArray] = {}
         for name in self.signals:
             if name not in signals:
                 hint = did_you_mean(name, [str(key) for key in signals])
                 raise TraceError(f"{where}: the sample lacks signal '{name}'{hint}")
             value = signals[name]
             at = f" at time {_number_text(t)}"
+            v: float | FloatArray
             if self.batch is None or _is_real_scalar(value) or not hasattr(value, "__len__"):
                 v = _real(value, where, "value", at=at, column=name)
                 if not math.isfinite(v):
@@ -558,22 +567,22 @@ class OnlineMonitor:
             elif isinstance(value, (str, bytes, bytearray, memoryview)):
                 v = _real(value, where, "value", at=at, column=name)  # (the scalar's message)
             else:
-                v = _real_array(value, where, f"values{at}", column=name)
-                if v.shape != (self.batch,):
+                array = _real_array(value, where, f"values{at}", column=name)
+                if array.shape != (self.batch,):
                     raise TraceError(
-                        f"{where}: value at time {_number_text(t)} has shape {v.shape}, "
+                        f"{where}: value at time {_number_text(t)} has shape {array.shape}, "
                         f"expected ({self.batch},) (one value per stream) or a scalar",
                         column=name,
                     )
-                finite = np.isfinite(v)
+                finite = np.isfinite(array)
                 if not finite.all():
                     k = int(np.argmin(finite))
                     raise TraceError(
-                        f"{where}: value {_number_text(v[k])} of stream {k} at time "
+                        f"{where}: value {_number_text(array[k])} of stream {k} at time "
                         f"{_number_text(t)} is not finite",
                         column=name,
                     )
-                v = v.copy()  # (the caller may reuse its array)
+                v = array.copy()  # (the caller may reuse its array)
             sample[name] = v
         return t, sample
 
@@ -638,7 +647,9 @@ class OnlineMonitor:
         self._leave_fast()  # chunks go to the chunk engine from now on (it is in step)
         return self._deliver(self._ingest(times, signals))
 
-    def _update_many_compiled(self, times: FloatArray, signals: Mapping[str, ArrayLike]):
+    def _update_many_compiled(
+        self, times: FloatArray, signals: Mapping[str, ArrayLike]
+    ) -> Verdicts:
         """:meth:`update_many` through the compiled engine, which stays on (one call a chunk).
 
         The chunk is validated as the chunk engine would (nothing taken on error) and kept
@@ -650,7 +661,7 @@ class OnlineMonitor:
         last = self._fast_time()
         chunk = {}
         for name in fast.signals:  # the common case in one compiled pass (fast.valid_chunk)
-            values = signals.get(name)
+            values: Any = signals.get(name)
             if values.__class__ is not np.ndarray or values.dtype is not _FLOAT64:
                 try:  # (anything unusual: the chunk engine's validation names it)
                     values = _real_array(values, "", "")
@@ -741,7 +752,7 @@ class OnlineMonitor:
         """
         self._flush()
         stream = self._stream
-        memo: dict = {}
+        memo: dict[int, Bounds] = {}
         lo, hi = self._root.pending_bounds(stream, memo)
         times = stream.time_span(self._root.done, stream.n).copy()
         if self._first is not None:
@@ -799,7 +810,7 @@ class OnlineMonitor:
 
     def _validate(
         self, times: FloatArray, signals: Mapping[str, ArrayLike], previous: float | None = None
-    ) -> dict:
+    ) -> dict[str, FloatArray]:
         where = f"spec '{self.name}'"
         last = self._last_time if previous is None else previous
         # the common case in two reductions; the located message only when one fails
@@ -846,7 +857,7 @@ class OnlineMonitor:
 
     def _evaluate_atoms(
         self, chunk: dict[str, FloatArray], times: FloatArray, atoms: list[Atom], base: int
-    ) -> list:
+    ) -> list[Any]:
         """The values of ``atoms`` on a chunk whose first sample is absolute sample ``base``.
 
         Raises:
@@ -930,7 +941,7 @@ def _refused(plan: Plan, error: UnsupportedKind, name: str) -> SpecSemanticError
     )
 
 
-def _count(what: str, value: object, limit: int) -> int:
+def _count(what: str, value: Any, limit: int) -> int:
     """``block`` or ``batch`` as an int in ``[1, limit]``.
 
     Raises:
@@ -1057,12 +1068,13 @@ def _real_array(value: object, where: str, what: str, *, column: str | None = No
                     column=column,
                 )
             try:
-                out[k] = float(element)  # type: ignore[arg-type]
+                out[k] = float(element)
             except OverflowError:
                 raise TraceError(
                     f"{where}: {shown} is too large for a float", column=column
                 ) from None
-        return out.reshape(array.shape)
+        reshaped: FloatArray = out.reshape(array.shape)
+        return reshaped
     noun = _DTYPE_NOUNS.get(kind, f"of dtype {array.dtype}")
     raise TraceError(f"{where}: {what} are {noun}; expected ints or floats", column=column)
 
@@ -1124,7 +1136,7 @@ def _shown(value: object) -> str:
     return reprlib.repr(value)
 
 
-def _fast_engine(plan: Plan, rows: int, until: str, batched: bool):
+def _fast_engine(plan: Plan, rows: int, until: str, batched: bool) -> Any:
     """The per-sample engine: compiled for one stream where it can be, else the Python nodes.
 
     (:mod:`mtlfalsify.online.compiled` loads numba: imported only for a one-stream monitor.)
@@ -1171,9 +1183,9 @@ class _Single(Verdicts):
         return f"Verdicts(times={self.times!r}, robustness={self.robustness!r})"
 
     @property
-    def times(self) -> FloatArray:  # type: ignore[override]
+    def times(self) -> FloatArray:
         """Shape ``(1,)``."""
-        value = _get_times(self, Verdicts)
+        value: FloatArray = _get_times(self, Verdicts)  # (or the step's result, a tuple)
         if value.__class__ is tuple:  # (the step's result: made into the array once)
             time = value[2]
             value = np.empty(1)
@@ -1182,9 +1194,9 @@ class _Single(Verdicts):
         return value
 
     @property
-    def robustness(self) -> FloatArray:  # type: ignore[override]
+    def robustness(self) -> FloatArray:
         """Shape ``(1,)``."""
-        value = _get_robustness(self, Verdicts)
+        value: FloatArray = _get_robustness(self, Verdicts)  # (or the step's result)
         if value.__class__ is tuple:
             robustness = value[3]
             value = np.empty(1)
@@ -1194,12 +1206,16 @@ class _Single(Verdicts):
 
 
 #: The slots of :class:`Verdicts` (set directly: it is frozen), their accessors bound once.
-_TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness
+#: (Member descriptors: mypy types a slot read on the class as the instance's array, misc:
+#: "conflicts with class variable access".)
+_TIMES: Any
+_ROBUSTNESS: Any
+_TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness  # type: ignore[misc]
 _get_times, _set_times = _TIMES.__get__, _TIMES.__set__
 _get_robustness, _set_robustness = _ROBUSTNESS.__get__, _ROBUSTNESS.__set__
 
 
-def _compiled_update(monitor: OnlineMonitor, stepper: Stepper):
+def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., Verdicts]:
     """:meth:`OnlineMonitor.update` for a monitor on the compiled engine, written for its signals.
 
     Straight-line code, one block per signal, with everything it reads bound in its
@@ -1223,11 +1239,12 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper):
         *(name for _, name in stepper.named),
     )
     update.__doc__ = OnlineMonitor.update.__doc__
-    return update
+    made: Callable[..., Verdicts] = update
+    return made
 
 
 @functools.cache
-def _update_factory(signals: int, derived: bool):
+def _update_factory(signals: int, derived: bool) -> Callable[..., Callable[..., Verdicts]]:
     """The maker of :func:`_compiled_update`'s functions for ``signals`` signals (compiled once).
 
     ``derived``: the formula has arithmetic atoms (their values go into their slots before
@@ -1294,7 +1311,8 @@ def _update_factory(signals: int, derived: bool):
         "_set_robustness": _set_robustness,
     }
     exec("\n".join(lines), namespace)  # (our own code, over our own names)
-    return namespace["make"]
+    make: Callable[..., Callable[..., Verdicts]] = namespace["make"]
+    return make
 
 
 def _joined(first: Verdicts, second: Verdicts) -> Verdicts:
