@@ -349,7 +349,8 @@ class FrarlCallback(BaseCallback):
         if normalize is not None:
             normalize.training = False
         try:
-            model._last_obs = self.training_env.reset()
+            # assignment: VecEnvObs includes tuples, which SB3 refuses as observation spaces
+            model._last_obs = self.training_env.reset()  # type: ignore[assignment]
         finally:
             if normalize is not None:
                 normalize.training = learning
