@@ -184,7 +184,6 @@ class Stepper:
         engine.done = int(engine.state[engine.state[0, ROOT], DONE])
 
 
-
 def last_time(engine: CompiledEngine) -> float:
     """The time of the compiled engine's latest sample (``-inf`` before the first)."""
     n = engine.taken()
