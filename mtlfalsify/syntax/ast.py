@@ -527,8 +527,6 @@ FORMULA_TYPES = (
     Rise,
     Fall,
 )
-UNARY_TEMPORAL = (Always, Eventually, Historically, Once)
-BINARY_TEMPORAL = (Until, Since)
 #: The window operators: one operand, an interval, a min (G, H) or max (F, O) over the window.
 WINDOW_OPERATORS: tuple[type, ...] = (Always, Eventually, Historically, Once)
 #: The until/since operators: two operands and an interval.

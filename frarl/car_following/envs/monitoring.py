@@ -158,7 +158,7 @@ def is_state_formula(formula: ast.Formula | ast.Expr) -> bool:
     One bottom-up pass of :func:`mtlfalsify.syntax.ast.fold` (a shared ``let`` is visited once).
     """
     # rise/fall/prev/next read the previous or next sample: temporal too
-    temporal = (*ast.UNARY_TEMPORAL, *ast.BINARY_TEMPORAL, *ast.SAMPLE_OPERATORS.values())
+    temporal = ast.TEMPORAL_OPERATORS
 
     def combine(node: ast.Formula | ast.Expr, below: list[bool]) -> bool:
         return not isinstance(node, temporal) and all(below)
