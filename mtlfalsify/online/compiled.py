@@ -76,10 +76,9 @@ class CompiledEngine:
     """The compiled per-sample engine of one formula over one stream.
 
     It offers what the monitor reads of :class:`mtlfalsify.online.fast.Engine`: ``atoms``
-    (the arithmetic atoms, whose values :meth:`step` copies into their derived slots),
-    ``sample`` (the latest sample's signals), :meth:`step`, :meth:`finish`, ``root.done``,
-    :meth:`times_between`, :meth:`maybe_trim`; and, for the monitor's float-only path and its
-    chunks, :attr:`slots`, :attr:`derived`, :attr:`offline_atoms`, :meth:`take` and
+    (the arithmetic atoms), :meth:`finish`, ``root.done``, :meth:`times_between`; and, for
+    the compiled per-sample call (:mod:`mtlfalsify.online.stepper`, which steps the kernel
+    itself) and the chunks, :attr:`slots`, :attr:`derived`, :attr:`offline_atoms` and
     :meth:`take_many`.
 
     Attributes:
@@ -98,9 +97,7 @@ class CompiledEngine:
         self.atoms = atoms
         first = len(signals)
         self.derived = tuple((first + d, atom.scalar) for d, atom in enumerate(atoms))
-        self._atom_slots = tuple((first + d, atom) for d, atom in enumerate(atoms))
         self.offline_atoms = [atom.slow for atom in atoms]
-        self.sample: dict = {}
         self.root = self  # (``root.done``, as the Python engine's root node)
         self.done = 0
         count = len(nodes)
@@ -144,33 +141,6 @@ class CompiledEngine:
         return getattr(compiled_kernels, name)(*args)
 
     # ----------------------------------------------------------------- the monitor's view
-
-    def step(self, time: float) -> list:
-        """Take the sample at ``time`` (signals in :attr:`sample`, :attr:`atoms` evaluated).
-
-        Returns:
-            The new root values.
-        """
-        sample, slots = self.sample, self.slots
-        for j, name in self.named_slots:
-            slots[j] = sample[name]
-        for j, atom in self._atom_slots:
-            slots[j] = atom.out[0]
-        count = self.take(time)[0]
-        return self.values_between(self.done - count, self.done)
-
-    def take(self, time: float) -> tuple[int, float, float]:
-        """Take the sample at ``time`` whose signals and derived values are in :attr:`slots`.
-
-        Returns:
-            How many root values became final, the time and value of the first of them.
-        """
-        result = self._step_kernel(self.rings, self.wedges, self.state, self.params, time)
-        if result[0] < 0:  # a ring would overwrite a value still read: grow, then take it
-            self._grow()
-            result = self._step_kernel(self.rings, self.wedges, self.state, self.params, time)
-        self.done += result[0]
-        return result
 
     def take_many(self, times: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Take a validated chunk.
@@ -220,9 +190,6 @@ class CompiledEngine:
     def times_between(self, first: int, last: int) -> list:
         """The timestamps of absolute samples ``[first, last)``."""
         return self.rings[0, np.arange(first, last) & self._mask()].tolist()
-
-    def maybe_trim(self) -> None:
-        """Nothing to do: the rings drop what no node reads as they wrap."""
 
     # ----------------------------------------------------------------- growth
 
