@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 # the tests that run the built-in systems (plain Python is ~100x slower than numba there)
 NUMBA_OFF_TESTS := tests/test_machine.py tests/falsify/test_chasing_cars.py \
-	tests/falsify/test_automatic_transmission.py tests/falsify/test_afc.py
+	tests/falsify/test_automatic_transmission.py tests/falsify/test_afc.py tests/falsify/test_f16.py
 BIN := $(VENV)/bin
 
 .PHONY: setup demo test test-sides test-load typecheck lint clean

@@ -190,7 +190,10 @@ class F16:
         if not (np.isfinite(self.max_step) and self.max_step > 0):
             raise ConfigError(f"max_step must be positive, got {self.max_step!r}")
         out = np.empty((len(SIGNALS), states.shape[0], times.size))
-        _integrate(times, states, float(self.max_step), out)
+        # a diverging run goes non-finite (numba silently; plain Python under MTLFALSIFY_NUMBA=off
+        # would warn first): the check below reports it
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            _integrate(times, states, float(self.max_step), out)
         bad = np.flatnonzero(~np.isfinite(out).all(axis=(0, 2)))
         if bad.size:
             raise ConfigError(f"the F16 simulation of run {bad[0]} diverged (non-finite states)")
@@ -199,7 +202,13 @@ class F16:
 
 @njit(cache=True)
 def matlab_round(x):
-    """MATLAB's ``round``: to the nearest integer, halves away from zero."""
+    """MATLAB's ``round``: to the nearest integer, halves away from zero (NaN, inf as they are).
+
+    A diverging run's NaN must stay a NaN in both builds: plain Python's ``math.floor`` raises
+    on it, numba's returns an arbitrary integer.
+    """
+    if not math.isfinite(x):
+        return x
     return math.copysign(math.floor(abs(x) + 0.5), x)
 
 
