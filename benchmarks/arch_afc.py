@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from run_summary import summarise_runs
+from run_summary import stats_columns, summarise_runs
 
 from mtlfalsify.falsify import falsify
 from mtlfalsify.resources import SPECS_DIR
@@ -59,17 +59,7 @@ def run_row(spec_name, method, runs, budget):
 
 def print_row(row):
     """One line of the table."""
-
-    def fmt(value):
-        return "-" if value is None else f"{value:.1f}"
-
-    ms = row["ms_per_simulation"]
-    print(
-        f"{row['spec']:<6} {row['method']:<14} {row['falsified']:>2}/{row['runs']:<2} "
-        f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
-        f"{min(row['robustness_per_run']):>10.5f} {ms['simulator']:>7.2f} {ms['monitor']:>7.2f}",
-        flush=True,
-    )
+    print(f"{row['spec']:<6} {row['method']:<14} {stats_columns(row, 5)}", flush=True)
 
 
 def main(argv=None):

@@ -31,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-from run_summary import summarise_runs
+from run_summary import stats_columns, summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
@@ -65,17 +65,7 @@ def run_row(altitude, method, runs, budget):
 
 def print_row(row):
     """One line of the table."""
-
-    def fmt(value):
-        return "-" if value is None else f"{value:.1f}"
-
-    ms = row["ms_per_simulation"]
-    print(
-        f"{row['altitude']:>8.0f} {row['method']:<14} {row['falsified']:>2}/{row['runs']:<2} "
-        f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
-        f"{min(row['robustness_per_run']):>10.3f} {ms['simulator']:>7.2f} {ms['monitor']:>7.2f}",
-        flush=True,
-    )
+    print(f"{row['altitude']:>8.0f} {row['method']:<14} {stats_columns(row, 3)}", flush=True)
 
 
 def main(argv=None):

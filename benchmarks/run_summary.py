@@ -38,3 +38,18 @@ def summarise_runs(results: Sequence[FalsificationResult]) -> dict[str, Any]:
         },
         "wall_time_s": sum(r.wall_time for r in results),
     }
+
+
+def stats_columns(row: dict[str, Any], digits: int = 3) -> str:
+    """A summarised row's printed columns: rate, mean, median, best robustness, sim/mon ms."""
+
+    def fmt(value: float | None) -> str:
+        return "-" if value is None else f"{value:.1f}"
+
+    ms = row["ms_per_simulation"]
+    return (
+        f"{row['falsified']:>2}/{row['runs']:<2} "
+        f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
+        f"{min(row['robustness_per_run']):>10.{digits}f} "
+        f"{ms['simulator']:>7.2f} {ms['monitor']:>7.2f}"
+    )
