@@ -24,16 +24,15 @@ The table goes to stdout with the command that reruns it; the JSON goes where ``
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import shlex
 import sys
 import time
 from pathlib import Path
 
+from results_file import write_results
 from run_summary import stats_columns, summarise_runs
 
-from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
 from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.spec import load_all
@@ -90,7 +89,6 @@ def main(argv=None):
     total = time.perf_counter() - start
     print(f"total wall time {total:.1f} s")
     path = Path(args.out) if args.out else RESULTS / "arch_f16.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "python": platform.python_version(),
         "machine": platform.machine(),
@@ -101,9 +99,7 @@ def main(argv=None):
         "wall_time_s": total,
         "rows": rows,
     }
-    atomic_write_text(path, json.dumps(payload, indent=2) + "\n", overwrite=True)
-    print(f"wrote {path}", file=sys.stderr)
-    print(f"rerun: {rerun}")
+    write_results(path, payload, rerun)
     return 0
 
 

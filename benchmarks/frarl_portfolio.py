@@ -25,7 +25,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import shlex
 import sys
@@ -139,13 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "results": results,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    from mtlfalsify.atomic import atomic_write_text
+    from results_file import write_results
 
-    text = json.dumps(payload, indent=2, allow_nan=False) + "\n"
-    atomic_write_text(args.out, text, overwrite=True)
-    print(f"wrote {args.out}")
-    print(f"rerun: {command}")
+    write_results(args.out, payload, command)
     return 0
 
 

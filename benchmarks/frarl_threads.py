@@ -143,13 +143,9 @@ def main(argv: list[str] | None = None) -> int:
         },
         "results": rows,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    from mtlfalsify.atomic import atomic_write_text
+    from results_file import write_results
 
-    text = json.dumps(payload, indent=2, allow_nan=False) + "\n"
-    atomic_write_text(args.out, text, overwrite=True)
-    print(f"wrote {args.out}")
-    print(f"rerun: {command}")
+    write_results(args.out, payload, command)
     return 0
 
 
