@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import inspect
+import json
 import re
+import sys
 
 import numpy as np
+import pytest
 
 import frarl
 from frarl.car_following.envs.closed_loop import ClosedLoopSystem, default_search_space
@@ -33,11 +36,31 @@ def test_default_search_space_takes_the_name_or_the_system():
 
 
 def test_every_benchmark_prints_the_command_that_reruns_it():
+    """A benchmark prints its rerun line, or hands its JSON to ``write_results``, which does."""
+    missing = []
     for path in sorted((REPOSITORY_ROOT / "benchmarks").glob("*.py")):
         text = path.read_text()
         if "def main(" not in text:
             continue  # a helper module, not a benchmark
-        assert re.search(r"print\(f?[\"'](rerun|\$ )", text), f"{path.name} prints no rerun command"
+        prints = re.search(r"print\(f?[\"'](rerun|\$ )", text)
+        if not prints and "write_results(" not in text:
+            missing.append(path.name)
+    assert not missing, f"these benchmarks print no rerun command: {missing}"
+
+
+def test_write_results_prints_the_rerun_line_and_refuses_nan(tmp_path, capsys):
+    sys.path.insert(0, str(REPOSITORY_ROOT / "benchmarks"))
+    try:
+        from results_file import write_results
+    finally:
+        sys.path.remove(str(REPOSITORY_ROOT / "benchmarks"))
+    path = tmp_path / "deep" / "out.json"
+    write_results(path, {"rows": [1.5]}, "python benchmarks/x.py --out out.json")
+    assert json.loads(path.read_text()) == {"rows": [1.5]}
+    assert "rerun: python benchmarks/x.py --out out.json" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="JSON compliant"):
+        write_results(path, {"rows": [float("nan")]}, "x")
+    assert json.loads(path.read_text()) == {"rows": [1.5]}  # the earlier file is kept
 
 
 def test_demo_round_numbers_are_the_committed_logs():
