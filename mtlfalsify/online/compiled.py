@@ -173,23 +173,29 @@ class CompiledEngine:
         """How many samples the engine has taken (the absolute index of the next one)."""
         return int(self.state[0, N])
 
-    def finish(self) -> list:
+    def finish(self) -> FloatArray:
         """End the stream: the remaining root values, windows truncated at the end."""
         self.state[0, CLOSED] = 1
         count = self._step_kernel(self.rings, self.wedges, self.state, self.params, 0.0)[0]
         self.done += count
         return self.values_between(self.done - count, self.done)
 
-    def values_between(self, first: int, last: int) -> list:
-        """The root values of absolute samples ``[first, last)`` (floats)."""
-        return self.rings[self._root_row, np.arange(first, last) & self._mask()].tolist()
+    def values_between(self, first: int, last: int) -> FloatArray:
+        """The root values of absolute samples ``[first, last)`` (a new array)."""
+        return self._between(self._root_row, first, last)
+
+    def times_between(self, first: int, last: int) -> FloatArray:
+        """The timestamps of absolute samples ``[first, last)`` (a new array)."""
+        return self._between(0, first, last)
+
+    def _between(self, row: int, first: int, last: int) -> FloatArray:
+        at = first & self._mask()
+        if at + last - first <= self.rings.shape[1]:  # (one run of the ring: a slice's copy)
+            return self.rings[row, at : at + last - first].copy()
+        return self.rings[row, np.arange(first, last) & self._mask()]
 
     def _mask(self) -> int:
         return self.rings.shape[1] - 1
-
-    def times_between(self, first: int, last: int) -> list:
-        """The timestamps of absolute samples ``[first, last)``."""
-        return self.rings[0, np.arange(first, last) & self._mask()].tolist()
 
     # ----------------------------------------------------------------- growth
 

@@ -21,10 +21,13 @@ array([1., 2., 5.])
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import keyword
 import math
 import re
 import reprlib
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -470,8 +473,11 @@ class OnlineMonitor:
             return self._deliver(verdicts)
         return verdicts
 
-    def _fast_verdicts(self, out: list[Any]) -> Verdicts:
-        """The verdicts of the fast path's new values ``out`` not returned yet."""
+    def _fast_verdicts(self, out: list[Any] | FloatArray) -> Verdicts:
+        """The verdicts of the fast path's new values ``out`` not returned yet.
+
+        (A list of the Python nodes' values, or an array of the compiled engine's.)
+        """
         fast = self._fast
         if self._stepper is not None:
             self._stepper.settle()
@@ -733,8 +739,8 @@ class OnlineMonitor:
             if self._stepper is not None:
                 self._stepper.settle()
             self._stream.closed = True
-            out = self._fast.finish()
-            verdicts = self._fast_verdicts(out) if out else self._empty
+            out = self._fast.finish()  # (a list, or the compiled engine's array)
+            verdicts = self._fast_verdicts(out) if len(out) else self._empty
             self._leave_fast()  # (update() after the end: the chunk path's error)
             return self._deliver(verdicts)
         self._flush()
@@ -1164,17 +1170,52 @@ def _verdicts(times: FloatArray, robustness: FloatArray) -> Verdicts:
     return verdicts
 
 
+def _frozen(name: str) -> property:
+    """The read-only property ``name`` of :class:`_Single`: its arrays, built when first read."""
+
+    def read(self: _Single) -> FloatArray:
+        step = self._step
+        if step is not None:  # (the step's result: both arrays made from it, once)
+            times, robustness = np.empty(1), np.empty(1)
+            times[0], robustness[0] = step.real, step.imag
+            _set_times(self, times)
+            _set_robustness(self, robustness)
+            self._step = None
+        value: FloatArray = (_get_times if name == "times" else _get_robustness)(self)
+        return value
+
+    def assign(self: _Single, value: object) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def delete(self: _Single) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot delete field {name!r}")
+
+    return property(read, assign, delete, "Shape ``(1,)``.")
+
+
 class _Single(Verdicts):
     """One verdict whose ``times`` and ``robustness`` arrays are built when first read.
 
-    The compiled per-sample path returns one of these per steady-state verdict: both slots
-    of :class:`Verdicts` hold the compiled step's result ``(code, 1, time, value)`` until
-    read, when each becomes its ``(1,)`` array (kept). One object per verdict and no
-    ``__dict__``: a small object for the garbage collector, which a caller keeping every
-    verdict otherwise pays for in full collections.
+    The compiled per-sample path returns one of these per steady-state verdict, made by
+    ``_Single()`` and one slot store: ``_step`` holds the compiled step's answer ``time +
+    value * 1j`` until either array is read, when both become their ``(1,)`` arrays in the
+    slots of :class:`Verdicts` (kept). The class call and the store run in C (``object``'s
+    ``__init__`` and ``__setattr__``, not the frozen dataclass's Python ones: about 50 ns
+    where the member descriptors' ``__set__`` calls took 140); the fields stay frozen (their
+    properties refuse assignment and deletion with the dataclass's error). One small object
+    per verdict and no ``__dict__``: a caller keeping every verdict pays the garbage
+    collector little. A copy or pickle is a plain :class:`Verdicts`.
     """
 
-    __slots__ = ()
+    __slots__ = ("_step",)
+    _step: complex | None
+
+    __init__ = object.__init__  # type: ignore[assignment]  # (no fields: set after)
+    __setattr__ = object.__setattr__
+    __delattr__ = object.__delattr__
+
+    times = _frozen("times")  # type: ignore[assignment]  # (a property over the slot)
+    robustness = _frozen("robustness")  # type: ignore[assignment]
 
     def __len__(self) -> int:
         return 1
@@ -1182,27 +1223,9 @@ class _Single(Verdicts):
     def __repr__(self) -> str:
         return f"Verdicts(times={self.times!r}, robustness={self.robustness!r})"
 
-    @property
-    def times(self) -> FloatArray:
-        """Shape ``(1,)``."""
-        value: FloatArray = _get_times(self, Verdicts)  # (or the step's result, a tuple)
-        if value.__class__ is tuple:  # (the step's result: made into the array once)
-            time = value[2]
-            value = np.empty(1)
-            value[0] = time
-            _set_times(self, value)
-        return value
-
-    @property
-    def robustness(self) -> FloatArray:
-        """Shape ``(1,)``."""
-        value: FloatArray = _get_robustness(self, Verdicts)  # (or the step's result)
-        if value.__class__ is tuple:
-            robustness = value[3]
-            value = np.empty(1)
-            value[0] = robustness
-            _set_robustness(self, value)
-        return value
+    def __reduce__(self) -> tuple[Callable[..., Verdicts], tuple[FloatArray, FloatArray]]:
+        """Copied or pickled as the plain :class:`Verdicts` of its arrays."""
+        return _verdicts, (self.times, self.robustness)
 
 
 #: The slots of :class:`Verdicts` (set directly: it is frozen), their accessors bound once.
@@ -1214,103 +1237,167 @@ _TIMES, _ROBUSTNESS = Verdicts.times, Verdicts.robustness  # type: ignore[misc]
 _get_times, _set_times = _TIMES.__get__, _TIMES.__set__
 _get_robustness, _set_robustness = _ROBUSTNESS.__get__, _ROBUSTNESS.__set__
 
+#: A signal not passed to the compiled engine's ``update`` (its keyword's default).
+_MISSING = object()
+
 
 def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., Verdicts]:
     """:meth:`OnlineMonitor.update` for a monitor on the compiled engine, written for its signals.
 
     Straight-line code, one block per signal, with everything it reads bound in its
-    closure: a float, an int or a numpy number (:data:`_NUMBERS`) goes into its slot as it
-    is, then one call of the compiled step (:mod:`mtlfalsify.online.stepper`), and the
-    verdict of the steady state is one :class:`_Single`. Anything else takes the method's
-    paths: :meth:`~OnlineMonitor._update_converted` (another type, a missing signal: the
-    located error or the converted floats), :meth:`~OnlineMonitor._update_slow` (arithmetic
-    offline rejects), :meth:`~OnlineMonitor._step_refused` (the step took nothing), the
-    general verdicts. The monitor binds the function as its ``update`` (an instance
-    attribute, which shadows the method) while the compiled engine runs.
+    closure. Each signal is a keyword-only parameter of its own name (a call passes it
+    without building a ``**signals`` dict; other keywords are taken and ignored, as the
+    method does); a float, an int or a numpy number (:data:`_NUMBERS`) goes into its slot
+    as it is, the time into the clock slot, then one call of the compiled step
+    (:mod:`mtlfalsify.online.stepper`) with one argument, and the verdict of the steady
+    state is one :class:`_Single`. A signal whose name cannot be a parameter (a Python
+    keyword, ``time``, a name of the function's own) is read from ``**signals``. Anything
+    else takes the method's paths: :meth:`~OnlineMonitor._update_converted` (another type,
+    a missing signal: the located error or the converted floats),
+    :meth:`~OnlineMonitor._update_slow` (arithmetic offline rejects),
+    :meth:`~OnlineMonitor._step_refused` (the step took nothing), the general verdicts. The
+    monitor binds the function as its ``update`` (an instance attribute, which shadows the
+    method) while the compiled engine runs.
     """
-    make = _update_factory(len(stepper.named), bool(stepper.derived))
-    update = make(
-        monitor,
-        stepper,
-        stepper.slots,
-        stepper.call,
-        stepper.address,
-        monitor._empty,
-        *(name for _, name in stepper.named),
-    )
+    names = tuple(name for _, name in stepper.named)
+    make = _update_factory(names, bool(stepper.derived))
+    update = make(monitor, stepper, stepper.slots, stepper.clock, stepper.call, stepper.address)
     update.__doc__ = OnlineMonitor.update.__doc__
     made: Callable[..., Verdicts] = update
     return made
 
 
+#: The names :func:`_update_factory`'s functions use, which no signal parameter may shadow.
+_OWN_NAMES = frozenset(
+    [
+        "monitor",
+        "stepper",
+        "slots",
+        "clock",
+        "call",
+        "address",
+        "empty",
+        "last",
+        "time",
+        "signals",
+        "mixed",
+        "kind",
+        "result",
+        "code",
+        "verdicts",
+        "f64",
+        "_NUMBERS",
+        "_MISSING",
+        "_Single",
+        "_given",
+        "_references",
+    ]
+)
+
+
+def _given(named: dict[str, object], signals: dict[str, object]) -> dict[str, object]:
+    """The signals a call of a compiled ``update`` passed, as the method's ``**signals``."""
+    given = {name: value for name, value in named.items() if value is not _MISSING}
+    given.update(signals)
+    return given
+
+
 @functools.cache
-def _update_factory(signals: int, derived: bool) -> Callable[..., Callable[..., Verdicts]]:
-    """The maker of :func:`_compiled_update`'s functions for ``signals`` signals (compiled once).
+def _update_factory(
+    names: tuple[str, ...], derived: bool
+) -> Callable[..., Callable[..., Verdicts]]:
+    """The maker of :func:`_compiled_update`'s functions for signals ``names`` (compiled once).
 
     ``derived``: the formula has arithmetic atoms (their values go into their slots before
     the step, computed over floats: ``mixed`` says a value was an int or a numpy number).
     """
-    names = [f"name{k}" for k in range(signals)]
-    lines = [
-        f"def make(monitor, stepper, slots, call, address, empty, {', '.join(names)}):",
-        "    def update(time, **signals):",
-    ]
-    if derived:
-        lines.append("        mixed = False")
-    lines.append("        try:")
-    for j, name in enumerate(names):
+    keywords = all(
+        name.isidentifier() and not keyword.iskeyword(name) and name not in _OWN_NAMES
+        for name in names
+    )
+    if keywords:  # (each value is its keyword parameter)
+        values = list(names)
+        header = ", ".join(f"{name}=_MISSING" for name in names)
+        lines = [f"def update(time, *, {header}, **signals):"]
+        named = ", ".join(f"{name!r}: {name}" for name in names)
+        given = f"_given({{{named}}}, signals)"
+    else:  # (read from the dict, into locals v0, v1, ...)
+        values = [f"v{j}" for j in range(len(names))]
+        lines = ["def update(time, **signals):"]
         lines += [
-            f"            value = signals[{name}]",
-            "            if value.__class__ is not float:",
-            "                if value.__class__ is not f64 and value.__class__ not in _NUMBERS:",
-            "                    raise TypeError",
-            *(["                mixed = True"] if derived else []),
-            f"            slots[{j}] = value",
+            f"    {value} = signals.get({name!r}, _MISSING)"
+            for value, name in zip(values, names, strict=True)
+        ]
+        given = "signals"
+    if derived:
+        lines.append("    mixed = False")
+    lines.append("    try:")
+    for j, value in enumerate(values):  # (the class read once: np.float64 costs a float's)
+        lines += [
+            f"        kind = {value}.__class__",
+            "        if kind is not float:",
+            "            if kind is not f64 and kind not in _NUMBERS:",
+            "                raise TypeError",
+            *(["            mixed = True"] if derived else []),
+            f"        slots[{j}] = {value}",
         ]
     lines += [
-        "            if time.__class__ is not float:",
-        "                if time.__class__ is not f64 and time.__class__ not in _NUMBERS:",
-        "                    raise TypeError",
-        "                if time.__class__ is int:  # (the call takes numpy numbers as they are)",
-        "                    time = float(time)",
-        "        except (KeyError, TypeError, ValueError, OverflowError):",
-        "            return monitor._update_converted(time, signals)",
+        "        kind = time.__class__",
+        "        if kind is not float:",
+        "            if kind is not f64 and kind not in _NUMBERS:",
+        "                raise TypeError",
+        "        clock[0] = time",
+        "    except (TypeError, ValueError, OverflowError):",
+        f"        return monitor._update_converted(time, {given})",
     ]
     if derived:
+        pairs = ", ".join(f"{name!r}: {value}" for value, name in zip(values, names, strict=True))
         lines += [
-            "        if not monitor._derive(stepper, signals, mixed):",
-            "            return monitor._update_slow(time, signals)",
+            f"    if not monitor._derive(stepper, {{{pairs}}}, mixed):",
+            f"        return monitor._update_slow(time, {given})",
         ]
     lines += [
-        "        result = call(address, time)",
-        "        code = result[0]",
-        "        if code == NEXT:",
-        "            verdicts = _new(_Single)",
-        "            _set_times(verdicts, result)",
-        "            _set_robustness(verdicts, result)",
-        "        elif not code:",
+        "    result = call(address)",
+        "    if result == result:  # (the steady state: time + value * 1j)",
+        "        if _references(last) == 2:  # (only this function holds it: reused)",
+        "            last._step = result",
+        "        else:",
+        "            last = _Single()",
+        "            last._step = result",
+        "        verdicts = last",
+        "    else:",
+        "        code = result.imag",
+        "        if not code:",
         "            verdicts = empty",
         "        elif code > 0:",
-        "            verdicts = monitor._other_verdicts(result[1])",
+        "            verdicts = monitor._other_verdicts(int(code))",
         "        else:",
-        "            return monitor._step_refused(code, time, signals)",
-        "        if monitor._pending is not empty:",
-        "            return monitor._deliver(verdicts)",
-        "        return verdicts",
-        "    return update",
+        f"            return monitor._step_refused(int(code), time, {given})",
+        "    if monitor._pending is not empty:",
+        "        return monitor._deliver(verdicts)",
+        "    return verdicts",
     ]
-    from mtlfalsify.online.stepper import NEXT
-
+    source = "\n".join(
+        [
+            "def make(monitor, stepper, slots, clock, call, address):",
+            "    empty = monitor._empty",
+            "    last = _Single()  # (the latest steady-state verdict)",
+            "    last._step = None",
+            f"    {lines[0]}",
+            "        nonlocal last",
+            *(f"    {line}" for line in lines[1:]),
+            "    return update",
+        ]
+    )
     namespace = {
-        "NEXT": NEXT,
         "f64": np.float64,  # (the common numpy scalar: tested before the set)
         "_NUMBERS": _NUMBERS,
-        "_new": _new,
+        "_MISSING": _MISSING,
         "_Single": _Single,
-        "_set_times": _set_times,
-        "_set_robustness": _set_robustness,
+        "_given": _given,
+        "_references": sys.getrefcount,
     }
-    exec("\n".join(lines), namespace)  # (our own code, over our own names)
+    exec(source, namespace)  # (our own code, over our own names and the spec's signal names)
     make: Callable[..., Callable[..., Verdicts]] = namespace["make"]
     return make
 

@@ -39,11 +39,10 @@ from mtlfalsify.online.kept import COUNT, LIMIT, KeptSamples
 RINGS, WEDGES, STATE, PARAMS, KEPT = 0, 3, 6, 9, 12
 META, SCRATCH, DELIVERED, NAMED, SLOTS = 15, 16, 17, 18, 19
 HEADER = 20
-#: What :func:`_step` returns first: it took the sample and no root value became final, or
-#: one did, the first not returned yet (the steady state: counted as returned), or other
-#: new root values; or it took nothing: a ring must grow, the sample is invalid, the kept
-#: table is at its limit.
-NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL = 0, 1, 2, -1, -2, -3
+#: The code in a :func:`_step` answer that is not the steady state's: it took the sample and
+#: no root value became final (a positive code: that many did); or it took nothing: a ring
+#: must grow, the sample is invalid, the kept table is at its limit.
+NOTHING, GROW, INVALID, KEPT_FULL = 0, -1, -2, -3
 
 
 @intrinsic
@@ -68,14 +67,17 @@ def _int_pointer(typingctx, address):  # pragma: no cover - compiled
     return signature, codegen
 
 
-@njit("Tuple((int64, int64, float64, float64))(int64, float64)", cache=True)
-def _step(address, time):  # pragma: no cover - compiled
-    """Take the sample at ``time`` whose values are in ``params[0]``; keep it.
+@njit("complex128(int64)", cache=True)
+def _step(address):  # pragma: no cover - compiled
+    """Take the sample whose time is in the scratch slot and values in ``params[0]``; keep it.
 
-    Returns ``(code, count, time, value)``: :data:`NOTHING`, :data:`NEXT` (one root value
-    became final, the first the monitor has not returned, and not the first of the stream:
-    the time and value are its, and the header's ``DELIVERED`` counts it) or :data:`OTHER`
-    (``count`` new root values, the time and value of the first); or, taking nothing,
+    Returns one complex number (one boxed object: a 4-tuple of code, count, time and value
+    cost about 30 ns more a call): in the steady state, ``time + value * 1j`` -- one root
+    value became final, the first the monitor has not returned and not the first of the
+    stream, at ``time``, and the header's ``DELIVERED`` counts it; otherwise
+    ``nan + code * 1j`` (the real part NaN, which no sample time is) with ``code``
+    :data:`NOTHING` (it took the sample, no new root value), a positive count (it took the
+    sample; that many new root values, to be read from the rings), or, taking nothing,
     :data:`INVALID` (a time not finite or not after the last one, a value not finite: the
     monitor's validation names it), :data:`GROW` (a ring must grow first) or
     :data:`KEPT_FULL` (the kept table is at its limit or full).
@@ -88,34 +90,33 @@ def _step(address, time):  # pragma: no cover - compiled
     kept = carray(_float_pointer(header[KEPT]), (header[KEPT + 1], header[KEPT + 2]))
     meta = carray(_int_pointer(header[META]), 2)
     times = carray(_float_pointer(header[SCRATCH]), 1)
+    time = times[0]
     n = state[0, N]
     if time - time != 0.0 or (n and not time > rings[0, (n - 1) & state[0, MASK]]):
-        return INVALID, 0, 0.0, 0.0
+        return complex(math.nan, INVALID)
     for j in range(header[SLOTS]):
         value = params[0, j]
         if value - value != 0.0:  # NaN or an infinity
-            return INVALID, 0, 0.0, 0.0
+            return complex(math.nan, INVALID)
     count = meta[COUNT]
     if count >= meta[LIMIT] or count >= kept.shape[0]:
-        return KEPT_FULL, 0, 0.0, 0.0
-    times[0] = time
+        return complex(math.nan, KEPT_FULL)
     new = compiled_kernels._advance(rings, wedges, state, params, times, params[:1].T)
     if new < 0:
-        return GROW, 0, 0.0, 0.0
+        return complex(math.nan, GROW)
     kept[count, 0] = time
     for j in range(header[NAMED]):
         kept[count, 1 + j] = params[0, j]
     meta[COUNT] = count + 1
-    if new == 0:
-        return NOTHING, 0, 0.0, 0.0
-    root = state[0, ROOT]
-    first = state[root, DONE] - new
-    at = first & state[0, MASK]
-    delivered = carray(_int_pointer(header[DELIVERED]), 1)
-    if new == 1 and first >= delivered[0] and first:
-        delivered[0] = first + 1
-        return NEXT, 1, rings[0, at], rings[state[root, ROW], at]
-    return OTHER, new, rings[0, at], rings[state[root, ROW], at]
+    if new == 1:
+        root = state[0, ROOT]
+        first = state[root, DONE] - 1
+        delivered = carray(_int_pointer(header[DELIVERED]), 1)
+        if first >= delivered[0] and first:
+            delivered[0] = first + 1
+            at = first & state[0, MASK]
+            return complex(rings[0, at], rings[state[root, ROW], at])
+    return complex(math.nan, new)
 
 
 class Stepper:
@@ -127,14 +128,15 @@ class Stepper:
         delivered: The monitor's count of root values returned, ``(1,)`` int64.
 
     Attributes:
-        call: The compiled ``(address, time) -> (count, time, value)`` (:func:`_step`).
+        call: The compiled ``(address) -> complex`` (:func:`_step`).
         address: The header's address.
         slots: A memoryview of the engine's slots (signals, then derived values).
+        clock: A memoryview of the sample's time slot (the header's ``SCRATCH``).
         named: ``(slot, signal)`` of each signal.
         derived: ``(slot, compiled function)`` of each arithmetic atom.
     """
 
-    NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL = NOTHING, NEXT, OTHER, GROW, INVALID, KEPT_FULL
+    NOTHING, GROW, INVALID, KEPT_FULL = NOTHING, GROW, INVALID, KEPT_FULL
 
     def __init__(
         self, engine: CompiledEngine, kept: KeptSamples, delivered: NDArray[np.int64]
@@ -155,6 +157,7 @@ class Stepper:
         self.publish()
         self.address = self.header.ctypes.data
         self.slots = memoryview(engine.params[0])
+        self.clock = memoryview(self._scratch)
         self.named = engine.named_slots
         self.derived = engine.derived
         self.call = _entry_point(_step)
