@@ -174,37 +174,26 @@ def _train(args: argparse.Namespace) -> int:
         out = train(cfg, args.out, force=args.force, progress=progress)
     if not args.no_final_eval:  # the run's own sets (a user env: test, where it can be tested)
         saved = load_config(RunFolder(out).config)
-        for scenarios in world_of(saved).evaluation_sets(saved):
-            metrics = evaluate_run(out, scenarios)
-            print(_metrics_line(scenarios, metrics))
+        world = world_of(saved)
+        for scenarios in world.evaluation_sets(saved):
+            print(world.metrics_line(scenarios, evaluate_run(out, scenarios)))
     print(f"run folder: {out}")
     return 0
 
 
-def _metrics_line(scenarios: str, m: dict) -> str:
-    """One human-readable line of evaluation metrics (a car-following or a user-env run's)."""
-    if "violation_rate" in m:  # a scenario env's (frarl.training.world.World.evaluate)
-        return (
-            f"{scenarios:>6}: {m['n_episodes']} episodes, {m['spec']} violated in "
-            f"{100 * m['violation_rate']:.3f}%, robustness mean {m['mean_robustness']:.4g} "
-            f"min {m['min_robustness']:.4g}, mean return {m['mean_return']:.4f}"
-        )
-    return (
-        f"{scenarios:>6}: {m['n_episodes']} episodes, collisions {100 * m['collision_rate']:.3f}%, "
-        f"reverse {100 * m['reverse_rate']:.3f}%, mean reward {m['mean_reward']:.4f}, "
-        f"safe-distance violations {m['mean_safe_distance_violations']:.2f} steps/episode"
-    )
-
-
 def _evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from frarl.training.post import evaluate_run
+    from frarl.training.run_folder import RunFolder
+    from frarl.training.world import world_of
 
     metrics = evaluate_run(args.run, args.scenarios, n=args.n, **given_options(args, "evaluate"))
-    print(
-        json.dumps(metrics, indent=2, allow_nan=False)
-        if args.json
-        else _metrics_line(args.scenarios, metrics)
-    )
+    if args.json:
+        print(json.dumps(metrics, indent=2, allow_nan=False))
+    else:
+        world = world_of(RunFolder(Path(args.run)).read_config())
+        print(world.metrics_line(args.scenarios, metrics))
     return 0
 
 

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 
@@ -25,16 +26,21 @@ def deterministic_policy(model: Any) -> Any:
     if not hasattr(model, "predict"):
         return model
     policy = getattr(model, "policy", None)
-    if isinstance(policy, ActorCriticPolicy) and isinstance(
-        policy.action_dist, DiagGaussianDistribution
+    box = getattr(policy, "action_space", None)  # a Gaussian's always is a Box
+    if (
+        isinstance(policy, ActorCriticPolicy)
+        and isinstance(policy.action_dist, DiagGaussianDistribution)
+        and isinstance(box, spaces.Box)
     ):
-        low = torch.as_tensor(policy.action_space.low)
-        high = torch.as_tensor(policy.action_space.high)
+        low, high = torch.as_tensor(box.low), torch.as_tensor(box.high)
 
         def mean_action(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
                 x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-                features = policy.extract_features(x, policy.pi_features_extractor)
+                # one extractor given: one tensor (a pair only for both trunks' extractors)
+                features = cast(
+                    torch.Tensor, policy.extract_features(x, policy.pi_features_extractor)
+                )
                 mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
                 return torch.clamp(mean, low, high).numpy()
 
@@ -43,6 +49,6 @@ def deterministic_policy(model: Any) -> Any:
 
     def act(obs: np.ndarray) -> np.ndarray:
         actions, _ = model.predict(obs, deterministic=True)
-        return actions
+        return cast(np.ndarray, actions)
 
     return act

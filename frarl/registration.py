@@ -7,14 +7,17 @@ registry holds ``"module:Class"`` strings until ``gymnasium.make``:
 - the gymnasium ids and their entry points (registered by ``import frarl``, so
   ``gymnasium.make("frarl:frarl/BA-v0")`` works) and the car-following episode length
   :data:`CAR_FOLLOWING_MAX_STEPS` (gymnasium's ``TimeLimit`` needs it at registration);
-- the systems a run config may name (``system: ba|acc``) and the entry point of each one's
-  :class:`frarl.training.world.World` (its trainer, evaluation and falsification problem);
-- the car-following config values the core's schema checks (:data:`STANDSTILL_MODES`);
+- the systems a run config may name (``system: ba|acc``), the one a config that names no
+  ``env.id`` is on (:data:`DEFAULT_SYSTEM`), and the entry points of each one's config class
+  (:data:`SYSTEM_CONFIGS`: a :class:`frarl.training.config.TrainConfig` subclass with its
+  keys and checks) and :class:`frarl.training.world.World` (its trainer, evaluation and
+  falsification problem);
 - the modules of the options each client adds to ``frarl evaluate`` / ``frarl falsify``
   (:data:`WORLD_OPTIONS`, :mod:`frarl.world_options`).
 
 The car-following client reads :data:`CAR_FOLLOWING_MAX_STEPS` and :data:`STANDSTILL_MODES`
-from here (one definition). Registering here rather than letting the client register itself
+(``env.standstill``'s values) from here: one definition for its simulator, config and World.
+Registering here rather than letting the client register itself
 on import keeps ``import frarl`` from importing the client, yet makes the ids exist before
 anyone asks for them.
 """
@@ -51,6 +54,15 @@ EXAMPLE_IDS: dict[str, str] = {
 
 #: Steps of an example episode.
 EXAMPLE_MAX_STEPS = 100
+
+#: The system of a config that names neither ``system`` nor ``env.id`` (the paper's first).
+DEFAULT_SYSTEM = "ba"
+
+#: System name of a run config (``system:``) -> entry point of its config class.
+SYSTEM_CONFIGS: dict[str, str] = {
+    "ba": "frarl.car_following.training.config:CarFollowingConfig",
+    "acc": "frarl.car_following.training.config:CarFollowingConfig",
+}
 
 #: System name of a run config (``system:``) -> entry point of its World.
 SYSTEM_WORLDS: dict[str, str] = {
@@ -97,6 +109,16 @@ def load_entry_point(entry_point: str) -> Any:
     """The object a ``"module:name"`` string names (the module is imported now)."""
     module, _, name = entry_point.partition(":")
     return getattr(importlib.import_module(module), name)
+
+
+def system_config(system: str) -> Any:
+    """The config class of built-in system ``system`` (:data:`SYSTEM_CONFIGS`), imported now.
+
+    Raises:
+        KeyError: If ``system`` is not a built-in system (the config checks name it first).
+        ImportError: If the system's client cannot be imported.
+    """
+    return load_entry_point(SYSTEM_CONFIGS[system])
 
 
 def system_world(system: str) -> Any:

@@ -196,7 +196,8 @@ def _read_run_config(path: Path) -> dict[str, Any]:
     env = cfg["env"]
     checks = {
         "method": isinstance(cfg.get("method"), str),
-        "system": isinstance(cfg.get("system"), str),
+        "system": isinstance(cfg.get("system"), str)  # None: on a scenario env, env.id
+        or (cfg.get("system") is None and env.get("id") is not None),
         "seed": isinstance(cfg.get("seed"), int) and not isinstance(cfg.get("seed"), bool),
         "warmup_steps": _is_number(cfg.get("warmup_steps", 0)),
         "env.id": isinstance(env.get("id"), (str, type(None))),

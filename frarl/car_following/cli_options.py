@@ -14,8 +14,8 @@ from __future__ import annotations
 from frarl.registration import STANDSTILL_MODES
 from frarl.world_options import WorldOption
 
-#: ``frarl falsify --space`` names: frarl.training.config.SEARCH_SPACES (a test checks they
-#: agree; the training package is not imported just to build the parser).
+#: ``frarl falsify --space`` names, and ``falsification.spaces``' (defined here, where building
+#: the parser imports no training module; frarl.car_following.training.config reads them).
 SPACES = ("train", "rich")
 
 OWNER = "car-following runs (system: ba|acc)"

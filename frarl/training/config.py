@@ -3,7 +3,12 @@
 A config file mirrors :class:`TrainConfig`: top-level run fields plus one section per concern
 (``ppo``, ``env``, ``rarl``, ``falsification``, ``evaluation``, ``checkpoint``). Every field has
 a default, so a file states only what differs (but an empty file is refused: it would start a
-full default run). Files are read with the bounded safe loader of
+full default run). The classes here are the core's, those of a run on a scenario env
+(``env.id``); a built-in system's client declares subclasses with its own fields and checks
+(:class:`Schema`, :meth:`TrainConfig.check`), and :func:`config_class` picks the class from the
+file's ``env.id`` / ``system`` (:data:`frarl.registration.SYSTEM_CONFIGS`, car following's
+:mod:`frarl.car_following.training.config`), so the core names none of a client's keys.
+Files are read with the bounded safe loader of
 :mod:`frarl.training.config_yaml` (plain data, no alias bombs, located errors); unknown keys,
 ill-typed values and values out of range (:data:`RANGES`, with upper bounds on every size)
 raise :class:`~mtlfalsify.errors.ConfigError` naming the file, the line, the dotted key and the
@@ -18,9 +23,9 @@ iteration), ``nminibatches = n_steps * n_envs / batch_size``, ``noptepochs = n_e
 ``max_grad_norm`` keep their names. The paper's "batch size 128" is SB3's minibatch
 ``batch_size``; the rollout is Baselines' default 2048 steps (16 envs x 128 steps).
 
->>> cfg = config_from_dict({"method": "frarl", "ppo": {"n_epochs": 10}})
->>> cfg.method, cfg.ppo.n_epochs, cfg.ppo.batch_size
-('frarl', 10, 128)
+>>> cfg = config_from_dict({"env": {"id": "frarl/Pendulum-v0"}, "ppo": {"n_epochs": 10}})
+>>> type(cfg).__name__, cfg.ppo.n_epochs, cfg.ppo.batch_size
+('TrainConfig', 10, 128)
 """
 
 from __future__ import annotations
@@ -32,13 +37,13 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
-from frarl.registration import STANDSTILL_MODES, SYSTEM_WORLDS
+from frarl.registration import DEFAULT_SYSTEM, SYSTEM_WORLDS, system_config
 from frarl.training.config_ranges import (  # RANGES and the bounds: importable here too
-    _FINITE,
+    FINITE,
     MAX_LAYERS,
     MAX_NAME_CHARS,
     MAX_PATH_CHARS,
@@ -46,7 +51,7 @@ from frarl.training.config_ranges import (  # RANGES and the bounds: importable 
     MAX_ROLLOUT_STEPS,
     PATH_STRINGS,
     RANGES,
-    Range,  # noqa: F401
+    Range,
 )
 from frarl.training.config_yaml import (  # ConfigLoader: moved there, importable here too
     ConfigLoader,  # noqa: F401
@@ -60,7 +65,7 @@ from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError, did_you_mean
 
 METHODS = ("ppo", "rarl", "frarl")
-#: The built-in systems a config may name (the car-following client, frarl.registration).
+#: The built-in systems a config may name (the clients' worlds, frarl.registration).
 SYSTEMS = tuple(SYSTEM_WORLDS)
 
 
@@ -116,58 +121,31 @@ class PPOConfig:
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """The training environment (the native batched VecEnv).
+    """The training environment: ``n_envs`` copies of a gymnasium scenario env.
 
     Attributes:
-        n_envs: Vehicle pairs simulated in parallel.
-        scenarios: Scenario source for the leader: ``synthetic`` (built-in generator) or
-            ``highd`` (needs ``highd_path``).
-        highd_path: Folder of a HighD copy, for ``scenarios: highd``.
-        n_trajectories: Size of the synthetic data set (None: the library default, 93,454).
-        data_seed: Seed of the synthetic generator and of the train/test split.
-        id: A user's scenario env instead of car following: a gymnasium id, ``module:Env-v0``
-            imports ``module`` first (docs/frarl_library.md); ``n_envs`` copies train.
+        n_envs: Envs simulated in parallel.
+        id: The scenario env: a gymnasium id, ``module:Env-v0`` imports ``module`` first
+            (docs/frarl_library.md); None on a built-in system's config (``system``).
         kwargs: Keyword arguments of ``gymnasium.make(id, ...)``.
-        safe_distance_weight: w of the dense safe-distance reward term
-            ``w * (rho_t - rho_{t-1})`` of :mod:`frarl.car_following.envs.monitoring` (0: off, the
-            paper).
-        action_rate_weight: w of the smoothness term ``-w ((a_t - a_{t-1}) / 20)^2`` of
-            :func:`frarl.car_following.envs.rewards.action_rate_term` (0: off, the paper).
-        keep_up_bonus: b of the keep-up bonus ``+b`` on the steps eq. (14) rewards with 0
-            (:func:`frarl.car_following.envs.rewards.keep_up_term`; 0: off, the paper).
-        standstill: What braking at v_ego = 0 does (:attr:`frarl.car_following.envs.dynamics.
-            CarFollowingParams.standstill`): ``reverse`` (the paper's point mass drives
-            backwards) or ``hold`` (the brakes hold the ego at 0), in training, evaluation
-            and falsification alike.
     """
 
     n_envs: int = 16
-    scenarios: str = "synthetic"
-    highd_path: str | None = None
-    n_trajectories: int | None = None
-    data_seed: int = 0
     id: str | None = None
     kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
-    safe_distance_weight: float = 0.0
-    action_rate_weight: float = 0.0
-    keep_up_bonus: float = 0.0
-    standstill: str = "reverse"
 
 
 @dataclasses.dataclass(frozen=True)
 class RARLConfig:
-    """RARL (Pinto et al. 2017): a PPO adversary drives the leader's acceleration.
+    """RARL (Pinto et al. 2017): a PPO adversary drives the env's inputs.
 
     Attributes:
         protagonist_iterations: N_mu, protagonist PPO iterations per round (paper: 10).
         adversary_iterations: N_nu, adversary PPO iterations per round (paper: 1).
-        accel_bounds: The adversary's leader acceleration range in m/s^2 (same as the
-            falsifier's input range).
     """
 
     protagonist_iterations: int = 10
     adversary_iterations: int = 1
-    accel_bounds: tuple[float, float] = (-10.0, 3.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,14 +161,9 @@ class FalsificationConfig:
         budget: Simulations per falsifier run.
         max_runs: Falsifier runs per round at most (each run stops at its first
             counterexample; runs continue with new seeds until ``n_scenarios`` are found).
-        spec: Spec file; None selects ``specs/frarl/<system>.mtl``.
+        spec: Spec file (needed on a scenario env for ``frarl``; a built-in system has its
+            own default).
         spec_name: Spec inside the file (default ``safety``, eq. 9).
-        control_points: Leader acceleration control points over the 20 s horizon (11: a
-            knot every 2 s).
-        interpolation: Control-point interpolation (``constant``, ``linear``, ``pchip``).
-        accel_bounds: Leader acceleration range in m/s^2.
-        gap_bounds: Range of the initial gap above the safe distance, m (paper: [0, 40]).
-        velocity_bounds: Range of the leader's initial velocity, m/s.
         mixing_ratio: Probability that a training episode uses a falsified scenario instead of
             a dataset one. Default 1.0: the paper's Algorithm 1 replaces the environment by the
             falsified one (``E <- E(x0, u)``) and "the computed traces were randomly picked by
@@ -198,13 +171,9 @@ class FalsificationConfig:
         pool_size: Most recent falsified scenarios kept in the pool (10: each round replaces
             the previous one, as in Algorithm 1).
         seed: Base seed of the falsifier (round r uses ``seed + r``).
-        space: The search space of a user's env (``env.id``): ``initial: {name: [lo, hi]}``,
+        space: The search space of a scenario env (``env.id``): ``initial: {name: [lo, hi]}``,
             ``inputs: {name: {bounds: [lo, hi], control_points: k, interpolation: pchip}}``,
-            ``horizon``, ``dt`` (:meth:`mtlfalsify.SearchSpace.from_dict`); the
-            car-following fields above are ignored then.
-        spaces: Issue 12: the named search spaces the falsifier attacks in turn, round r
-            using ``spaces[r % len(spaces)]`` (``train``: the fields above; ``rich``:
-            :data:`frarl.car_following.training.envs.SPACES`).
+            ``horizon``, ``dt`` (:meth:`mtlfalsify.SearchSpace.from_dict`).
         replay_worst: Issue 12's prioritised replay: the pool's this many lowest-robustness
             counterexamples are played twice as often (0: off, uniform as in Algorithm 1).
         perturbations: Issue 12: this many random perturbations of the worst counterexamples
@@ -235,17 +204,11 @@ class FalsificationConfig:
     max_runs: int = 20
     spec: str | None = None
     spec_name: str = "safety"
-    control_points: int = 11
-    interpolation: str = "pchip"
-    accel_bounds: tuple[float, float] = (-10.0, 3.0)
-    gap_bounds: tuple[float, float] = (0.0, 40.0)
-    velocity_bounds: tuple[float, float] = (10.0, 40.0)
     mixing_ratio: float = 1.0
     pool_size: int = 10
     seed: int = 0
     space: dict[str, Any] | None = None
     options: dict[str, Any] | None = None
-    spaces: tuple[str, ...] = ("train",)
     replay_worst: int = 0
     perturbations: int = 0
     perturbation_scale: float = 0.05
@@ -317,13 +280,78 @@ class CheckpointConfig:
     keep: int = 2
 
 
+#: Fields with a fixed set of values, by dotted key (the core's; a client adds its own).
+CHOICES: dict[str, tuple[str, ...]] = {
+    "method": METHODS,
+    "ppo.activation": ("tanh", "relu"),
+    "falsification.schedule": ("round-robin", "bandit", "all"),
+}
+
+#: String fields that name a file or folder, and which (``file`` or ``folder``): a relative
+#: path is read from the folder of the config file that holds it, never from the working
+#: directory.
+PATH_KEYS: dict[str, str] = {"falsification.spec": "file"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Schema:
+    """What a config class's values must be beyond their types, as tables.
+
+    :func:`config_from_dict` checks every field of a config against its class's
+    ``SCHEMA``; a client's config class extends the core's (:meth:`extend`) with the keys it
+    adds, so the core's tables name none of them.
+
+    Attributes:
+        choices: Fields with a fixed set of values, by dotted key.
+        ranges: The :class:`~frarl.training.config_ranges.Range` of every numeric field (a
+            test checks each int/float field of each config class has one).
+        path_strings: String fields that name a file or folder (at most
+            :data:`~frarl.training.config_ranges.MAX_PATH_CHARS` characters).
+        path_keys: Those of them read from the config file's folder when relative
+            (:func:`resolve_paths`), each a ``file`` or a ``folder``.
+        intervals: Fields that are ordered ``(lo, hi)`` pairs, ``lo < hi``.
+        non_empty: Tuple fields that need at least one entry.
+    """
+
+    choices: Mapping[str, tuple[str, ...]]
+    ranges: Mapping[str, Range]
+    path_strings: tuple[str, ...]
+    path_keys: Mapping[str, str]
+    intervals: tuple[str, ...] = ()
+    non_empty: tuple[str, ...] = ()
+
+    def extend(
+        self,
+        *,
+        choices: Mapping[str, tuple[str, ...]] | None = None,
+        ranges: Mapping[str, Range] | None = None,
+        path_keys: Mapping[str, str] | None = None,
+        path_strings: tuple[str, ...] = (),
+        intervals: tuple[str, ...] = (),
+        non_empty: tuple[str, ...] = (),
+    ) -> Schema:
+        """This schema with more entries (a subclass's fields), the tables merged."""
+        return Schema(
+            choices={**self.choices, **(choices or {})},
+            ranges={**self.ranges, **(ranges or {})},
+            path_strings=self.path_strings + path_strings,
+            path_keys={**self.path_keys, **(path_keys or {})},
+            intervals=self.intervals + intervals,
+            non_empty=self.non_empty + non_empty,
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """A whole training run.
+    """A whole training run: on a scenario env (``env.id``), the core's config.
+
+    A built-in system's client subclasses it (and its sections) with the fields of its
+    system; :func:`config_class` picks the class a mapping loads as.
 
     Attributes:
         method: ``ppo``, ``rarl`` or ``frarl``.
-        system: ``ba`` (braking assistance) or ``acc`` (adaptive cruise control).
+        system: The built-in system the run is on (:data:`frarl.registration.SYSTEM_WORLDS`,
+            a client's config class sets it); None: the scenario env ``env.id``.
         total_steps: Protagonist environment steps.
         warmup_steps: t_f of Algorithm 1: steps before any adversary acts (paper: 200,000);
             used by ``rarl`` and ``frarl``.
@@ -339,8 +367,14 @@ class TrainConfig:
             run's policy, to fine-tune it) instead of a fresh network; None: fresh.
     """
 
+    #: The checks of the values (a client's class extends it with its keys).
+    SCHEMA: ClassVar[Schema] = Schema(
+        choices=CHOICES, ranges=RANGES, path_strings=PATH_STRINGS, path_keys=PATH_KEYS,
+        non_empty=("ppo.hidden_sizes",),
+    )  # fmt: skip
+
     method: str = "ppo"
-    system: str = "ba"
+    system: str | None = None
     total_steps: int = 1_000_000
     warmup_steps: int = 200_000
     seed: int = 0
@@ -367,37 +401,56 @@ class TrainConfig:
         """
         return self.warmup_steps // self.rollout_steps + 1
 
+    def check(self, where: Where) -> None:
+        """Raise for values the :attr:`SCHEMA` tables cannot state (a subclass adds its own).
 
-#: Fields with a fixed set of values, by dotted key.
-CHOICES: dict[str, tuple[str, ...]] = {
-    "method": METHODS,
-    "system": SYSTEMS,
-    "env.scenarios": ("synthetic", "highd"),
-    "env.standstill": STANDSTILL_MODES,
-    "ppo.activation": ("tanh", "relu"),
-    "falsification.interpolation": ("constant", "linear", "pchip"),
-    "falsification.schedule": ("round-robin", "bandit", "all"),
-}
+        The core's: a run is on a scenario env or a built-in system, not both, nor neither;
+        a scenario env has what its method needs (:data:`USER_ENV_NEEDS`) and
+        ``env.kwargs`` its entry point takes (:mod:`frarl.training.env_kwargs`).
 
-#: Fields a user's env (``env.id``) needs, by method: car following has defaults for them.
+        Raises:
+            ConfigError: Located at the key by ``where``.
+        """
+        if self.system is not None and self.system not in SYSTEMS:
+            raise where.error(
+                "system",
+                f"is {show_value(self.system)}{did_you_mean(self.system, SYSTEMS)} "
+                f"(allowed: {', '.join(SYSTEMS)}, or a scenario env via env.id)",
+            )
+        if self.env.id is None:
+            if self.system is None:
+                raise where.error(
+                    "env.id",
+                    "is not given, nor a system: a run is on a scenario env (env.id) or a "
+                    f"built-in system (system: {', '.join(SYSTEMS)})",
+                )
+            return
+        if self.system is not None:
+            raise where.error(
+                "system",
+                f"({show_value(self.system)}) and env.id ({show_value(self.env.id)}) are both "
+                "given: a run is on a scenario env (env.id) or a built-in system (system), not "
+                "both",
+            )
+        leaves = dict(_leaves(self))
+        for key in USER_ENV_NEEDS.get(self.method, ()):
+            if leaves[key] is None:
+                raise where.error(
+                    key, f"is needed for method {self.method} on env.id {self.env.id}"
+                )
+        from frarl.training.env_kwargs import kwargs_problem
+
+        problem = kwargs_problem(self.env.id, self.env.kwargs, import_modules=False)
+        if problem is not None:
+            key = f"env.kwargs.{problem[0]}"
+            raise where.error(key, f"{where.name(key)}: {problem[1]}", named=False)
+
+
+#: Fields a scenario env (``env.id``) needs, by method (a built-in system has defaults).
 USER_ENV_NEEDS: dict[str, tuple[str, ...]] = {
     "frarl": ("falsification.spec", "falsification.space"),
     "rarl": ("falsification.space",),
 }
-
-#: Ordered (lo, hi) pairs.
-INTERVALS = (
-    "rarl.accel_bounds",
-    "falsification.accel_bounds",
-    "falsification.gap_bounds",
-    "falsification.velocity_bounds",
-)
-
-#: Tuple fields that need at least one entry.
-NON_EMPTY = ("ppo.hidden_sizes", "falsification.spaces")
-
-#: The named falsification search spaces (:data:`frarl.car_following.training.envs.SPACES`).
-SEARCH_SPACES = ("train", "rich")
 
 _DEVICE = re.compile(r"(cpu|cuda(:[0-9]+)?|mps|auto)\Z")
 
@@ -405,11 +458,6 @@ _DEVICE = re.compile(r"(cpu|cuda(:[0-9]+)?|mps|auto)\Z")
 #: checked where they are used; the first two are keyword arguments, so their keys are strings.
 FREE_FORM = ("env.kwargs", "falsification.options", "falsification.space")
 _KEYWORD_MAPPINGS = ("env.kwargs", "falsification.options")
-
-#: The keys of ``env`` that set a car-following env (``env.kwargs`` is a user env's).
-CAR_FOLLOWING_ENV_KEYS = ("n_envs", "scenarios", "highd_path", "n_trajectories", "data_seed",
-                          "safe_distance_weight", "action_rate_weight", "keep_up_bonus",
-                          "standstill")  # fmt: skip
 
 #: What a spec file's name ends with: a spec error quotes the offending line of the file, so
 #: ``falsification.spec: /etc/passwd`` would print a line of a file that is no spec.
@@ -422,7 +470,7 @@ _REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 6
 _REPR.maxlevel = 3
 
 
-def _show(value: Any) -> str:
+def show_value(value: Any) -> str:
     """A short repr of a config value for an error message (a 400-digit seed, a 10 MB path)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
         return f"an integer of {len(str(value)) if value.bit_length() < 10_000 else 'many'} digits"
@@ -433,8 +481,8 @@ def _show(value: Any) -> str:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Where:
-    """Where config values come from, for error messages.
+class Where:
+    """Where config values come from, for error messages (:meth:`TrainConfig.check`'s).
 
     Attributes:
         source: The file path (or ``<config>``, ``<override>``).
@@ -511,23 +559,23 @@ def device_problem(device: str) -> str | None:
     return None
 
 
-def _check_types(leaves: Mapping[str, Any], where: _Where) -> None:
+def _check_types(leaves: Mapping[str, Any], schema: Schema, where: Where) -> None:
     """Numbers in range, strings short and NUL-free, free-form mappings plain data."""
     for key, value in leaves.items():
         entries = value if isinstance(value, tuple) else (value,)
-        bound = RANGES.get(key, _FINITE)
-        limit = MAX_PATH_CHARS if key in PATH_STRINGS else MAX_NAME_CHARS
+        bound = schema.ranges.get(key, FINITE)
+        limit = MAX_PATH_CHARS if key in schema.path_strings else MAX_NAME_CHARS
         for entry in entries:
             if _is_number(entry) and not bound.contains(entry):
                 why = f" ({bound.why})" if bound.why else ""
-                raise where.error(key, f"must be {bound.describe()}{why}, got {_show(entry)}")
+                raise where.error(key, f"must be {bound.describe()}{why}, got {show_value(entry)}")
             if isinstance(entry, str) and len(entry) > limit:
                 raise where.error(
                     key, f"is {len(entry):,} characters long; at most {limit:,} are allowed"
                 )
             if isinstance(entry, str) and "\0" in entry:
-                raise where.error(key, f"contains a NUL character: {_show(entry)}")
-            if isinstance(entry, str) and key in PATH_STRINGS:
+                raise where.error(key, f"contains a NUL character: {show_value(entry)}")
+            if isinstance(entry, str) and key in schema.path_strings:
                 longest = max(len(part.encode(errors="replace")) for part in entry.split("/"))
                 if longest > MAX_PATH_COMPONENT_BYTES:
                     raise where.error(
@@ -547,50 +595,35 @@ def _check_types(leaves: Mapping[str, Any], where: _Where) -> None:
             for name in value:
                 if not isinstance(name, str) or not name.isidentifier():
                     raise where.error(
-                        key, f"has the key {_show(name)}: keyword names are identifiers"
+                        key, f"has the key {show_value(name)}: keyword names are identifiers"
                     )
 
 
-def _check_env_kwargs(env: EnvConfig, where: _Where) -> None:
-    """``env.kwargs`` are refused for car following, and checked against ``env.id``'s make."""
-    from frarl.training.env_kwargs import car_following_kwargs_problem, kwargs_problem
+def _check_values(cfg: TrainConfig, where: Where) -> None:
+    """Raise ConfigError for values that type-check but make no sense.
 
-    if env.id is None:
-        problem = car_following_kwargs_problem(env.kwargs, CAR_FOLLOWING_ENV_KEYS)
-    else:
-        problem = kwargs_problem(env.id, env.kwargs, import_modules=False)
-    if problem is not None:
-        key = f"env.kwargs.{problem[0]}"
-        raise where.error(key, f"{where.name(key)}: {problem[1]}", named=False)
-
-
-def _check_values(cfg: TrainConfig, where: _Where) -> None:
-    """Raise ConfigError for values that type-check but make no sense (table-driven)."""
+    Table-driven by the config class's :class:`Schema`, then its :meth:`TrainConfig.check`.
+    """
+    schema = type(cfg).SCHEMA
     leaves = dict(_leaves(cfg))
-    _check_types(leaves, where)
-    for key, allowed in CHOICES.items():
+    _check_types(leaves, schema, where)
+    for key, allowed in schema.choices.items():
         value = leaves[key]
         if value not in allowed:
             raise where.error(
                 key,
-                f"is {_show(value)}{did_you_mean(value, allowed)} (allowed: {', '.join(allowed)})",
+                f"is {show_value(value)}{did_you_mean(value, allowed)} "
+                f"(allowed: {', '.join(allowed)})",
             )
     if not _DEVICE.match(cfg.ppo.device):
         raise where.error(
             "ppo.device",
-            f"is {_show(cfg.ppo.device)}: not a torch device (cpu, cuda, cuda:N, mps, auto)",
+            f"is {show_value(cfg.ppo.device)}: not a torch device (cpu, cuda, cuda:N, mps, auto)",
         )
     problem = device_problem(cfg.ppo.device)
     if problem is not None:
         raise where.error("ppo.device", f"is '{cfg.ppo.device}' {problem}")
-    for name in cfg.falsification.spaces:
-        if name not in SEARCH_SPACES:
-            raise where.error(
-                "falsification.spaces",
-                f"has {_show(name)}{did_you_mean(name, SEARCH_SPACES)} "
-                f"(allowed: {', '.join(SEARCH_SPACES)})",
-            )
-    for key in NON_EMPTY:
+    for key in schema.non_empty:
         if not leaves[key]:
             raise where.error(key, "needs at least one entry")
     if len(cfg.ppo.hidden_sizes) > MAX_LAYERS:
@@ -606,23 +639,17 @@ def _check_values(cfg: TrainConfig, where: _Where) -> None:
             f"steps per rollout; at most {MAX_ROLLOUT_STEPS:,} "
             "(frarl.training.config_ranges.MAX_ROLLOUT_STEPS)",
         )
-    for key in INTERVALS:
+    for key in schema.intervals:
         lo, hi = leaves[key]
         if not lo < hi:
             raise where.error(key, f"needs lo < hi, got [{lo}, {hi}]")
-    if cfg.env.scenarios == "highd" and cfg.env.highd_path is None:
-        raise where.error("env.scenarios", "'highd' needs env.highd_path")
-    if cfg.env.id is not None:
-        for key in USER_ENV_NEEDS.get(cfg.method, ()):
-            if leaves[key] is None:
-                raise where.error(key, f"is needed for method {cfg.method} on env.id {cfg.env.id}")
-    _check_env_kwargs(cfg.env, where)
+    cfg.check(where)
     spec = cfg.falsification.spec
     if spec is not None and not spec.endswith(SPEC_SUFFIX):
         raise where.error(
             "falsification.spec",
-            f"{_show(spec)} does not end with {SPEC_SUFFIX}: it must name a spec file "
-            "(specs/frarl/ba.mtl)",
+            f"{show_value(spec)} does not end with {SPEC_SUFFIX}: it must name a spec file "
+            "(frarl/examples/pendulum.mtl)",
         )
     _check_falsifier(cfg.falsification, where)
     _check_space(cfg.falsification.space, where)
@@ -635,7 +662,7 @@ def _check_values(cfg: TrainConfig, where: _Where) -> None:
         )
 
 
-def _check_space(space: Mapping[str, Any] | None, where: _Where) -> None:
+def _check_space(space: Mapping[str, Any] | None, where: Where) -> None:
     """``falsification.space`` builds a search space, checked at the line of the bad key.
 
     Built when the config loads (:meth:`mtlfalsify.SearchSpace.from_dict`), so a typo'd or
@@ -653,7 +680,7 @@ def _check_space(space: Mapping[str, Any] | None, where: _Where) -> None:
         raise where.error(located.removesuffix(":"), message) from None
 
 
-def _check_falsifier(falsification: FalsificationConfig, where: _Where) -> None:
+def _check_falsifier(falsification: FalsificationConfig, where: Where) -> None:
     """``falsification.method`` names a registered falsifier and ``options`` are its own.
 
     Checked when the config loads, at the key's line, rather than when training starts.
@@ -676,7 +703,7 @@ def _check_falsifier(falsification: FalsificationConfig, where: _Where) -> None:
         raise where.error(key, f"{where.name(key)}: {error}", named=False) from None
 
 
-def _check_methods(falsification: FalsificationConfig, where: _Where) -> None:
+def _check_methods(falsification: FalsificationConfig, where: Where) -> None:
     """``falsification.methods``: a non-empty portfolio of registered falsifiers and options.
 
     Each entry a name or ``{name, options}`` (:func:`frarl.portfolio.members`, with a
@@ -696,7 +723,7 @@ def _check_methods(falsification: FalsificationConfig, where: _Where) -> None:
     if stated and given != _first_method_name(methods):
         raise where.error(
             key,
-            f"and falsification.method ({_show(given)}) are both given: give method for one "
+            f"and falsification.method ({show_value(given)}) are both given: give method for one "
             "falsifier or methods for a portfolio, not both",
         )
     if falsification.options is not None:
@@ -729,7 +756,7 @@ _SCALAR_CHECKS = {
 }
 
 
-def _convert(value: Any, annotation: Any, key: str, where: _Where) -> Any:
+def _convert(value: Any, annotation: Any, key: str, where: Where) -> Any:
     """Check ``value`` against a field annotation and convert it (lists -> tuples, int -> float)."""
     if annotation is Any:  # a free-form entry (falsification.methods): checked where used
         return value
@@ -740,22 +767,22 @@ def _convert(value: Any, annotation: Any, key: str, where: _Where) -> Any:
             return None
         inner = [a for a in options if a is not type(None)]
         return _convert(value, inner[0], key, where)
-    if dataclasses.is_dataclass(annotation):
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
         if not isinstance(value, Mapping):
-            raise where.error(key, f"must be a mapping, got {_show(value)}")
+            raise where.error(key, f"must be a mapping, got {show_value(value)}")
         return _build(annotation, value, f"{key}.", where)
     if origin is dict:  # free-form mappings (env kwargs, a search space): checked where used
         if not isinstance(value, Mapping):
-            raise where.error(key, f"must be a mapping, got {_show(value)}")
+            raise where.error(key, f"must be a mapping, got {show_value(value)}")
         return dict(value)
     if origin is tuple:
         args = typing.get_args(annotation)
         if not isinstance(value, (list, tuple)):
-            raise where.error(key, f"must be a list, got {_show(value)}")
+            raise where.error(key, f"must be a list, got {show_value(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_entry(v, args[0], key, i, where) for i, v in enumerate(value))
         if len(value) != len(args):
-            raise where.error(key, f"must have {len(args)} entries, got {_show(value)}")
+            raise where.error(key, f"must have {len(args)} entries, got {show_value(value)}")
         return tuple(
             _entry(v, a, key, i, where) for i, (v, a) in enumerate(zip(value, args, strict=True))
         )
@@ -767,21 +794,21 @@ def _convert(value: Any, annotation: Any, key: str, where: _Where) -> Any:
         try:
             return float(value)
         except OverflowError:  # an int past 1.8e308
-            raise where.error(key, f"must be a finite float, got {_show(value)}") from None
+            raise where.error(key, f"must be a finite float, got {show_value(value)}") from None
     name = getattr(annotation, "__name__", str(annotation))
-    raise where.error(key, f"must be {name}, got {_show(value)}")
+    raise where.error(key, f"must be {name}, got {show_value(value)}")
 
 
-def _entry(value: Any, annotation: Any, key: str, index: int, where: _Where) -> Any:
+def _entry(value: Any, annotation: Any, key: str, index: int, where: Where) -> Any:
     """Convert entry ``index`` of tuple field ``key`` (errors name ``key[index]``)."""
     try:
         return _convert(value, annotation, key, where)
     except ConfigError:
         name = getattr(annotation, "__name__", str(annotation))
-        raise where.error(key, f"[{index}] must be {name}, got {_show(value)}") from None
+        raise where.error(key, f"[{index}] must be {name}, got {show_value(value)}") from None
 
 
-def _build(cls: type, data: Mapping[str, Any], prefix: str, where: _Where) -> Any:
+def _build(cls: type, data: Mapping[str, Any], prefix: str, where: Where) -> Any:
     """Instantiate dataclass ``cls`` from ``data``, rejecting unknown keys with a suggestion."""
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
@@ -799,6 +826,35 @@ def _build(cls: type, data: Mapping[str, Any], prefix: str, where: _Where) -> An
     return cls(**values)
 
 
+def config_class(data: Mapping[str, Any], where: Where | None = None) -> type[TrainConfig]:
+    """The class a config mapping loads as: the core's on ``env.id``, else its system's.
+
+    A mapping that names a scenario env (``env.id``) is a :class:`TrainConfig`; otherwise it
+    is on the built-in system ``system`` names (:data:`frarl.registration.DEFAULT_SYSTEM`
+    when it names none), whose client declares the class
+    (:data:`frarl.registration.SYSTEM_CONFIGS`, imported now). A ``system`` that is no
+    built-in system's name also gets the core's class, whose checks refuse it at its line.
+
+    Raises:
+        ConfigError: If the system's client cannot be imported.
+    """
+    env = data.get("env")
+    if isinstance(env, Mapping) and env.get("id") is not None:
+        return TrainConfig
+    system = data.get("system", DEFAULT_SYSTEM)
+    if not isinstance(system, str) or system not in SYSTEMS:
+        return TrainConfig
+    try:
+        cls: type[TrainConfig] = system_config(system)
+    except ImportError as exc:
+        given = "" if "system" in data else " (the default: the config names no env.id)"
+        raise (where or Where("<config>")).error(
+            "system",
+            f"is {system!r}{given}, whose client cannot be imported: {shorten(str(exc), 200)}",
+        ) from None
+    return cls
+
+
 def config_from_dict(
     data: Mapping[str, Any] | None,
     *,
@@ -807,8 +863,11 @@ def config_from_dict(
 ) -> TrainConfig:
     """Build and validate a :class:`TrainConfig` from a plain mapping (a parsed YAML file).
 
+    The class (the core's, or a built-in system's subclass) is :func:`config_class`'s, so a
+    key of another system's (``env.standstill`` on ``env.id``) is an unknown key.
+
     Args:
-        data: Nested mapping of config keys; None means all defaults.
+        data: Nested mapping of config keys; None means all defaults (of the default system).
         where: Name used in error messages (the file path).
         lines: Line of each dotted key in the file, to locate errors (``file:line: ...``).
 
@@ -821,8 +880,8 @@ def config_from_dict(
         raise ConfigError(
             f"{where}: the config must be a mapping of keys, got {type(data).__name__}"
         )
-    place = _Where(where, lines or {})
-    cfg = _build(TrainConfig, data, "", place)
+    place = Where(where, lines or {})
+    cfg: TrainConfig = _build(config_class(data, place), data, "", place)
     _check_values(cfg, place)
     return cfg
 
@@ -832,8 +891,8 @@ def load_config(path: str | Path) -> TrainConfig:
 
     The file is read with :class:`~frarl.training.config_yaml.ConfigLoader` (plain data, no
     duplicate keys, YAML 1.2 floats, bounded in bytes, depth and alias-expanded nodes); errors
-    name the file and, where the key is known, its line. Relative file paths in it
-    (:data:`PATH_KEYS`) are read from the file's folder (:func:`resolve_paths`).
+    name the file and, where the key is known, its line. Relative file paths in it (its
+    class's ``SCHEMA.path_keys``) are read from the file's folder (:func:`resolve_paths`).
 
     Raises:
         ConfigError: If the file is missing, too large, not UTF-8 or valid YAML, empty, or has
@@ -849,18 +908,13 @@ def load_config(path: str | Path) -> TrainConfig:
         )
     lines = key_lines(node)
     cfg = config_from_dict(data, where=str(path), lines=lines)
-    return resolve_paths(cfg, path.parent, where=_Where(str(path), lines))
-
-
-#: Config keys that name a file or a folder (what each must be). A relative path is read from
-#: the folder of the config file that holds it, never from the working directory.
-PATH_KEYS: dict[str, str] = {"falsification.spec": "file", "env.highd_path": "folder"}
+    return resolve_paths(cfg, path.parent, where=Where(str(path), lines))
 
 
 def resolve_paths(
-    cfg: TrainConfig, folder: str | Path, *, where: _Where | None = None
+    cfg: TrainConfig, folder: str | Path, *, where: Where | None = None
 ) -> TrainConfig:
-    """``cfg`` with every path of :data:`PATH_KEYS` absolute, relative ones read from ``folder``.
+    """``cfg`` with its ``SCHEMA.path_keys`` absolute, relative ones read from ``folder``.
 
     The absolute paths are what a run folder's ``config.yaml`` records, so ``frarl evaluate``,
     ``falsify`` and ``train --resume`` find the files from any working directory.
@@ -868,10 +922,10 @@ def resolve_paths(
     Raises:
         ConfigError: Naming the key (and its line), if the file or folder does not exist.
     """
-    where = where or _Where(str(folder))
+    where = where or Where(str(folder))
     base = Path(folder).absolute()
     sections: dict[str, dict[str, str]] = {}
-    for key, kind in PATH_KEYS.items():
+    for key, kind in type(cfg).SCHEMA.path_keys.items():
         section, name = key.split(".")
         value = getattr(getattr(cfg, section), name)
         if value is None:
@@ -881,12 +935,12 @@ def resolve_paths(
             found = path.is_file() if kind == "file" else path.is_dir()
         except (OSError, RuntimeError, ValueError) as exc:  # ~nobody, a too-long name, a NUL
             raise where.error(
-                key, f"{_show(value)} cannot be looked up: {shorten(str(exc), 200)}"
+                key, f"{show_value(value)} cannot be looked up: {shorten(str(exc), 200)}"
             ) from None
         if not found:
             raise where.error(
                 key,
-                f"{_show(value)} is not a {kind}: looked for {shorten(str(path), 200)} (a "
+                f"{show_value(value)} is not a {kind}: looked for {shorten(str(path), 200)} (a "
                 "relative path is read from the folder of the config file)",
             )
         sections.setdefault(section, {})[name] = str(path)
@@ -900,7 +954,7 @@ def run_label(cfg: TrainConfig) -> str:
 
     The scenario env's ``env.id``, else the built-in ``system``.
     """
-    return cfg.env.id or cfg.system
+    return cfg.env.id if cfg.env.id is not None else str(cfg.system)
 
 
 def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
@@ -913,7 +967,7 @@ def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
             return [plain(v) for v in value]
         return value
 
-    return plain(dataclasses.asdict(cfg))
+    return {k: plain(v) for k, v in dataclasses.asdict(cfg).items()}
 
 
 def save_config(cfg: TrainConfig, path: str | Path) -> None:
@@ -945,5 +999,5 @@ def override(
         ConfigError: If a new value is invalid (named by its label).
     """
     new = dataclasses.replace(cfg, **{k: v for k, v in changes.items() if v is not None})
-    _check_values(new, _Where(where, {}, labels or {}))
+    _check_values(new, Where(where, {}, labels or {}))
     return new

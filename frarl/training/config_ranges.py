@@ -5,7 +5,8 @@ Bounds come from what a number means (a discount factor is in [0, 1], a seed is 
 a named constant here (``MAX_...``), far above what a run uses (the paper's value in
 brackets) and below what would exhaust memory or run for years, so a typo'd or hostile size
 is a located error when the config loads instead of a ``MemoryError`` once training started.
-:mod:`frarl.training.config` checks each field against its entry.
+:mod:`frarl.training.config` checks each field against its entry; a client's config class
+adds the entries of its own fields (:class:`frarl.training.config.Schema`).
 
 >>> RANGES["ppo.gamma"].describe(), RANGES["seed"].contains(10**400)
 ('in [0, 1]', False)
@@ -15,8 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-
-from frarl.registration import CAR_FOLLOWING_MAX_STEPS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,9 +64,10 @@ def _number(value: float) -> str:
 
 
 #: numpy and torch seeds are unsigned 32-bit integers.
-_SEED = Range(0, 2**32 - 1, why="a seed is an unsigned 32-bit integer")
+SEED = Range(0, 2**32 - 1, why="a seed is an unsigned 32-bit integer")
 _UNIT = Range(0.0, 1.0)
-_FINITE = Range()
+#: Any finite number (every float field's bound unless it has its own).
+FINITE = Range()
 
 #: Most protagonist steps of one run [10^6]; also bounds every step count and period.
 MAX_TOTAL_STEPS = 10**11
@@ -79,19 +79,15 @@ MAX_N_ENVS = 4096
 #: Widest hidden layer [64] and most hidden layers [2] of the policy and value networks.
 MAX_LAYER_WIDTH = 4096
 MAX_LAYERS = 16
-#: Largest synthetic data set [93,454]: 2 KB of float32 leader accelerations per trajectory.
-MAX_TRAJECTORIES = 10**6
-#: Most leader-acceleration control points: one per sample of the 20 s horizon at 25 Hz [11].
-MAX_CONTROL_POINTS = CAR_FOLLOWING_MAX_STEPS + 1
 #: Most scenarios held at once: a falsification round's, the pool, its perturbations, an
-#: evaluation subset [10, 10, 0, 1,000]; each is a whole 20 s episode.
-MAX_SCENARIOS = MAX_TRAJECTORIES
+#: evaluation subset [10, 10, 0, 1,000]; each is a whole episode.
+MAX_SCENARIOS = 10**6
 #: Most iterations, rounds and runs counted by a setting (PPO epochs, RARL iterations per
 #: round, falsifier runs per round, certificate rounds, checkpoints kept) [at most 20].
 MAX_REPEATS = 10**6
 #: Most simulations of one falsifier run [500].
 MAX_BUDGET = 10**9
-#: Longest path string (``falsification.spec``, ``env.highd_path``, ``init_model``): Linux's
+#: Longest path string (``falsification.spec``, ``init_model``, a client's paths): Linux's
 #: PATH_MAX. Every other string (a method, a device, an env id) is a name, at most
 #: :data:`MAX_NAME_CHARS`.
 MAX_PATH_CHARS = 4096
@@ -101,10 +97,14 @@ MAX_NAME_CHARS = 256
 MAX_PATH_COMPONENT_BYTES = 255
 
 
+def count_range(constant: str, hi: int, lo: int = 1, what: str = "") -> Range:
+    """A count from ``lo`` to ``hi``, whose error names the constant (dotted) that holds ``hi``."""
+    return Range(lo, hi, why=f"{what}; {constant}" if what else constant)
+
+
 def _upto(name: str, lo: int = 1, what: str = "") -> Range:
-    """A count from ``lo`` to the constant ``name``, whose error names that constant."""
-    where = f"frarl.training.config_ranges.{name}"
-    return Range(lo, globals()[name], why=f"{what}; {where}" if what else where)
+    """A count from ``lo`` to this module's constant ``name``, whose error names it."""
+    return count_range(f"frarl.training.config_ranges.{name}", globals()[name], lo, what)
 
 
 _STEPS = _upto("MAX_TOTAL_STEPS", 0, "0 disables it")
@@ -119,7 +119,7 @@ _OFF = "0: off"
 RANGES: dict[str, Range] = {
     "total_steps": _upto("MAX_TOTAL_STEPS"),
     "warmup_steps": _STEPS,
-    "seed": _SEED,
+    "seed": SEED,
     "ppo.learning_rate": Range(0.0, 1.0, lo_open=True, why="an Adam step size"),
     "ppo.n_steps": _upto("MAX_ROLLOUT_STEPS"),
     "ppo.batch_size": _upto("MAX_ROLLOUT_STEPS"),
@@ -135,43 +135,27 @@ RANGES: dict[str, Range] = {
         -20.0, 2.0, why="initial action noise exp(.); actions are in [-1, 1]"
     ),
     "env.n_envs": _upto("MAX_N_ENVS"),
-    "env.n_trajectories": _upto(
-        "MAX_TRAJECTORIES",
-        2,
-        "the training (70 %) and test splits need one each; null: the default size",
-    ),
-    "env.data_seed": _SEED,
     "rarl.protagonist_iterations": _REPEATS,
     "rarl.adversary_iterations": _REPEATS,
-    "rarl.accel_bounds": _FINITE,
     "falsification.every_iterations": _REPEATS,
     "falsification.n_scenarios": _SCENARIO_COUNT,
     "falsification.budget": _upto("MAX_BUDGET"),
     "falsification.max_runs": _REPEATS,
-    "falsification.control_points": _upto(
-        "MAX_CONTROL_POINTS", 1, "at most one per sample of the 20 s horizon"
-    ),
-    "falsification.accel_bounds": _FINITE,
-    "falsification.gap_bounds": Range(0.0, why="metres above the safe distance"),
-    "falsification.velocity_bounds": Range(0.0, why="a velocity, m/s"),
     "falsification.mixing_ratio": _UNIT,
     "falsification.pool_size": _SCENARIO_COUNT,
-    "falsification.seed": _SEED,
+    "falsification.seed": SEED,
     "falsification.replay_worst": _upto("MAX_SCENARIOS", 0, _OFF),
     "falsification.perturbations": _upto("MAX_SCENARIOS", 0, _OFF),
     "falsification.perturbation_scale": Range(0.0, 1.0, why="a fraction of each range"),
     "falsification.certify_rounds": _upto("MAX_REPEATS", 0, _OFF),
     "falsification.certify_min_steps": _STEPS,
-    "env.safe_distance_weight": Range(0.0, why="a reward weight"),
-    "env.action_rate_weight": Range(0.0, why="a reward weight"),
-    "env.keep_up_bonus": Range(0.0, why="a reward weight"),
     "ppo.log_std_final": Range(-20.0, 2.0, why="a log standard deviation"),
     "evaluation.every_steps": _STEPS,
     "evaluation.n_scenarios": _SCENARIO_COUNT,
-    "evaluation.seed": _SEED,
+    "evaluation.seed": SEED,
     "checkpoint.every_steps": _STEPS,
     "checkpoint.keep": _REPEATS,
 }
 
 #: String fields that name a file or folder (at most :data:`MAX_PATH_CHARS` characters).
-PATH_STRINGS = ("falsification.spec", "env.highd_path", "init_model")
+PATH_STRINGS = ("falsification.spec", "init_model")

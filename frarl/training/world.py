@@ -246,7 +246,20 @@ class World:
         """What the world adds to a ``frarl falsify`` summary: the space (``train``)."""
         return {"space": "train"}
 
+    def metrics_line(self, scenarios: str, metrics: Mapping[str, Any]) -> str:
+        """One human-readable line of :meth:`evaluate`'s metrics (``frarl train``/``evaluate``).
+
+        A scenario env's: episodes, the violation rate of the spec, the robustness and the
+        return (the keys of :func:`~frarl.training.run_policy.evaluate_user_policy`).
+        """
+        m = metrics
+        return (
+            f"{scenarios:>6}: {m['n_episodes']} episodes, {m['spec']} violated in "
+            f"{100 * m['violation_rate']:.3f}%, robustness mean {m['mean_robustness']:.4g} "
+            f"min {m['min_robustness']:.4g}, mean return {m['mean_return']:.4f}"
+        )
+
 
 def world_of(cfg: TrainConfig) -> World:
-    """The World of a run config: a scenario env's (``env.id``), else its system's."""
-    return World() if cfg.env.id is not None else system_world(cfg.system)
+    """The World of a run config: its system's (``system``), else a scenario env's."""
+    return World() if cfg.system is None else system_world(cfg.system)

@@ -9,6 +9,8 @@ way (:mod:`frarl.world_options`).
 from __future__ import annotations
 
 import ast
+import dataclasses
+import re
 import sys
 import types
 from pathlib import Path
@@ -107,3 +109,41 @@ def test_the_core_report_names_no_car_following_column():
     named = [w for w in words for c in ("collision", "reverse", "safe_distance") if c in w]
     assert sorted(named) == []
     assert not {"ba", "acc", "BA", "ACC"} & words
+
+
+def car_following_keys() -> set[str]:
+    """The keys the car-following client's config sections add to the core's, and its systems."""
+    from frarl.car_following.training import config as client
+    from frarl.training import config as core
+
+    added = set()
+    for ours, theirs in (
+        (client.CarFollowingEnvConfig, core.EnvConfig),
+        (client.CarFollowingRARLConfig, core.RARLConfig),
+        (client.CarFollowingFalsificationConfig, core.FalsificationConfig),
+    ):
+        added |= {f.name for f in dataclasses.fields(ours)} - {
+            f.name for f in dataclasses.fields(theirs)
+        }
+    return added | {"ba", "acc"}
+
+
+def key_tokens(words: set[str]) -> set[str]:
+    """The parts of every word between non-identifier characters (``env.standstill`` -> both)."""
+    return {token for word in words for token in re.split(r"[^A-Za-z0-9_]+", word) if token}
+
+
+CONFIG_CORE = ["training/config.py", "training/config_ranges.py"]
+
+
+def test_the_car_following_keys_are_the_clients_own():
+    assert {"standstill", "scenarios", "accel_bounds", "spaces", "interpolation"} <= (
+        car_following_keys()
+    )
+
+
+@pytest.mark.parametrize("module", CONFIG_CORE)
+def test_the_core_config_names_no_car_following_key(module):
+    """Issue 25.10: the core's schema declares and checks none of the client's keys."""
+    tokens = key_tokens(code_words(Path(frarl.__file__).parent / module))
+    assert sorted(tokens & car_following_keys()) == []

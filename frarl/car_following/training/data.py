@@ -1,4 +1,7 @@
-"""Scenario sets a run trains and is evaluated on, chosen by its :class:`EnvConfig`.
+"""Scenario sets a run trains and is evaluated on, chosen by its ``env`` section.
+
+The sets, by name (the section is a
+:class:`~frarl.car_following.training.config.CarFollowingEnvConfig`):
 
 - ``train``: the training split of the dataset (synthetic naturalistic by default, or HighD).
 - ``test``: the test split (28,037 scenarios at the paper's dataset size).
@@ -18,7 +21,7 @@ from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, place_leader
 from frarl.car_following.scenarios.base import ScenarioSet
 from frarl.car_following.scenarios.random import random_scenarios
 from frarl.car_following.scenarios.synthetic import PAPER_SIZE, naturalistic_split
-from frarl.training.config import EnvConfig
+from frarl.car_following.training.config import CarFollowingEnvConfig
 from mtlfalsify.errors import ConfigError
 
 SCENARIO_SETS = ("train", "test", "random")
@@ -26,7 +29,7 @@ SCENARIO_SETS = ("train", "test", "random")
 RANDOM_SEED_OFFSET = 7919
 
 
-def dataset_split(cfg: EnvConfig, split: str) -> ScenarioSet:
+def dataset_split(cfg: CarFollowingEnvConfig, split: str) -> ScenarioSet:
     """The ``train`` or ``test`` split of the configured dataset."""
     if cfg.scenarios == "highd":
         from frarl.car_following.scenarios import highd
@@ -35,7 +38,7 @@ def dataset_split(cfg: EnvConfig, split: str) -> ScenarioSet:
     return naturalistic_split(split, n=cfg.n_trajectories or PAPER_SIZE, seed=cfg.data_seed)
 
 
-def scenario_set(cfg: EnvConfig, name: str) -> ScenarioSet:
+def scenario_set(cfg: CarFollowingEnvConfig, name: str) -> ScenarioSet:
     """Scenario set ``name`` (``train``, ``test`` or ``random``) of a run's environment.
 
     Raises:

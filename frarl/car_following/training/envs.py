@@ -22,22 +22,27 @@ from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, CarFollowingParams
 from frarl.car_following.envs.vec_env import CarFollowingVecEnv
 from frarl.car_following.scenarios.adversarial import scenarios_from_values
 from frarl.car_following.scenarios.base import ScenarioSet, ScenarioSource
+from frarl.car_following.training.config import (
+    SEARCH_SPACES,
+    CarFollowingConfig,
+    CarFollowingEnvConfig,
+    CarFollowingFalsificationConfig,
+)
 from frarl.policy import deterministic_policy
-from frarl.training.config import SEARCH_SPACES, EnvConfig, FalsificationConfig, TrainConfig
 from mtlfalsify.errors import ConfigError, did_you_mean
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
 from mtlfalsify.resources import shipped_spec
 from mtlfalsify.spec import Spec, load
 
 
-def world_params(env: EnvConfig) -> CarFollowingParams:
+def world_params(env: CarFollowingEnvConfig) -> CarFollowingParams:
     """The car-following world of a run: the paper's constants with the config's standstill."""
     if env.standstill == DEFAULT_PARAMS.standstill:
         return DEFAULT_PARAMS
     return CarFollowingParams(standstill=env.standstill)
 
 
-def make_vec_env(cfg: TrainConfig, scenarios: ScenarioSource, *, seed: int) -> VecEnv:
+def make_vec_env(cfg: CarFollowingConfig, scenarios: ScenarioSource, *, seed: int) -> VecEnv:
     """The run's training VecEnv: ``env.n_envs`` pairs drawing from ``scenarios``."""
     env = CarFollowingVecEnv(
         cfg.env.n_envs,
@@ -80,7 +85,7 @@ def keep_generator(env: VecEnv) -> None:
     base_env(env)._reset_seeds()
 
 
-def spec_for(cfg: TrainConfig) -> Spec:
+def spec_for(cfg: CarFollowingConfig) -> Spec:
     """The falsification spec of a run: ``falsification.spec``/``spec_name``, or the shipped one."""
     f = cfg.falsification
     return _load_spec(str(f.spec or shipped_spec(f"frarl/{cfg.system}.mtl")), f.spec_name)
@@ -103,7 +108,7 @@ RICH_GAP_BOUNDS = (0.0, 40.0)
 RICH_VELOCITY_BOUNDS = (0.0, 40.0)
 
 
-def search_space(f: FalsificationConfig, name: str = "train") -> SearchSpace:
+def search_space(f: CarFollowingFalsificationConfig, name: str = "train") -> SearchSpace:
     """The falsifier's search space of eq. (7) for the closed loop.
 
     ``train``: x0 = ``gap_offset`` in ``gap_bounds`` metres above the start floor

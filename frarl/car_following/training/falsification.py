@@ -19,14 +19,14 @@ import numpy as np
 from frarl.callback import FrarlCallback
 from frarl.car_following.envs.dynamics import DEFAULT_PARAMS, start_gap_floor
 from frarl.car_following.scenarios.base import ScenarioSet
+from frarl.car_following.training.config import CarFollowingConfig
 from frarl.car_following.training.envs import closed_loop_system, search_space, spec_for
 from frarl.counterexamples import CounterexamplePool, find_counterexamples
-from frarl.training.config import TrainConfig
 from frarl.training.falsification import callback_options
 from frarl.training.run_folder import RunFolder
 
 
-def frarl_callback(cfg: TrainConfig, run: RunFolder | None = None) -> FrarlCallback:
+def frarl_callback(cfg: CarFollowingConfig, run: RunFolder | None = None) -> FrarlCallback:
     """The FRARL callback of a run config (logging rounds to the run folder, if given)."""
     f = cfg.falsification
     return FrarlCallback(
@@ -70,7 +70,7 @@ def load_checkpoint_pool(path: str | Path, capacity: int) -> CounterexamplePool:
 
 
 def falsify_policy(
-    policy: Any, cfg: TrainConfig, *, n_scenarios: int, seed: int
+    policy: Any, cfg: CarFollowingConfig, *, n_scenarios: int, seed: int
 ) -> tuple[ScenarioSet | None, dict[str, Any]]:
     """One FRARL round on a car-following policy: up to ``n_scenarios`` counterexamples.
 

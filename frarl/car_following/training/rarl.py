@@ -29,8 +29,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from frarl import rarl
 from frarl.car_following.scenarios.base import ScenarioSet
+from frarl.car_following.training.config import CarFollowingConfig
 from frarl.car_following.training.envs import env_generator, keep_generator, make_vec_env
-from frarl.training.config import TrainConfig
 from frarl.training.world import RarlAdversary
 
 if TYPE_CHECKING:
@@ -46,7 +46,7 @@ class CarFollowingAdversary(RarlAdversary):
         train_set: The dataset's training split (initial states of the adversary's env).
     """
 
-    def __init__(self, cfg: TrainConfig, protagonist: PPO, train_set: ScenarioSet) -> None:
+    def __init__(self, cfg: CarFollowingConfig, protagonist: PPO, train_set: ScenarioSet) -> None:
         env = make_role_env(cfg, train_set, seed=cfg.seed + 1, role="adversary")
         super().__init__(cfg, protagonist, env)
 
@@ -59,7 +59,9 @@ class CarFollowingAdversary(RarlAdversary):
         keep_generator(self.env)
 
 
-def make_role_env(cfg: TrainConfig, scenarios: ScenarioSet, *, seed: int, role: str) -> VecEnv:
+def make_role_env(
+    cfg: CarFollowingConfig, scenarios: ScenarioSet, *, seed: int, role: str
+) -> VecEnv:
     """A RARL env for ``role``: ``VecMonitor(InputControlledVecEnv(CarFollowingVecEnv))``.
 
     The adversary's one input is ``a_lead`` in ``rarl.accel_bounds``; the native VecEnv takes

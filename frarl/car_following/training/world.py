@@ -169,3 +169,13 @@ class CarFollowingWorld(World):
         options = options or {}
         shield = {"shield": True} if options.get("shield", False) else {}
         return {"space": options.get("space", "train"), "standstill": cfg.env.standstill, **shield}
+
+    def metrics_line(self, scenarios: str, metrics: Mapping[str, Any]) -> str:
+        """The paper's metrics in a line: collisions, reversing, reward, safe-distance steps."""
+        m = metrics
+        return (
+            f"{scenarios:>6}: {m['n_episodes']} episodes, collisions "
+            f"{100 * m['collision_rate']:.3f}%, reverse {100 * m['reverse_rate']:.3f}%, mean "
+            f"reward {m['mean_reward']:.4f}, safe-distance violations "
+            f"{m['mean_safe_distance_violations']:.2f} steps/episode"
+        )

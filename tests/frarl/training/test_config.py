@@ -5,6 +5,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from frarl.car_following.training.config import CarFollowingConfig
 from frarl.training.config import (
     TrainConfig,
     config_from_dict,
@@ -127,7 +128,7 @@ def test_yaml_errors_are_located(tmp_path):
 
 
 def test_override_replaces_and_revalidates():
-    cfg = override(TrainConfig(), seed=7, total_steps=None)
+    cfg = override(CarFollowingConfig(), seed=7, total_steps=None)
     assert cfg.seed == 7
     assert cfg.total_steps == TrainConfig().total_steps
     with pytest.raises(ConfigError, match=r"total_steps must be in \[1, "):

@@ -17,15 +17,11 @@ import typing
 import pytest
 import yaml
 
+from frarl.car_following.training.config import CarFollowingConfig
 from frarl.cli import main
 from frarl.training import config_yaml
-from frarl.training.config import (
-    RANGES,
-    TrainConfig,
-    config_from_dict,
-    load_config,
-)
-from frarl.training.config_ranges import MAX_LAYERS, MAX_NAME_CHARS, MAX_PATH_CHARS, PATH_STRINGS
+from frarl.training.config import config_from_dict, load_config
+from frarl.training.config_ranges import MAX_LAYERS, MAX_NAME_CHARS, MAX_PATH_CHARS
 from frarl.training.config_yaml import MAX_YAML_DEPTH, ConfigLoader, parse_config_yaml
 from mtlfalsify.errors import ConfigError
 
@@ -203,7 +199,12 @@ def test_two_trajectories_are_enough():
     assert config_from_dict({"env": {"n_trajectories": 2}}).env.n_trajectories == 2
 
 
-def _fields(cls: type = TrainConfig, prefix: str = "") -> list[tuple[str, typing.Any]]:
+#: The fields checked: a car-following config has every field of the core's and its own.
+RANGES = CarFollowingConfig.SCHEMA.ranges
+PATH_STRINGS = CarFollowingConfig.SCHEMA.path_strings
+
+
+def _fields(cls: type = CarFollowingConfig, prefix: str = "") -> list[tuple[str, typing.Any]]:
     """Every leaf field of the config as (dotted key, annotation)."""
     out = []
     hints = typing.get_type_hints(cls)

@@ -7,8 +7,8 @@ import typing
 
 import pytest
 
+from frarl.car_following.training.config import CarFollowingConfig
 from frarl.training.config import (
-    RANGES,
     TrainConfig,
     config_from_dict,
     load_config,
@@ -105,11 +105,13 @@ def _numeric_keys(cls: type, prefix: str = "") -> list[str]:
     return keys
 
 
-def test_every_numeric_field_has_a_range():
-    missing = [k for k in _numeric_keys(TrainConfig) if k not in RANGES]
-    assert not missing, f"add these to frarl.training.config.RANGES: {missing}"
-    assert "ppo.hidden_sizes" in RANGES  # tuple entries count
-    assert "falsification.accel_bounds" in RANGES
+@pytest.mark.parametrize("cls", [TrainConfig, CarFollowingConfig])
+def test_every_numeric_field_has_a_range(cls):
+    ranges = cls.SCHEMA.ranges
+    missing = [k for k in _numeric_keys(cls) if k not in ranges]
+    assert not missing, f"add these to {cls.__name__}.SCHEMA.ranges: {missing}"
+    assert "ppo.hidden_sizes" in ranges  # tuple entries count
+    assert ("falsification.accel_bounds" in ranges) == (cls is CarFollowingConfig)
 
 
 def test_every_default_is_in_range():

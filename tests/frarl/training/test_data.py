@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from frarl.car_following.envs.dynamics import safe_distance
+from frarl.car_following.training.config import CarFollowingEnvConfig as EnvConfig
 from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.training.config import EnvConfig
 from mtlfalsify.errors import ConfigError
 
 HIGHD = Path(__file__).parents[1] / "data" / "highd"

@@ -10,11 +10,12 @@ import torch
 
 from frarl.callback import FrarlCallback
 from frarl.car_following.report import curve_values
+from frarl.car_following.training.config import SEARCH_SPACES
 from frarl.car_following.training.envs import search_space
 from frarl.counterexamples import CounterexamplePool
 from frarl.replay import perturb, replay_set, space_bounds, worst_rows
 from frarl.reporting import steps_label
-from frarl.training.config import SEARCH_SPACES, config_from_dict, load_config
+from frarl.training.config import config_from_dict, load_config
 from frarl.training.init_model import initial_model_path, load_initial_weights
 from frarl.training.schedules import LogStdSchedule, log_std_cap
 from mtlfalsify.errors import ConfigError
