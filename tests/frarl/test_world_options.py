@@ -103,10 +103,13 @@ def test_an_option_no_world_declares_is_refused_with_the_worlds_own():
     refuse_options(WINDY, {"shield": False, "standstill": None}, "X")  # defaults: not given
 
 
-def test_the_core_report_names_no_car_following_column():
-    """Tables II/III, their metrics and Figs. 4/5's panels are frarl.car_following.report's."""
-    words = code_words(Path(frarl.__file__).parent / "reporting.py")
-    named = [w for w in words for c in ("collision", "reverse", "safe_distance") if c in w]
+@pytest.mark.parametrize("module", ["reporting.py", "cli.py", "training/world.py"])
+def test_the_core_report_names_no_car_following_column(module):
+    """Tables II/III, their metrics and Figs. 4/5's panels are frarl.car_following.report's;
+    the metrics line ``frarl train`` / ``evaluate`` print is the World's (``metrics_line``)."""
+    words = code_words(Path(frarl.__file__).parent / module)
+    metrics = ("collision", "reverse", "safe_distance", "mean_reward")
+    named = [w for w in words for c in metrics if c in w]
     assert sorted(named) == []
     assert not {"ba", "acc", "BA", "ACC"} & words
 
