@@ -22,15 +22,13 @@ import gymnasium as gym
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecEnv
-from torch import nn
 
 from frarl.training.config import PPOConfig
+from frarl.training.fast_ppo import FastPPO
+from frarl.training.networks import ACTIVATIONS, SharedMlp
 from mtlfalsify.errors import ConfigError
-
-ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
 def use_one_torch_thread() -> None:
@@ -41,34 +39,6 @@ def use_one_torch_thread() -> None:
     13x slower; parallelism belongs to processes (the sweep), not to torch.
     """
     torch.set_num_threads(1)
-
-
-class SharedMlp(BaseFeaturesExtractor):
-    """The shared trunk: ``h_k = act(W_k h_{k-1} + b_k)`` for each hidden size, ``h_0 = obs``.
-
-    Args:
-        observation_space: A flat Box space.
-        hidden_sizes: Widths of the hidden layers (the paper: 64, 64).
-        activation: ``tanh`` (the paper) or ``relu``.
-    """
-
-    def __init__(
-        self,
-        observation_space: gym.spaces.Box,
-        hidden_sizes: tuple[int, ...] = (64, 64),
-        activation: str = "tanh",
-    ) -> None:
-        super().__init__(observation_space, features_dim=hidden_sizes[-1])
-        layers: list[nn.Module] = []
-        width = int(observation_space.shape[0])
-        for size in hidden_sizes:
-            layers += [nn.Linear(width, size), ACTIVATIONS[activation]()]
-            width = size
-        self.trunk = nn.Sequential(*layers)
-
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """Return the shared features of a batch of observations."""
-        return self.trunk(observations)
 
 
 def policy_kwargs(cfg: PPOConfig) -> dict[str, Any]:
@@ -92,7 +62,11 @@ def policy_kwargs(cfg: PPOConfig) -> dict[str, Any]:
 
 
 def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | None = None) -> PPO:
-    """Build an SB3 PPO agent with every hyper-parameter taken from ``cfg``.
+    """Build a PPO agent with every hyper-parameter taken from ``cfg``.
+
+    The agent is a :class:`frarl.training.fast_ppo.FastPPO`: SB3's PPO with SB3's update
+    computed at a fraction of its cost, for every client (the car-following and generic
+    trainers, RARL and FRARL alike).
 
     Args:
         cfg: PPO hyper-parameters.
@@ -101,7 +75,7 @@ def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | N
         tensorboard_log: Folder for TensorBoard files, or None.
     """
     use_one_torch_thread()
-    return PPO(
+    return FastPPO(
         "MlpPolicy",
         env,
         learning_rate=cfg.learning_rate,
@@ -262,7 +236,7 @@ def load_ppo(
         custom = _custom_objects(str(path), cfg, spaces)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's "could not deserialize" never applies here
-            return PPO.load(path, env=env, device=device, custom_objects=custom)
+            return FastPPO.load(path, env=env, device=device, custom_objects=custom)
     except _BAD_FILE as exc:
         raise ConfigError(f"{path}: cannot load this policy: {_reason(exc)}") from None
 

@@ -1,0 +1,540 @@
+"""SB3's PPO update for MLP policies, with the gradients written out instead of autograd'ed.
+
+SB3's ``PPO.train`` spends almost all of a paper-sized update on per-operation overhead around
+a tiny network: per minibatch of 128 rows it copies six numpy slices into new tensors, builds
+a validated ``torch.distributions.Normal``, records ~60 autograd nodes and walks them back,
+reads five losses with ``.item()``, and runs gradient clipping and Adam as loops over the
+policy's nine parameter tensors. :class:`FastPPO` overrides ``train`` only, and computes the
+same update with a few dozen numpy operations per minibatch on one flat parameter buffer:
+
+- the epoch's shuffled rollout comes from SB3's own ``RolloutBuffer.get()`` in one piece
+  (the same ``np.random.permutation`` draw per epoch), and minibatch ``k`` is rows
+  ``[k B, (k+1) B)`` of it, i.e. exactly SB3's minibatch ``indices[k B:(k+1) B]``;
+- the forward pass and the gradient of SB3's loss (:meth:`FastPPO.train`) by the chain rule
+  through the Linear/activation layers (:class:`Chain`), the diagonal Gaussian's
+  ``log pi(a|s) = sum_j [-(a_j - mu_j)^2 / (2 sigma_j^2) - log sigma_j - log sqrt(2 pi)]`` and
+  its entropy ``H = sum_j [1/2 + 1/2 log(2 pi) + log sigma_j]``, ``sigma = exp(log_std)``;
+- gradient clipping to the global norm and Adam (:class:`FlatAdam`) once on flat buffers of
+  which the policy's parameters and the optimizer's moment tensors are views, so checkpoints
+  save, load and resume as before.
+
+Rollouts, GAE, schedules, saving and loading stay SB3's. Floating point sums are ordered
+differently from torch's kernels, so parameters after one ``train()`` agree with SB3's to
+about 1e-7 rather than bit for bit; ``tests/frarl/test_fast_ppo.py`` checks that, the logged
+losses, and the variants (``target_kl``, ``clip_range_vf``, advantage normalisation, entropy
+bonus, shared and separate networks, tanh and relu) against SB3's own ``PPO.train``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.utils import explained_variance
+from torch import nn
+
+from frarl.training.networks import SharedMlp
+from mtlfalsify.errors import ConfigError
+
+#: ``log sqrt(2 pi)`` and ``1/2 + 1/2 log(2 pi)``, the Gaussian's constants.
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
+
+#: Adam settings under which FlatAdam's update is torch.optim.Adam's (anything else is refused).
+_PLAIN_ADAM = {
+    "weight_decay": 0.0,
+    "amsgrad": False,
+    "maximize": False,
+    "foreach": None,
+    "fused": None,
+    "capturable": False,
+    "differentiable": False,
+    "decoupled_weight_decay": False,
+}
+
+
+class FlatBuffer:
+    """Tensors laid end to end in one float32 buffer, each a view of it (torch and numpy).
+
+    Args:
+        params: The tensors, in the order of the optimizer's parameter group.
+    """
+
+    def __init__(self, params: list[torch.Tensor]) -> None:
+        self.params = params
+        self.sizes = [p.numel() for p in params]
+        self.offsets = np.cumsum([0, *self.sizes]).tolist()
+
+    def new(
+        self, parts: list[torch.Tensor] | None = None
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """A flat tensor holding ``parts`` (zeros if None) and its views shaped as the params."""
+        if parts is None:
+            flat = torch.zeros(self.offsets[-1], dtype=torch.float32)
+        else:
+            flat = torch.cat([t.detach().reshape(-1).to(torch.float32) for t in parts])
+        views = [
+            flat[a:b].view_as(p)
+            for a, b, p in zip(self.offsets[:-1], self.offsets[1:], self.params, strict=True)
+        ]
+        return flat, views
+
+
+class FlatAdam:
+    """Gradient clipping and one Adam step on the policy's parameters held in one flat buffer.
+
+    Each parameter ``p`` becomes a view of one contiguous tensor, and so do Adam's moments in
+    ``optimizer.state[p]`` (the step count is one tensor all of them share), so the policy,
+    ``optimizer.state_dict()`` and SB3's checkpoints see the usual tensors. With the gradient
+    ``g`` (all parameters, flat):
+
+        g <- g * min(c / (||g||_2 + 1e-6), 1)                  (``clip_grad_norm_``)
+        m <- m + (1 - b1) (g - m),  v <- b2 v + (1 - b2) g^2,  t <- t + 1
+        p <- p - lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)
+
+    (Kingma & Ba 2015, Algorithm 1, in ``torch.optim.Adam``'s arrangement).
+
+    Args:
+        policy: The policy; its parameters are re-pointed at the flat buffer.
+        optimizer: ``policy.optimizer``, a plain ``torch.optim.Adam`` with one group whose
+            state is empty or has every parameter at the same step.
+
+    Raises:
+        ConfigError: If Adam's state has parameters at different step counts.
+    """
+
+    def __init__(self, policy: nn.Module, optimizer: torch.optim.Optimizer) -> None:
+        self.policy, self.optimizer = policy, optimizer
+        self.group = optimizer.param_groups[0]
+        self.params: list[torch.Tensor] = list(self.group["params"])
+        layout = FlatBuffer(self.params)
+        states = [optimizer.state.get(p) or {} for p in self.params]
+        steps = {float(s["step"]) for s in states if s}
+        if len(steps) > 1 or (steps and not all(states)):
+            raise ConfigError("Adam's state has parameters at different step counts")
+        self.step = torch.tensor(steps.pop() if steps else 0.0, dtype=torch.float32)
+        flat, views = layout.new(self.params)
+        with torch.no_grad():
+            for p, view in zip(self.params, views, strict=True):
+                p.data = view
+        moments = {
+            name: layout.new([s[name] for s in states] if all(states) else None)
+            for name in ("exp_avg", "exp_avg_sq")
+        }
+        for i, p in enumerate(self.params):
+            optimizer.state[p] = {"step": self.step, **{k: v[1][i] for k, v in moments.items()}}
+        grad, grad_views = layout.new()
+        self.p, self.g = flat.numpy(), grad.numpy()
+        self.m, self.v = moments["exp_avg"][0].numpy(), moments["exp_avg_sq"][0].numpy()
+        self.t = self.step.numpy()
+        self.grads = {id(p): view.numpy() for p, view in zip(self.params, grad_views, strict=True)}
+        self.tmp = np.empty_like(self.p)
+        self._addresses = self._current()
+
+    def _current(self) -> list[int]:
+        state = self.optimizer.state
+        return [
+            ptr
+            for p in self.params
+            for ptr in (
+                p.data_ptr(),
+                state[p]["exp_avg"].data_ptr(),
+                state[p]["exp_avg_sq"].data_ptr(),
+            )
+        ]
+
+    def intact(self, policy: nn.Module) -> bool:
+        """Whether ``policy``'s parameters and Adam's state are still this buffer's views.
+
+        Loading a checkpoint replaces Adam's state tensors (and ``PPO.load`` the policy);
+        the caller then builds a new ``FlatAdam``, which adopts the loaded values.
+        """
+        optimizer = getattr(policy, "optimizer", None)
+        if policy is not self.policy or optimizer is not self.optimizer:
+            return False
+        if list(self.group["params"]) != self.params or optimizer.param_groups[0] is not self.group:
+            return False
+        state = optimizer.state
+        if any(state.get(p, {}).get("step") is not self.step for p in self.params):
+            return False
+        return self._current() == self._addresses
+
+    def grad(self, param: torch.Tensor) -> np.ndarray:
+        """The numpy view of the flat gradient buffer that holds ``param``'s gradient."""
+        return self.grads[id(param)]
+
+    def apply(self, max_grad_norm: float) -> None:
+        """Clip the gradient buffer to ``max_grad_norm`` and take one Adam step with it."""
+        g, m, v, tmp = self.g, self.m, self.v, self.tmp
+        norm = math.sqrt(float(np.dot(g, g)))
+        coef = min(max_grad_norm / (norm + 1e-6), 1.0)
+        if coef < 1.0:
+            g *= np.float32(coef)
+        beta1, beta2 = self.group["betas"]
+        self.t += 1
+        t = float(self.t)
+        np.subtract(g, m, out=tmp)
+        tmp *= np.float32(1 - beta1)
+        m += tmp
+        v *= np.float32(beta2)
+        np.multiply(g, g, out=tmp)
+        tmp *= np.float32(1 - beta2)
+        v += tmp
+        np.sqrt(v, out=tmp)
+        tmp *= np.float32(1 / math.sqrt(1 - beta2**t))
+        tmp += np.float32(self.group["eps"])
+        np.divide(m, tmp, out=tmp)
+        tmp *= np.float32(self.group["lr"] / (1 - beta1**t))
+        self.p -= tmp
+
+
+def _mm(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``a @ b`` for float32 numpy arrays, computed by torch (no copies: shared memory).
+
+    numpy's bundled OpenBLAS multi-threads products of 128x64 matrices, which on a machine
+    whose cores are busy costs several times the single-threaded product; torch runs them
+    on the one thread :func:`frarl.training.ppo.use_one_torch_thread` leaves it.
+    """
+    if out is None:
+        return torch.mm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    torch.mm(torch.from_numpy(a), torch.from_numpy(b), out=torch.from_numpy(out))
+    return out
+
+
+@dataclass
+class Chain:
+    """A stack of Linear layers, each followed by the same activation (tanh or relu).
+
+    ``h_0 = x``, ``h_k = act(h_{k-1} W_k^T + b_k)``. :meth:`backward` is the chain rule
+    back through it: ``dz_k = dh_k * act'(z_k)`` (``1 - h_k^2`` for tanh, ``[h_k > 0]`` for
+    relu), ``dW_k = dz_k^T h_{k-1}``, ``db_k = sum_rows dz_k``, ``dh_{k-1} = dz_k W_k``.
+    """
+
+    layers: list[nn.Linear]
+    activation: str
+
+    def forward(self, x: np.ndarray) -> list[np.ndarray]:
+        """``[h_0, h_1, ..., h_L]`` for the batch ``x``."""
+        hs = [x]
+        for layer in self.layers:
+            z = _mm(hs[-1], layer.weight.detach().numpy().T)
+            z += layer.bias.detach().numpy()
+            hs.append(np.tanh(z, out=z) if self.activation == "tanh" else np.maximum(z, 0, out=z))
+        return hs
+
+    def backward(
+        self, hs: list[np.ndarray], dh: np.ndarray, adam: FlatAdam, input_grad: bool
+    ) -> np.ndarray | None:
+        """Write the layers' gradients into ``adam``'s buffer; return ``dL/dh_0`` if asked."""
+        for k in range(len(self.layers), 0, -1):
+            layer, h = self.layers[k - 1], hs[k]
+            dz = dh * (1 - h * h) if self.activation == "tanh" else dh * (h > 0)
+            _mm(dz.T, hs[k - 1], out=adam.grad(layer.weight))
+            np.sum(dz, axis=0, out=adam.grad(layer.bias))
+            if k > 1 or input_grad:
+                dh = _mm(dz, layer.weight.detach().numpy())
+        return dh if input_grad else None
+
+
+_ACTIVATIONS = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+
+
+def _chain(modules: list[nn.Module], where: str) -> Chain:
+    """The :class:`Chain` of ``[Linear, act, Linear, act, ...]`` (one activation type)."""
+    layers = modules[0::2]
+    acts = {type(m) for m in modules[1::2]}
+    ok = (
+        len(modules) % 2 == 0
+        and all(type(m) is nn.Linear for m in layers)
+        and len(acts) <= 1
+        and acts <= set(_ACTIVATIONS)
+    )
+    if not ok:
+        raise ConfigError(f"FastPPO supports Linear+tanh/relu stacks only; {where} is not one")
+    return Chain(layers, _ACTIVATIONS[acts.pop()] if acts else "tanh")
+
+
+def _extractor_modules(extractor: nn.Module, where: str) -> list[nn.Module]:
+    """The layers of a features extractor: none for ``FlattenExtractor``, the MLP's for ours."""
+    if type(extractor) is FlattenExtractor:
+        return []
+    if type(extractor) is SharedMlp:
+        return list(extractor.trunk)
+    raise ConfigError(f"FastPPO does not support the features extractor {where}")
+
+
+@dataclass
+class Network:
+    """An SB3 ``MlpPolicy`` as chains and heads.
+
+    ``trunk`` is the shared features extractor (possibly empty), ``pi`` and ``vf`` SB3's
+    ``mlp_extractor`` (with the separate extractors' layers in front when those are not
+    shared), then the action and value heads and the Gaussian's ``log_std``.
+    """
+
+    trunk: Chain
+    pi: Chain
+    vf: Chain
+    action_net: nn.Linear
+    value_net: nn.Linear
+    log_std: torch.Tensor
+
+    @classmethod
+    def of(cls, policy: ActorCriticPolicy) -> Network:
+        """Read the chains of ``policy``.
+
+        Raises:
+            ConfigError: If the policy is not an MLP actor-critic with a diagonal Gaussian
+                on Box observations that are not images.
+        """
+        space = policy.observation_space
+        if not isinstance(space, gym.spaces.Box) or is_image_space(space):
+            raise ConfigError("FastPPO needs a Box (non-image) observation space")
+        if type(policy.action_dist) is not DiagGaussianDistribution:
+            raise ConfigError("FastPPO needs a Box action space (a diagonal Gaussian policy)")
+        if type(policy).evaluate_actions is not ActorCriticPolicy.evaluate_actions:
+            raise ConfigError(f"FastPPO does not support the policy {type(policy).__name__}")
+        mlp = policy.mlp_extractor
+        if policy.share_features_extractor:
+            trunk = _extractor_modules(policy.features_extractor, "features_extractor")
+            pi_pre: list[nn.Module] = []
+            vf_pre: list[nn.Module] = []
+        else:
+            trunk = []
+            pi_pre = _extractor_modules(policy.pi_features_extractor, "pi_features_extractor")
+            vf_pre = _extractor_modules(policy.vf_features_extractor, "vf_features_extractor")
+        net = cls(
+            trunk=_chain(trunk, "the features extractor"),
+            pi=_chain([*pi_pre, *mlp.policy_net], "the policy network"),
+            vf=_chain([*vf_pre, *mlp.value_net], "the value network"),
+            action_net=policy.action_net,
+            value_net=policy.value_net,
+            log_std=policy.log_std,
+        )
+        if type(net.action_net) is not nn.Linear or type(net.value_net) is not nn.Linear:
+            raise ConfigError("FastPPO needs Linear action and value heads")
+        return net
+
+    def parameters(self) -> list[torch.Tensor]:
+        """Every trained tensor of the network."""
+        layers = [*self.trunk.layers, *self.pi.layers, *self.vf.layers]
+        layers += [self.action_net, self.value_net]
+        return [self.log_std, *(t for m in layers for t in (m.weight, m.bias))]
+
+
+@dataclass
+class Losses:
+    """One minibatch's logged quantities (SB3's names) and whether the epoch stops there."""
+
+    policy: float
+    value: float
+    entropy: float
+    clip_fraction: float
+    approx_kl: np.float32
+    loss: float
+
+
+class FastPPO(PPO):
+    """SB3's PPO whose ``train()`` computes SB3's update with far less overhead per minibatch.
+
+    Only ``train`` differs from :class:`stable_baselines3.PPO` (see the module docstring).
+    It covers what :func:`frarl.training.ppo.make_ppo` builds: an ``MlpPolicy`` (SB3's own or
+    the shared trunk) with tanh or relu layers and a diagonal Gaussian on Box spaces, on the
+    CPU, trained by a plain ``torch.optim.Adam``. Anything else is refused at construction.
+
+    Raises:
+        ConfigError: For the refused settings above, gSDE included.
+    """
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.use_sde:
+            raise ConfigError("FastPPO does not support gSDE (use_sde=True)")
+        if self.device.type != "cpu":
+            raise ConfigError(f"FastPPO trains on the CPU only, not on {self.device}")
+        optimizer = self.policy.optimizer
+        if type(optimizer) is not torch.optim.Adam or len(optimizer.param_groups) != 1:
+            raise ConfigError("FastPPO needs a torch.optim.Adam with one parameter group")
+        group = optimizer.param_groups[0]
+        other = sorted(k for k, v in _PLAIN_ADAM.items() if group.get(k, v) != v)
+        if other:
+            raise ConfigError(
+                f"FastPPO runs the plain Adam update; drop the Adam option(s) {other}"
+            )
+        net = Network.of(self.policy)
+        if {id(p) for p in net.parameters()} != {id(p) for p in group["params"]}:
+            raise ConfigError("FastPPO needs Adam to train exactly the policy's parameters")
+        self._adam: FlatAdam | None = None
+
+    def _excluded_save_params(self) -> list[str]:
+        """SB3's list plus the flat-buffer handle (rebuilt from the policy after a load)."""
+        return [*super()._excluded_save_params(), "_adam"]
+
+    def _flat_adam(self) -> FlatAdam:
+        if self._adam is None or not self._adam.intact(self.policy):
+            self._adam = FlatAdam(self.policy, self.policy.optimizer)
+        return self._adam
+
+    def train(self) -> None:
+        """One PPO update on the rollout buffer: what SB3's ``PPO.train`` computes.
+
+        Per minibatch of ``n`` rows, with ``r = exp(log pi(a|s) - log pi_old(a|s))`` and
+        advantages ``A`` (normalised per minibatch to zero mean and unit (n-1) standard
+        deviation, plus 1e-8, when ``normalize_advantage`` and ``n > 1``), SB3's loss is
+
+            L = -mean(min(r A, clip(r, 1 - eps, 1 + eps) A))          (Schulman et al. eq. 7)
+                + ent_coef * (-mean(H)) + vf_coef * mean((R - V')^2)  (eq. 9)
+
+        with ``V' = V``, or ``V_old + clip(V - V_old, -eps_vf, eps_vf)`` under
+        ``clip_range_vf``. Its gradient, as torch's ``minimum`` and ``clamp`` derive it: with
+        ``s_i = 1`` where ``r_i A_i <= clip(r_i) A_i`` (else 0),
+        ``dL/dlog pi_i = -s_i r_i A_i / n``; through the Gaussian
+        ``dlog pi_i/dmu_ij = (a_ij - mu_ij) / sigma_j^2`` and
+        ``dlog pi_i/dlog sigma_j = (a_ij - mu_ij)^2 / sigma_j^2 - 1``, the entropy adds
+        ``-ent_coef`` to each ``dL/dlog sigma_j``; ``dL/dV_i = 2 vf_coef (V'_i - R_i) / n``
+        where the value clip passes it (``|V - V_old| <= eps_vf``). Then the layers
+        (:meth:`Chain.backward`), clipping and Adam (:class:`FlatAdam`). An epoch whose
+        approximate KL ``mean((r - 1) - log r)`` exceeds ``1.5 target_kl`` stops the update
+        before that minibatch's step. Logs SB3's ``train/*`` keys.
+        """
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        progress = self._current_progress_remaining
+        clip_range = self.clip_range(progress)  # type: ignore[operator]
+        clip_range_vf = (
+            None if self.clip_range_vf is None else self.clip_range_vf(progress)  # type: ignore[operator]
+        )
+        adam = self._flat_adam()
+        net = Network.of(self.policy)
+        logged: list[Losses] = []
+        epoch_kl: list[np.float32] = []
+        for _ in range(self.n_epochs):
+            epoch_kl = []
+            data = next(self.rollout_buffer.get())  # SB3's permutation of this epoch, whole
+            columns = [
+                data.observations.numpy().reshape(len(data.advantages), -1),
+                data.actions.numpy(),
+                data.old_values.numpy(),
+                data.old_log_prob.numpy(),
+                data.advantages.numpy(),
+                data.returns.numpy(),
+            ]
+            stop = False
+            for start in range(0, len(data.advantages), self.batch_size):
+                batch = [c[start : start + self.batch_size] for c in columns]
+                losses, stop = self._minibatch(net, adam, batch, clip_range, clip_range_vf)
+                logged.append(losses)
+                epoch_kl.append(losses.approx_kl)
+                if stop:
+                    break
+            self._n_updates += 1
+            if stop:
+                break
+        self._record(logged, epoch_kl, clip_range, clip_range_vf)
+
+    def _minibatch(
+        self,
+        net: Network,
+        adam: FlatAdam,
+        batch: list[np.ndarray],
+        clip_range: float,
+        clip_range_vf: float | None,
+    ) -> tuple[Losses, bool]:
+        """Losses of one minibatch and, unless the KL stops the epoch, one optimizer step."""
+        obs, actions, old_values, old_log_prob, advantages, returns = batch
+        n = len(advantages)
+        h_trunk = net.trunk.forward(obs.astype(np.float32, copy=False))
+        h_pi = net.pi.forward(h_trunk[-1])
+        h_vf = net.vf.forward(h_trunk[-1])
+        mean = _mm(h_pi[-1], net.action_net.weight.detach().numpy().T)
+        mean += net.action_net.bias.detach().numpy()
+        values = _mm(h_vf[-1], net.value_net.weight.detach().numpy().T)[:, 0]
+        values += net.value_net.bias.detach().numpy()
+        log_std = net.log_std.detach().numpy()
+        z = (actions - mean) / np.exp(log_std)  # (a - mu) / sigma
+        log_prob = np.sum(-0.5 * z * z - log_std - np.float32(_LOG_SQRT_2PI), axis=1)
+        if self.normalize_advantage and n > 1:
+            advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + 1e-8)
+        log_ratio = log_prob - old_log_prob
+        ratio = np.exp(log_ratio)
+        surrogate = ratio * advantages
+        clipped = np.clip(ratio, 1 - clip_range, 1 + clip_range) * advantages
+        if clip_range_vf is None:
+            values_pred, passes = values, True
+        else:
+            delta = values - old_values
+            values_pred = old_values + np.clip(delta, -clip_range_vf, clip_range_vf)
+            passes = np.abs(delta) <= clip_range_vf
+        policy_loss = -float(np.mean(np.minimum(surrogate, clipped)))
+        value_loss = float(np.mean((returns - values_pred) ** 2))
+        entropy_loss = -float(np.sum(_ENTROPY_CONSTANT + log_std.astype(np.float64)))
+        approx_kl = np.mean((ratio - 1) - log_ratio)
+        losses = Losses(
+            policy=policy_loss,
+            value=value_loss,
+            entropy=entropy_loss,
+            clip_fraction=float(np.mean(np.abs(ratio - 1) > clip_range)),
+            approx_kl=approx_kl,
+            loss=policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss,
+        )
+        if self.target_kl is not None and approx_kl > 1.5 * self.target_kl:
+            return losses, True
+        d_log_prob = np.where(surrogate <= clipped, surrogate, 0) * np.float32(-1 / n)
+        d_mean = d_log_prob[:, None] * z * np.exp(-log_std)
+        np.sum(d_log_prob[:, None] * (z * z - 1), axis=0, out=adam.grad(net.log_std))
+        adam.grad(net.log_std)[...] -= np.float32(self.ent_coef)
+        d_values = (values_pred - returns) * np.float32(2 * self.vf_coef / n) * passes
+        d_pi = self._head_backward(net.action_net, h_pi[-1], d_mean, adam)
+        d_vf = self._head_backward(net.value_net, h_vf[-1], d_values[:, None], adam)
+        trunk_input_grad = bool(net.trunk.layers)
+        d_trunk = [
+            chain.backward(hs, d, adam, trunk_input_grad)
+            for chain, hs, d in ((net.pi, h_pi, d_pi), (net.vf, h_vf, d_vf))
+        ]
+        if trunk_input_grad:
+            net.trunk.backward(h_trunk, d_trunk[0] + d_trunk[1], adam, input_grad=False)
+        adam.apply(self.max_grad_norm)
+        return losses, False
+
+    @staticmethod
+    def _head_backward(
+        head: nn.Linear, h: np.ndarray, d_out: np.ndarray, adam: FlatAdam
+    ) -> np.ndarray:
+        """Gradients of a Linear head into ``adam``'s buffer; returns ``dL/dh``."""
+        _mm(d_out.T, h, out=adam.grad(head.weight))
+        np.sum(d_out, axis=0, out=adam.grad(head.bias))
+        return _mm(d_out, head.weight.detach().numpy())
+
+    def _record(
+        self,
+        logged: list[Losses],
+        epoch_kl: list[np.float32],
+        clip_range: float,
+        clip_range_vf: float | None,
+    ) -> None:
+        """SB3's ``train/*`` entries: means over all minibatches, KL over the last epoch."""
+        buf = self.rollout_buffer
+        record = self.logger.record
+        record("train/entropy_loss", np.mean([x.entropy for x in logged]))
+        record("train/policy_gradient_loss", np.mean([x.policy for x in logged]))
+        record("train/value_loss", np.mean([x.value for x in logged]))
+        record("train/approx_kl", np.mean(epoch_kl))
+        record("train/clip_fraction", np.mean([x.clip_fraction for x in logged]))
+        record("train/loss", logged[-1].loss)
+        record(
+            "train/explained_variance",
+            explained_variance(buf.values.flatten(), buf.returns.flatten()),
+        )
+        record("train/std", torch.exp(self.policy.log_std).mean().item())
+        record("train/n_updates", self._n_updates, exclude="tensorboard")
+        record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            record("train/clip_range_vf", clip_range_vf)
