@@ -424,6 +424,12 @@ class TrainConfig:
                     "is not given, nor a system: a run is on a scenario env (env.id) or a "
                     f"built-in system (system: {', '.join(SYSTEMS)})",
                 )
+            if type(self) is TrainConfig:  # built in Python: the client's keys are missing
+                raise where.error(
+                    "system",
+                    f"is {show_value(self.system)}, whose runs have the client's config class "
+                    "(frarl.registration.SYSTEM_CONFIGS): build it with config_from_dict",
+                )
             return
         if self.system is not None:
             raise where.error(

@@ -106,6 +106,8 @@ def test_a_run_on_both_or_neither_is_refused():
         config_from_dict({"system": None})
     with pytest.raises(ConfigError, match=r"env.id is not given, nor a system"):
         override(TrainConfig(), seed=1)  # the core's defaults name no env
+    with pytest.raises(ConfigError, match=r"system is 'ba', whose runs have the client's config"):
+        override(TrainConfig(system="ba"), seed=1)  # no car-following keys: not a ba run
     with pytest.raises(ConfigError, match=r"system is 'acx'; did you mean 'acc'\? \(allowed: ba,"):
         config_from_dict({"system": "acx"})
 
