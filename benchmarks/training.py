@@ -1,36 +1,46 @@
-"""Training throughput: PPO on the native VecEnv vs SB3's default DummyVecEnv pipeline.
+"""Training throughput: FastPPO and SB3's PPO, on the native VecEnv and SB3's DummyVecEnv.
 
 Measures environment steps per second of whole PPO iterations (rollout + update) with the
-paper's hyper-parameters (``configs/ba_ppo.yaml``: 16 envs x 128 steps, 4 epochs, minibatch
+paper's hyper-parameters (``configs/ba_ppo.yaml``: 2048-step rollouts, 4 epochs of minibatch
 128, shared 64x64 tanh network, one torch thread) on BA, for
 
-- ``native``: :class:`frarl.car_following.envs.vec_env.CarFollowingVecEnv` (one batched numpy
-  simulator), with 16 envs x 128 steps and with 64 envs x 32 steps (the same 2048-step rollout);
-- ``dummy``: SB3's ``make_vec_env("frarl/BA-v0", n_envs=16)`` -- a ``DummyVecEnv`` over 16
-  gymnasium envs with ``Monitor`` wrappers -- the same env, the same PPO settings;
-- ``dummy-1``: SB3's out-of-the-box setup, one env and ``n_steps=2048`` (same rollout size);
+- ``FastPPO``: what ``make_ppo`` builds (:class:`frarl.training.fast_ppo.FastPPO`, SB3's
+  update with the gradients written out) on
+  :class:`frarl.car_following.envs.vec_env.CarFollowingVecEnv` (one batched numpy simulator),
+  with 16 envs x 128 steps and with 64 envs x 32 steps (the same 2048-step rollout);
+- ``SB3 PPO`` with the same settings on the native VecEnv (16 x 128), on SB3's
+  ``make_vec_env("frarl/BA-v0", n_envs=16)`` (a ``DummyVecEnv`` over 16 gymnasium envs with
+  ``Monitor`` wrappers), and SB3 out of the box: one env and ``n_steps=2048`` (the baseline);
 
-the rollout-only rate of each (``collect_rollouts`` without the update), and the wall time of
-one FRARL falsification round (10 counterexamples, cross-entropy, budget 500 per run) against
-an untrained and a briefly trained policy, and the cost of one full-budget falsifier run.
-With ``--quality-steps N`` it also trains PPO for N steps on the native VecEnv and on the
-16-env DummyVecEnv and prints both learning curves (deterministic reward and safe-distance
-violations on 1,000 test scenarios), to show the faster pipeline learns as well. Prints tables
-and writes ``--out`` (default ``benchmarks/results/training.json`` under the current folder,
-never inside an installed package), then the command that reruns it.
+each as the median over ``--iterations`` timed iterations (after a warm-up one) of CPU time
+(``time.process_time``: what the process itself spent, the figure a loaded machine moves
+least) and of wall time, the rollout-only rate (``collect_rollouts`` without the update), and
+the speed-up over the baseline on CPU time. Then the wall time of one FRARL falsification
+round (10 counterexamples, cross-entropy, budget 500 per run) against an untrained and a
+briefly trained policy, and of one full-budget falsifier run. With ``--quality-steps N`` it
+also trains FastPPO and SB3's PPO for N steps on the native VecEnv with ``--quality-seeds``
+seeds each and prints both learning curves as mean +- standard deviation over the seeds
+(deterministic reward and safe-distance violations on 1,000 test scenarios, and the
+stochastic policy's mean training-episode return), to show the fast update learns as SB3's
+does. Prints tables and writes ``--out`` (default ``benchmarks/results/training.json`` under
+the current folder, never inside an installed package), then the command that reruns it.
 
-Usage: ``python benchmarks/training.py [--iterations N] [--quality-steps N] [--out FILE]``
+Usage: ``python benchmarks/training.py [--iterations N] [--quality-steps N]
+[--quality-seeds K] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
+import statistics
 import time
 from pathlib import Path
 
+import numpy as np
+from results_file import write_results
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -41,26 +51,55 @@ from frarl.car_following.training.envs import closed_loop_system, search_space, 
 from frarl.car_following.training.envs import make_vec_env as make_native_env
 from frarl.car_following.training.falsification import falsify_policy
 from frarl.training.config import load_config
-from frarl.training.ppo import make_ppo, use_one_torch_thread
-from mtlfalsify.atomic import atomic_write_text
+from frarl.training.ppo import make_ppo, ppo_kwargs, use_one_torch_thread
 from mtlfalsify.falsify.run import falsify
 from mtlfalsify.resources import shipped_config
 
+BASELINE = "SB3 PPO, DummyVecEnv 1 env x 2048 steps (SB3 out of the box)"
 
-def steps_per_second(model, iterations: int) -> tuple[float, float]:
-    """(whole-iteration rate, rollout-only rate) in env steps/s, after one warm-up iteration."""
+
+class _Clock(BaseCallback):
+    """CPU and wall time of each whole PPO iteration (rollout start to next rollout start)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.marks: list[tuple[float, float]] = []
+
+    def _on_rollout_start(self) -> None:
+        self.marks.append((time.process_time(), time.perf_counter()))
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def steps_per_second(model, iterations: int) -> dict[str, float]:
+    """Median steps/s of whole iterations (CPU and wall) and of rollouts alone, after a warm-up.
+
+    One ``learn`` call runs the warm-up iteration and ``iterations`` timed ones; each timed
+    iteration is the span between two rollout starts (rollout, GAE, update).
+    """
     rollout = model.n_steps * model.env.num_envs
-    model.learn(rollout, reset_num_timesteps=True)  # warm-up: allocations, first reset
-    tick = time.perf_counter()
-    model.learn(rollout * iterations, reset_num_timesteps=False)
-    whole = rollout * iterations / (time.perf_counter() - tick)
+    clock = _Clock()
+    model.learn(rollout * (iterations + 2), callback=clock)
+    spans = list(zip(clock.marks[1:-1], clock.marks[2:], strict=True))
     callback = CallbackList([])
     callback.init_callback(model)
-    tick = time.perf_counter()
+    collect = []
     for _ in range(iterations):
+        tick = time.process_time()
         model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
-    collect = rollout * iterations / (time.perf_counter() - tick)
-    return whole, collect
+        collect.append(time.process_time() - tick)
+    return {
+        "ppo_cpu": rollout / statistics.median(b[0] - a[0] for a, b in spans),
+        "ppo_wall": rollout / statistics.median(b[1] - a[1] for a, b in spans),
+        "rollout_cpu": rollout / statistics.median(collect),
+    }
+
+
+def sb3_ppo(cfg, env, seed: int) -> PPO:
+    """SB3's own PPO with exactly the settings ``make_ppo`` gives FastPPO."""
+    use_one_torch_thread()
+    return PPO("MlpPolicy", env, **ppo_kwargs(cfg, seed=seed))
 
 
 class _Curve(BaseCallback):
@@ -72,37 +111,41 @@ class _Curve(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         if self.num_timesteps >= self.next:
-            m = evaluate(self.model, self.scenarios, system="ba", specs=False)
-            self.points.append((self.num_timesteps, m.mean_reward, m.mean_safe_distance_violations))
+            self.points.append(_point(self.model, self.scenarios))
             self.next += self.every
 
     def _on_step(self) -> bool:
         return True
 
 
-def learning_quality(cfg, train, steps: int) -> dict[str, list]:
-    """Same-budget reward/violation curves of PPO on the native VecEnv and on DummyVecEnv."""
+def _point(model, scenarios) -> list[float]:
+    """(steps, test reward, test violations, mean training-episode return) of ``model``."""
+    m = evaluate(model, scenarios, system="ba", specs=False)
+    episodes = [info["r"] for info in model.ep_info_buffer]
+    ret = float(np.mean(episodes)) if episodes else 0.0
+    return [model.num_timesteps, m.mean_reward, m.mean_safe_distance_violations, ret]
+
+
+def learning_quality(cfg, train, steps: int, seeds: int) -> dict[str, list]:
+    """Per-seed curves of FastPPO and SB3's PPO, same settings, same native VecEnv and seeds."""
     test = fixed_subset(scenario_set(cfg.env, "test"), 1000, 0)
-    envs = {
-        "native": make_native_env(cfg, train, seed=0),
-        "dummy": make_vec_env(
-            "frarl/BA-v0",
-            n_envs=cfg.env.n_envs,
-            seed=0,
-            env_kwargs={"scenarios": train, "render_mode": None},
-        ),
+    builders = {
+        "FastPPO": lambda env, s: make_ppo(cfg.ppo, env, seed=s),
+        "SB3 PPO": lambda env, s: sb3_ppo(cfg.ppo, env, s),
     }
-    curves = {}
-    for name, env in envs.items():
-        model = make_ppo(cfg.ppo, env, seed=0)
-        curve = _Curve(test, steps // 5)
-        model.learn(steps, callback=curve)
-        m = evaluate(model, test, system="ba", specs=False)
-        curves[name] = [
-            *curve.points,
-            (model.num_timesteps, m.mean_reward, m.mean_safe_distance_violations),
-        ]
+    curves: dict[str, list] = {name: [] for name in builders}
+    for seed in range(seeds):
+        for name, build in builders.items():
+            model = build(make_native_env(cfg, train, seed=seed), seed)
+            curve = _Curve(test, steps // 5)
+            model.learn(steps, callback=curve)
+            curves[name].append([*curve.points, _point(model, test)])
     return curves
+
+
+def _mean_sd(values) -> str:
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():.4f} +- {values.std(ddof=1) if len(values) > 1 else 0.0:.4f}"
 
 
 def main() -> None:
@@ -112,8 +155,9 @@ def main() -> None:
         "--quality-steps",
         type=int,
         default=0,
-        help="also train N steps on each pipeline and compare learning curves (0: skip)",
+        help="also train N steps with FastPPO and SB3's PPO and compare curves (0: skip)",
     )
+    parser.add_argument("--quality-seeds", type=int, default=3, help="seeds per algorithm")
     parser.add_argument(
         "--out",
         type=Path,
@@ -123,41 +167,52 @@ def main() -> None:
     args = parser.parse_args()
     command = (
         f"python benchmarks/training.py --iterations {args.iterations} "
-        f"--quality-steps {args.quality_steps} --out {args.out}"
+        f"--quality-steps {args.quality_steps} --quality-seeds {args.quality_seeds} "
+        f"--out {args.out}"
     )
     use_one_torch_thread()
     cfg = load_config(shipped_config("ba_ppo.yaml"))
     train = scenario_set(cfg.env, "train")
-    rows = {}
-    native = make_ppo(cfg.ppo, make_native_env(cfg, train, seed=0), seed=0)
-    rows["native (16 envs x 128 steps)"] = steps_per_second(native, args.iterations)
     wide = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, n_envs=64))
     wide_ppo = dataclasses.replace(cfg.ppo, n_steps=32)
-    rows["native (64 envs x 32 steps)"] = steps_per_second(
-        make_ppo(wide_ppo, make_native_env(wide, train, seed=0), seed=0), args.iterations
-    )
-    # SB3's make_vec_env asks for render_mode="rgb_array"; no frames are needed here
-    dummy_env = make_vec_env(
-        "frarl/BA-v0",
-        n_envs=cfg.env.n_envs,
-        seed=0,
-        env_kwargs={"scenarios": train, "render_mode": None},
-    )
-    rows["DummyVecEnv (16 envs)"] = steps_per_second(
-        make_ppo(cfg.ppo, dummy_env, seed=0), args.iterations
-    )
     one_ppo = dataclasses.replace(cfg.ppo, n_steps=cfg.rollout_steps)
-    dummy_1 = make_vec_env(
-        "frarl/BA-v0", n_envs=1, seed=0, env_kwargs={"scenarios": train, "render_mode": None}
+    # SB3's make_vec_env asks for render_mode="rgb_array"; no frames are needed here
+    gym_kwargs = {"scenarios": train, "render_mode": None}
+    pipelines = {
+        "FastPPO, native VecEnv 16 envs x 128 steps (make_ppo, the default)": lambda: make_ppo(
+            cfg.ppo, make_native_env(cfg, train, seed=0), seed=0
+        ),
+        "FastPPO, native VecEnv 64 envs x 32 steps": lambda: make_ppo(
+            wide_ppo, make_native_env(wide, train, seed=0), seed=0
+        ),
+        "SB3 PPO, native VecEnv 16 envs x 128 steps": lambda: sb3_ppo(
+            cfg.ppo, make_native_env(cfg, train, seed=0), 0
+        ),
+        "SB3 PPO, DummyVecEnv 16 envs x 128 steps": lambda: sb3_ppo(
+            cfg.ppo,
+            make_vec_env("frarl/BA-v0", n_envs=cfg.env.n_envs, seed=0, env_kwargs=gym_kwargs),
+            0,
+        ),
+        BASELINE: lambda: sb3_ppo(
+            one_ppo, make_vec_env("frarl/BA-v0", n_envs=1, seed=0, env_kwargs=gym_kwargs), 0
+        ),
+    }
+    rows = {name: steps_per_second(build(), args.iterations) for name, build in pipelines.items()}
+    base = rows[BASELINE]
+    for row in rows.values():
+        row["speedup_cpu"] = row["ppo_cpu"] / base["ppo_cpu"]
+        row["speedup_wall"] = row["ppo_wall"] / base["ppo_wall"]
+    print(
+        f"medians of {args.iterations} iterations; speed-up over the last row\n\n"
+        "| pipeline | PPO steps/s, CPU time | PPO steps/s, wall | rollout-only steps/s, CPU "
+        "| speed-up (CPU) | speed-up (wall) |"
     )
-    rows["DummyVecEnv (1 env, n_steps 2048)"] = steps_per_second(
-        make_ppo(one_ppo, dummy_1, seed=0), args.iterations
-    )
-    base = rows["DummyVecEnv (1 env, n_steps 2048)"][0]  # SB3's out-of-the-box pipeline
-    print("| pipeline | PPO steps/s (rollout + update) | rollout-only steps/s | speed-up |")
-    print("|---|---|---|---|")
-    for name, (whole, collect) in rows.items():
-        print(f"| {name} | {whole:,.0f} | {collect:,.0f} | {whole / base:.1f}x |")
+    print("|---|---|---|---|---|---|")
+    for name, r in rows.items():
+        print(
+            f"| {name} | {r['ppo_cpu']:,.0f} | {r['ppo_wall']:,.0f} | {r['rollout_cpu']:,.0f} "
+            f"| {r['speedup_cpu']:.1f}x | {r['speedup_wall']:.1f}x |"
+        )
 
     frarl_cfg = load_config(shipped_config("ba_frarl.yaml"))
     rounds = {}
@@ -189,30 +244,38 @@ def main() -> None:
             f"| {name} | {c['runs']} | {c['simulations']} | {c['found']} | {c['verified']} | "
             f"{c['wall_time_s']:.2f} |"
         )
-    quality = learning_quality(cfg, train, args.quality_steps) if args.quality_steps else {}
-    if quality:
-        print("\n| steps | native reward | native violations | dummy reward | dummy violations |")
-        print("|---|---|---|---|---|")
-        for a, b in zip(quality["native"], quality["dummy"], strict=False):
-            print(f"| {a[0]:,} | {a[1]:.4f} | {a[2]:.2f} | {b[1]:.4f} | {b[2]:.2f} |")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(
-        args.out,
-        json.dumps(
-            {
-                "command": command,
-                "machine": f"{platform.machine()} python {platform.python_version()}",
-                "iterations": args.iterations,
-                "ppo_steps_per_s": {k: {"ppo": v[0], "rollout": v[1]} for k, v in rows.items()},
-                "falsification_round": rounds,
-                "learning_quality": quality,
-            },
-            indent=2,
-        ),
-        overwrite=True,
+    quality = (
+        learning_quality(cfg, train, args.quality_steps, args.quality_seeds)
+        if args.quality_steps
+        else {}
     )
-    print(f"\nwrote {args.out}")
-    print(f"rerun: {command}")
+    if quality:
+        print(
+            f"\nmean +- sd over {args.quality_seeds} seeds (deterministic policy on 1,000 test "
+            "scenarios; training return of the stochastic policy)\n"
+        )
+        print(
+            "| steps | FastPPO reward | SB3 reward | FastPPO violations | SB3 violations "
+            "| FastPPO train return | SB3 train return |"
+        )
+        print("|---|---|---|---|---|---|---|")
+        fast, sb3 = quality["FastPPO"], quality["SB3 PPO"]
+        for i in range(min(len(c) for c in fast + sb3)):
+            cells = [
+                _mean_sd([c[i][k] for c in curves]) for k in (1, 2, 3) for curves in (fast, sb3)
+            ]
+            print(f"| {fast[0][i][0]:,} | " + " | ".join(cells) + " |")
+    payload = {
+        "command": command,
+        "machine": f"{platform.machine()} python {platform.python_version()}",
+        "iterations": args.iterations,
+        "timing": "medians per iteration; ppo_cpu: time.process_time, ppo_wall: perf_counter",
+        "ppo_steps_per_s": rows,
+        "falsification_round": rounds,
+        "learning_quality": quality,
+    }
+    print()
+    write_results(args.out, payload, command)
 
 
 if __name__ == "__main__":

@@ -61,8 +61,36 @@ def policy_kwargs(cfg: PPOConfig) -> dict[str, Any]:
     return {**common, "net_arch": {"pi": list(cfg.hidden_sizes), "vf": list(cfg.hidden_sizes)}}
 
 
+def ppo_kwargs(cfg: PPOConfig, *, seed: int, tensorboard_log: str | None = None) -> dict[str, Any]:
+    """The constructor arguments of a PPO agent (SB3's or ours) with every setting from ``cfg``.
+
+    Args:
+        cfg: PPO hyper-parameters.
+        seed: Seed of torch, numpy and the env.
+        tensorboard_log: Folder for TensorBoard files, or None.
+    """
+    return {
+        "learning_rate": cfg.learning_rate,
+        "n_steps": cfg.n_steps,
+        "batch_size": cfg.batch_size,
+        "n_epochs": cfg.n_epochs,
+        "gamma": cfg.gamma,
+        "gae_lambda": cfg.gae_lambda,
+        "clip_range": cfg.clip_range,
+        "ent_coef": cfg.ent_coef,
+        "vf_coef": cfg.vf_coef,
+        "max_grad_norm": cfg.max_grad_norm,
+        "normalize_advantage": cfg.normalize_advantage,
+        "policy_kwargs": policy_kwargs(cfg),
+        "tensorboard_log": tensorboard_log,
+        "device": cfg.device,
+        "seed": seed,
+        "verbose": 0,
+    }
+
+
 def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | None = None) -> PPO:
-    """Build a PPO agent with every hyper-parameter taken from ``cfg``.
+    """Build a PPO agent with every hyper-parameter taken from ``cfg`` (:func:`ppo_kwargs`).
 
     The agent is a :class:`frarl.training.fast_ppo.FastPPO`: SB3's PPO with SB3's update
     computed at a fraction of its cost, for every client (the car-following and generic
@@ -75,26 +103,7 @@ def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | N
         tensorboard_log: Folder for TensorBoard files, or None.
     """
     use_one_torch_thread()
-    return FastPPO(
-        "MlpPolicy",
-        env,
-        learning_rate=cfg.learning_rate,
-        n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs,
-        gamma=cfg.gamma,
-        gae_lambda=cfg.gae_lambda,
-        clip_range=cfg.clip_range,
-        ent_coef=cfg.ent_coef,
-        vf_coef=cfg.vf_coef,
-        max_grad_norm=cfg.max_grad_norm,
-        normalize_advantage=cfg.normalize_advantage,
-        policy_kwargs=policy_kwargs(cfg),
-        tensorboard_log=tensorboard_log,
-        device=cfg.device,
-        seed=seed,
-        verbose=0,
-    )
+    return FastPPO("MlpPolicy", env, **ppo_kwargs(cfg, seed=seed, tensorboard_log=tensorboard_log))
 
 
 def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> dict[str, Any]:
