@@ -138,10 +138,10 @@ class FrarlCallback(BaseCallback):
         perturbation_scale: A neighbour's standard deviation, as a fraction of each range.
         certify_rounds: The falsification *certificate* (issue 12): stop training once this
             many consecutive rounds found no counterexample, each within its whole budget
-            (``max_runs`` runs of ``budget`` simulations); 0 (default) never stops. With
-            several spaces, ``certify_rounds >= len(space)`` makes every space fail in turn.
-            With a portfolio, every falsifier must also have come back clean within the
-            streak (:mod:`frarl.portfolio`).
+            (``max_runs`` runs of ``budget`` simulations); 0 (default) never stops. Every
+            (falsifier, space) pair must also have come back clean within the streak: with
+            several spaces every space, with a portfolio every falsifier on every space
+            (:mod:`frarl.portfolio`).
             :attr:`certified_step` says when it fired.
         certify_min_steps: The certificate ends training only at a round at or after this
             many steps (its clean streak is counted from the start all the same); 0 (default):
@@ -215,6 +215,7 @@ class FrarlCallback(BaseCallback):
             schedule,
             seed=seed,
             certify_rounds=certify_rounds,
+            spaces=len(self.spaces),
         )
         self.log_csv = None if log_csv is None else Path(log_csv)
         self.pool = CounterexamplePool(pool_size)
@@ -464,7 +465,7 @@ class FrarlCallback(BaseCallback):
         """
         step = self.model.num_timesteps
         system = self.closed_loop()
-        index = self.rounds % len(self.spaces)
+        index = self.portfolio.space(self.rounds)
         space = self.spaces[index]
         chosen = self.portfolio.choose(self.rounds, self.clean_rounds)
         results, rows = [], []
@@ -492,10 +493,10 @@ class FrarlCallback(BaseCallback):
                 row["space"] = index  # the search space this round attacked
             rows.append(row)
         self.rounds += 1
-        self.portfolio.record(results)
+        self.portfolio.record(results, index)
         dirty = any(found for _, found in results)
         self.clean_rounds = 0 if dirty else self.clean_rounds + 1
-        covered = len(self.portfolio.members) == 1 or self.portfolio.covered
+        covered = self.portfolio.covered
         streak = self.certify_rounds and self.clean_rounds >= self.certify_rounds and covered
         if streak and step >= self.certify_min_steps:
             self.certified_step = step

@@ -5,7 +5,11 @@ hardened against cross-entropy). :class:`frarl.FrarlCallback` takes ``method=[..
 of registry names, each optionally with its own options (``{"name": "cma", "options": {...}}``),
 and a ``schedule`` saying which of them attack at each round:
 
-- ``"round-robin"``: one falsifier per round, in turn (round r uses member ``r % k``);
+- ``"round-robin"``: one falsifier per round, in turn; with S search spaces (attacked in
+  turn, round r on space ``r % S``) a falsifier attacks every space before the next one
+  takes over: round r uses member ``(r // S) % k``, so the k x S (falsifier, space) pairs
+  come in k x S rounds (``r % k`` would tie the members to the spaces when k and S share a
+  factor: with 2 of each, one falsifier would only ever see one space);
 - ``"bandit"``: one falsifier per round, chosen by Thompson sampling on "found a verified
   counterexample this round" (a Beta(1 + wins, 1 + losses) draw per member, the largest
   wins, ties to the first); the draw's generator is ``default_rng([seed, round])``, so the
@@ -16,17 +20,21 @@ and a ``schedule`` saying which of them attack at each round:
   ``budget`` simulations, up to ``n_scenarios`` counterexamples each): the round then costs
   k times a single falsifier's, and each member's clean result means what it means alone.
 
-The certificate (``certify_rounds``) needs every member clean *within the current clean
-streak*: ``certify_rounds`` consecutive rounds without a verified counterexample, in which each
-member has attacked at least once. A counterexample from any member ends the streak for all.
-Round-robin thus certifies after ``max(certify_rounds, k)`` clean rounds, ``"all"`` after
-``certify_rounds``; the bandit, once the streak is long enough that only the members not yet
-clean in it stand between it and the certificate, sends the next rounds to those, in portfolio
-order.
+The certificate (``certify_rounds``) needs every (member, space) pair clean *within the
+current clean streak*: ``certify_rounds`` consecutive rounds without a verified
+counterexample, in which each member has attacked each space at least once. A counterexample
+from any member ends the streak for all. Round-robin thus certifies after
+``max(certify_rounds, k S)`` clean rounds, ``"all"`` after ``max(certify_rounds, S)``; the
+bandit, once the streak is long enough that only the pairs not yet clean in it stand between
+it and the certificate, sends each round to the first member not yet clean on that round's
+space, in portfolio order.
 
 >>> p = Portfolio(members(["uniform", {"name": "cross-entropy", "options": {"samples": 20}}]))
 >>> [p.members[i].name for i in p.choose(0)], [p.members[i].name for i in p.choose(1)]
 (['uniform'], ['cross-entropy'])
+>>> two = Portfolio(p.members, spaces=2)
+>>> [(two.members[two.choose(r)[0]].name, two.space(r)) for r in range(4)]
+[('uniform', 0), ('uniform', 1), ('cross-entropy', 0), ('cross-entropy', 1)]
 """
 
 from __future__ import annotations
@@ -136,12 +144,13 @@ class Portfolio:
         schedule: ``"round-robin"``, ``"bandit"`` or ``"all"``.
         seed: Seeds the bandit's draws (round r draws from ``default_rng([seed, r])``).
         certify_rounds: The certificate's clean rounds (0: off), for the bandit's sweep of the
-            members not yet clean in the streak.
+            pairs not yet clean in the streak.
+        spaces: How many search spaces the rounds attack in turn (round r: space ``r % S``).
 
     Attributes:
         pulls: Rounds each member attacked.
         wins: Of those, rounds in which it found a verified counterexample.
-        clean: Members that came back clean within the current clean streak.
+        clean: (member, space) pairs that came back clean within the current clean streak.
     """
 
     def __init__(
@@ -151,6 +160,7 @@ class Portfolio:
         *,
         seed: int = 0,
         certify_rounds: int = 0,
+        spaces: int = 1,
     ) -> None:
         if schedule not in SCHEDULES:
             from mtlfalsify.errors import did_you_mean
@@ -161,16 +171,23 @@ class Portfolio:
             )
         if not falsifiers:
             raise ConfigError("a portfolio needs at least one falsifier")
+        if spaces < 1:
+            raise ConfigError(f"a portfolio attacks at least one search space, got {spaces}")
         self.members = list(falsifiers)
         self.schedule, self.seed, self.certify_rounds = schedule, seed, certify_rounds
+        self.spaces = spaces
         k = len(self.members)
         self.pulls, self.wins = [0] * k, [0] * k
-        self.clean: set[int] = set()
+        self.clean: set[tuple[int, int]] = set()
 
     @property
     def names(self) -> list[str]:
         """The members' names, in portfolio order."""
         return [m.name for m in self.members]
+
+    def space(self, round_index: int) -> int:
+        """The search space (index) that round ``round_index`` (0-based) attacks: ``r % S``."""
+        return round_index % self.spaces
 
     def choose(self, round_index: int, clean_rounds: int = 0) -> list[int]:
         """The members (indices) that attack at round ``round_index`` (0-based).
@@ -182,17 +199,19 @@ class Portfolio:
         if self.schedule == "all":
             return list(range(k))
         if self.schedule == "round-robin":
-            return [round_index % k]
-        missing = [i for i in range(k) if i not in self.clean]
-        if self.certify_rounds and missing and clean_rounds + len(missing) >= self.certify_rounds:
-            return [missing[0]]
+            return [(round_index // self.spaces) % k]
+        space = self.space(round_index)
+        missing = k * self.spaces - len(self.clean)
+        here = [i for i in range(k) if (i, space) not in self.clean]
+        if self.certify_rounds and here and clean_rounds + missing >= self.certify_rounds:
+            return [here[0]]
         rng = np.random.default_rng([self.seed, round_index])
         wins, pulls = np.asarray(self.wins), np.asarray(self.pulls)
         draws = rng.beta(1.0 + wins, 1.0 + pulls - wins)
         return [int(np.argmax(draws))]
 
-    def record(self, results: Iterable[tuple[int, bool]]) -> None:
-        """Learn from one round: ``(member index, found a verified counterexample)`` pairs."""
+    def record(self, results: Iterable[tuple[int, bool]], space: int = 0) -> None:
+        """Learn from one round on ``space``: (member index, found a verified counterexample)."""
         results = list(results)
         for index, found in results:
             self.pulls[index] += 1
@@ -200,12 +219,12 @@ class Portfolio:
         if any(found for _, found in results):
             self.clean = set()
         else:
-            self.clean.update(index for index, _ in results)
+            self.clean.update((index, space) for index, _ in results)
 
     @property
     def covered(self) -> bool:
-        """Whether every member has come back clean within the current clean streak."""
-        return len(self.clean) == len(self.members)
+        """Whether every member has come back clean on every space within the clean streak."""
+        return len(self.clean) == len(self.members) * self.spaces
 
     def state_dict(self) -> dict[str, Any]:
         """What resuming needs (plain JSON data): the counts and the streak's clean members."""
@@ -214,11 +233,15 @@ class Portfolio:
             "schedule": self.schedule,
             "pulls": list(self.pulls),
             "wins": list(self.wins),
-            "clean": sorted(self.names[i] for i in self.clean),
+            "clean": [[self.names[i], space] for i, space in sorted(self.clean)],
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output.
+
+        A state saved before the pairs (``clean`` a list of names) restores a name as clean on
+        space 0 of a one-space portfolio; with several spaces its names are dropped, which can
+        only delay the certificate, never fire it early.
 
         Raises:
             ConfigError: If it was saved for other falsifiers or another schedule.
@@ -231,30 +254,42 @@ class Portfolio:
             )
         self.pulls = [int(v) for v in state["pulls"]]
         self.wins = [int(v) for v in state["wins"]]
-        self.clean = {self.names.index(name) for name in state["clean"]}
+        self.clean = set()
+        for entry in state["clean"]:
+            if isinstance(entry, str):  # saved before the (member, space) pairs
+                if self.spaces == 1:
+                    self.clean.add((self.names.index(entry), 0))
+                continue
+            name, space = entry
+            self.clean.add((self.names.index(name), int(space)))
 
     def replay(self, rows: Iterable[Mapping[str, Any]]) -> None:
         """Rebuild the state from falsification-log rows (``round``, ``method``, ``verified``).
 
         The log a run writes is what a resume keeps (cut at the checkpoint's step), and the
-        state is a function of it: rows of one round are recorded together. Rows of a method
-        not in the portfolio (a log written before the portfolio) count for no member but
-        still end or extend the clean streak.
+        state is a function of it: rows of one round are recorded together, on the round's
+        ``space`` column (absent: space 0, as a one-space run logs it). Rows of a method not in
+        the portfolio (a log written before the portfolio) count for no member but still end
+        or extend the clean streak.
 
         Raises:
             ConfigError: If a row lacks ``round`` or ``verified``.
         """
         rounds: dict[str, list[tuple[int | None, bool]]] = {}
+        spaces: dict[str, int] = {}
         for row in rows:
             try:
                 key, found = str(row["round"]), int(float(row["verified"])) > 0
+                spaces[key] = int(row.get("space") or 0)
             except (KeyError, ValueError) as exc:
-                raise ConfigError(f"a falsification log row has no round/verified: {exc}") from None
+                raise ConfigError(
+                    f"a falsification log row has no round/verified/space: {exc}"
+                ) from None
             method = row.get("method")
             index = self.names.index(method) if method in self.names else None
             rounds.setdefault(key, []).append((index, found))
-        for results in rounds.values():
+        for key, results in rounds.items():
             known = [(i, f) for i, f in results if i is not None]
             if any(f for _, f in results) and not any(f for _, f in known):
                 self.clean = set()
-            self.record(known)
+            self.record(known, spaces[key])

@@ -55,6 +55,77 @@ def test_round_robin_takes_the_members_in_turn_and_all_takes_every_one():
     assert Portfolio(three, "all").choose(7) == [0, 1, 2]
 
 
+def test_round_robin_over_spaces_takes_every_falsifier_space_pair_in_turn():
+    two = [Member("uniform"), Member("cma")]
+    p = Portfolio(two, spaces=2)
+    pairs = [(p.choose(r)[0], p.space(r)) for r in range(8)]
+    assert pairs[:4] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert pairs[4:] == pairs[:4]
+    three = Portfolio([*two, Member("cross-entropy")], spaces=3)
+    assert {(three.choose(r)[0], three.space(r)) for r in range(9)} == {
+        (i, s) for i in range(3) for s in range(3)
+    }
+
+
+def test_coverage_needs_every_falsifier_clean_on_every_space():
+    p = Portfolio([Member("uniform"), Member("cma")], spaces=2)
+    p.record([(0, False)], 0)
+    p.record([(1, False)], 1)  # what a lockstep turn would give: each on one space
+    assert not p.covered
+    p.record([(0, False)], 1)
+    p.record([(1, False)], 0)
+    assert p.covered
+    p.record([(1, True)], 1)
+    assert p.clean == set()
+
+
+def test_the_bandit_sweep_sends_a_round_to_a_member_not_clean_on_its_space():
+    p = bandit(0, certify_rounds=4, spaces=2)
+    for index, space in ((0, 0), (1, 1), (2, 0)):
+        p.record([(index, False)], space)
+    # 3 clean rounds + 3 missing pairs >= 4: round 3 attacks space 1, where 0 is missing
+    assert p.space(3) == 1
+    assert p.choose(3, clean_rounds=3) == [0]
+    p.record([(0, False)], 1)
+    assert p.space(4) == 0
+    assert p.choose(4, clean_rounds=4) == [1]
+
+
+def test_a_state_saved_with_names_only_restores_them_on_one_space_and_drops_them_on_two():
+    old = {"methods": ["uniform", "cma"], "schedule": "all", "pulls": [2, 2], "wins": [0, 0]}
+    one = Portfolio([Member("uniform"), Member("cma")], "all")
+    one.load_state_dict({**old, "clean": ["cma"]})
+    assert one.clean == {(1, 0)}
+    two = Portfolio([Member("uniform"), Member("cma")], "all", spaces=2)
+    two.load_state_dict({**old, "clean": ["cma"]})
+    assert two.clean == set()
+    two.record([(0, False), (1, False)], 1)
+    again = Portfolio([Member("uniform"), Member("cma")], "all", spaces=2)
+    again.load_state_dict(json.loads(json.dumps(two.state_dict())))
+    assert again.clean == two.clean == {(0, 1), (1, 1)}
+
+
+def test_the_state_over_spaces_is_rebuilt_from_the_log_rows():
+    live = bandit(4, certify_rounds=6, spaces=2)
+    rows = []
+    for r in range(10):
+        (index,) = live.choose(r, clean_rounds=0)
+        found = outcome(index, r) and r < 6  # then a clean streak of 4 rounds
+        live.record([(index, found)], live.space(r))
+        rows.append(
+            {
+                "round": str(r + 1),
+                "method": live.names[index],
+                "verified": str(int(found)),
+                "space": str(live.space(r)),
+            }
+        )
+    rebuilt = bandit(4, certify_rounds=6, spaces=2)
+    rebuilt.replay(rows)
+    assert rebuilt.state_dict() == live.state_dict()
+    assert {space for _, space in rebuilt.clean} == {0, 1}  # the streak's pairs, both spaces
+
+
 def outcome(index: int, round_index: int) -> bool:
     """A fixed world: member 1 finds a counterexample 3 rounds in 4, the others never."""
     return index == 1 and round_index % 4 != 0

@@ -73,3 +73,26 @@ def test_a_bandit_run_resumes_as_the_uninterrupted_one_chooses(tmp_path):
         fresh.record([(index, True)])
         forgetful.append(fresh.names[index])
     assert [method for _, method, _ in expected[3:]] != forgetful
+
+
+def test_every_falsifier_attacks_every_space_before_the_certificate(tmp_path):
+    """Two falsifiers over two spaces: four (falsifier, space) pairs, each attacked once.
+
+    Round r attacks space r % 2; a member turn of ``r % 2`` would tie uniform to the train
+    space and cross-entropy to the rich one, and certify without either seeing the other.
+    """
+    falsification = {
+        "methods": ["uniform", "cross-entropy"],
+        "spaces": ["train", "rich"],
+        "certify_rounds": 1,
+    }
+    cfg = portfolio_config(tmp_path, UNBREAKABLE, falsification)
+    run = train(cfg, tmp_path / "run", progress=False)
+    pairs = [(int(r["step"]), r["method"], r["space"]) for r in log_rows(run)]
+    assert pairs == [
+        (768, "uniform", "0"),
+        (1280, "uniform", "1"),
+        (1792, "cross-entropy", "0"),
+        (2304, "cross-entropy", "1"),
+    ]
+    assert json.loads((run / "status.json").read_text())["certified_step"] == 2304
