@@ -182,17 +182,6 @@ class OnlineMonitor:
         self.delay = future_horizon(plan)
         rows = batch or 1
         self.boolean = boolean
-        try:
-            self._nodes = build_nodes(plan, rows, self.until, boolean)
-        except UnsupportedKind as error:
-            raise _refused(plan, error, name) from None
-        self._root = self._nodes[-1]
-        self._atoms = [node for node in self._nodes if isinstance(node, Atom)]
-        self._parents: dict[int, list[Node]] = {id(node): [] for node in self._nodes}
-        for node in self._nodes:
-            for child in node.children:
-                self._parents[id(child)].append(node)
-        self._readers = [(node, self._parents[id(node)]) for node in self._nodes]
         self._stream = Stream(rows)
         self._emitted = 0
         # root verdicts returned so far (by any path; the compiled step counts its own)
@@ -213,6 +202,9 @@ class OnlineMonitor:
         # the chunk engine can start late from the samples [_kept.base, n) (at absolute index
         # _offset); until then the fast path runs alone and keeps only those samples
         self._lazy = self._fast is not None and not plan.reads_past
+        self._built = False  # (the chunk engine's nodes: a lazy monitor builds them when used)
+        if not self._lazy:
+            self._build_chunk_engine()
         self._offset = 0
         # the samples the fast path took, for the chunk engine (from absolute sample base)
         self._kept = KeptSamples(self.signals, rows, self._sync_block, batched=batch is not None)
@@ -229,6 +221,28 @@ class OnlineMonitor:
 
     def __repr__(self) -> str:
         return f"OnlineMonitor({self.name!r}, batch={self.batch!r}, until={self.until!r})"
+
+    def _build_chunk_engine(self) -> None:
+        """Build the chunk engine's nodes (:func:`~mtlfalsify.online.compile.build_nodes`).
+
+        A lazy monitor (a per-sample engine and no past operators) starts without them and
+        builds them when the chunk engine is first used (:meth:`_flush`, :meth:`_ingest`):
+        most streams never need them, and they were a third of what building a monitor cost.
+        """
+        try:
+            nodes = build_nodes(self.plan, self._stream.rows, self.until, self.boolean)
+        except UnsupportedKind as error:
+            raise _refused(self.plan, error, self.name) from None
+        self._nodes = nodes
+        self._root = nodes[-1]
+        self._atoms = [node for node in nodes if isinstance(node, Atom)]
+        parents: dict[int, list[Node]] = {id(node): [] for node in nodes}
+        for node in nodes:
+            for child in node.children:
+                parents[id(child)].append(node)
+        self._parents = parents
+        self._readers = [(node, parents[id(node)]) for node in nodes]
+        self._built = True
 
     def __getstate__(self) -> dict[str, Any]:
         """The state without the compiled call: a copy makes its own at its next sample."""
@@ -473,7 +487,7 @@ class OnlineMonitor:
             return self._deliver(verdicts)
         return verdicts
 
-    def _fast_verdicts(self, out: list[Any] | FloatArray) -> Verdicts:
+    def _fast_verdicts(self, out: Any) -> Verdicts:
         """The verdicts of the fast path's new values ``out`` not returned yet.
 
         (A list of the Python nodes' values, or an array of the compiled engine's.)
@@ -599,6 +613,8 @@ class OnlineMonitor:
             TraceError: Non-finite arithmetic at a staged sample; the samples before it are
                 taken, that one and the later staged ones are dropped.
         """
+        if not self._built:
+            self._build_chunk_engine()
         if self._lazy:  # start the chunk engine at the first kept sample
             self._lazy = False
             self._offset = self._kept.base
@@ -720,6 +736,8 @@ class OnlineMonitor:
         """Validate, evaluate and commit one chunk (all or nothing); return its verdicts."""
         if times.ndim != 1:
             raise TraceError(f"times must be 1-D, got shape {times.shape}")
+        if not self._built:
+            self._build_chunk_engine()
         chunk = self._validate(times, signals)
         atom_values = self._evaluate_atoms(chunk, times, self._atoms, self._stream.n + self._offset)
         # ---- nothing above changed any state; commit the chunk
@@ -1210,12 +1228,12 @@ class _Single(Verdicts):
     __slots__ = ("_step",)
     _step: complex | None
 
-    __init__ = object.__init__  # type: ignore[assignment]  # (no fields: set after)
+    __init__ = object.__init__  # (no fields: ``_step`` is set after)
     __setattr__ = object.__setattr__
     __delattr__ = object.__delattr__
 
-    times = _frozen("times")  # type: ignore[assignment]  # (a property over the slot)
-    robustness = _frozen("robustness")  # type: ignore[assignment]
+    times = _frozen("times")  # (properties over the slots)
+    robustness = _frozen("robustness")
 
     def __len__(self) -> int:
         return 1
