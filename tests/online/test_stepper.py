@@ -266,3 +266,81 @@ def test_a_copied_monitor_makes_its_own_compiled_call():
     want = plain.finish().robustness
     for other in (monitor, twin):
         np.testing.assert_array_equal(other.finish().robustness, want)
+
+
+def test_a_steady_verdict_nobody_holds_is_reused_and_a_held_one_never_changes():
+    """The steady-state verdict object is reused only when the caller dropped it."""
+    spec = parse("G[0, 2] (x > 0)")
+    monitor, plain = spec.online(), spec.online()
+    values = [float(v) for v in np.random.default_rng(5).uniform(-1.0, 3.0, 60)]
+    held, ids = {}, []
+    for t, v in enumerate(values):
+        verdict = monitor.update(float(t), x=v)
+        want = plain.update(float(t), x=v)
+        np.testing.assert_array_equal(verdict.robustness, want.robustness)
+        if len(verdict):
+            ids.append(id(verdict))
+        if t % 7 == 0:  # kept (with its arrays read, or not)
+            held[t] = (verdict, want.robustness.copy(), want.times.copy())
+        del verdict  # (dropped: the next steady verdict may be this object)
+    for verdict, robustness, times in held.values():
+        np.testing.assert_array_equal(verdict.robustness, robustness)
+        np.testing.assert_array_equal(verdict.times, times)
+    assert len(set(ids)) < len(ids) / 2  # (mostly one object: reused)
+    dropped = [monitor.update(float(t), x=1.0) for t in range(60, 70)]  # kept: all distinct
+    assert len({id(d) for d in dropped}) == len(dropped)
+    assert [d.times.tolist() for d in dropped] == [[float(t)] for t in range(57, 67)]
+
+
+def test_a_steady_verdict_is_frozen_and_copies_as_verdicts():
+    import dataclasses
+    import pickle
+
+    monitor = parse("G[0, 1] (x > 0)").online()
+    out = [monitor.update(float(t), x=float(t) + 1.0) for t in range(5)]
+    single = out[-1]
+    assert isinstance(single, monitor_module._Single)
+    for name in ("times", "robustness"):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(single, name, np.zeros(1))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            delattr(single, name)
+    with pytest.raises(AttributeError):
+        single.other = 1
+    for twin in (copy.copy(single), copy.deepcopy(single), pickle.loads(pickle.dumps(single))):
+        assert type(twin) is monitor_module.Verdicts
+        assert (twin.times.tolist(), twin.robustness.tolist()) == ([2.0], [3.0])
+
+
+@pytest.mark.parametrize("name", ["lambda", "slots", "signals", "last", "kind", "x"])
+def test_any_signal_name_reaches_the_compiled_step(name):
+    """Names that cannot be keyword parameters of the generated update are read from a dict."""
+    spec = parse(f"G[0, 2] ({name} > 0 & y < 5)")
+    monitor, plain = spec.online(), spec.online()
+    plain._fast = None  # (the chunk engine alone)
+    plain._lazy = False
+    rng = np.random.default_rng(9)
+    for t in range(30):
+        sample = {name: float(rng.uniform(-1, 3)), "y": float(rng.uniform(0, 6)), "extra": "?"}
+        got = monitor.update(float(t), **sample)
+        want = plain.update(float(t), **sample)
+        np.testing.assert_array_equal(got.robustness, want.robustness)
+    assert monitor._stepper is not None
+    with pytest.raises(TraceError, match="lacks signal 'y'"):
+        monitor.update(30.0, **{name: 1.0})
+    assert monitor.samples == 30
+    np.testing.assert_array_equal(monitor.finish().robustness, plain.finish().robustness)
+
+
+def test_keywords_the_spec_does_not_read_are_ignored_and_a_missing_one_is_named():
+    spec = parse("G[0, 2] (x > 0)")
+    monitor, plain = spec.online(), spec.online()
+    for t in range(10):
+        got = monitor.update(float(t), x=float(t) - 3.0, y="anything", z=None)
+        want = plain.update(float(t), x=float(t) - 3.0)
+        np.testing.assert_array_equal(got.robustness, want.robustness)
+    with pytest.raises(TraceError, match="lacks signal 'x'; did you mean 'xx'"):
+        monitor.update(10.0, xx=1.0)
+    with pytest.raises(TypeError):
+        monitor.update(10.0, 1.0)  # (signals are keywords only, as the method's **signals)
+    np.testing.assert_array_equal(monitor.finish().robustness, plain.finish().robustness)
