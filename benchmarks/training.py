@@ -12,10 +12,11 @@ paper's hyper-parameters (``configs/ba_ppo.yaml``: 2048-step rollouts, 4 epochs 
   ``make_vec_env("frarl/BA-v0", n_envs=16)`` (a ``DummyVecEnv`` over 16 gymnasium envs with
   ``Monitor`` wrappers), and SB3 out of the box: one env and ``n_steps=2048`` (the baseline);
 
-each as the median over ``--iterations`` timed iterations (after a warm-up one) of CPU time
-(``time.process_time``: what the process itself spent, the figure a loaded machine moves
+each as the median over ``--iterations`` timed iterations (after a warm-up one; the pipelines
+take turns, one iteration each per round, so the machine's load falls on all alike) of CPU
+time (``time.process_time``: what the process itself spent, the figure a loaded machine moves
 least) and of wall time, the rollout-only rate (``collect_rollouts`` without the update), and
-the speed-up over the baseline on CPU time. Then the wall time of one FRARL falsification
+the speed-ups over the baseline. Then the wall time of one FRARL falsification
 round (10 counterexamples, cross-entropy, budget 500 per run) against an untrained and a
 briefly trained policy, and of one full-budget falsifier run. With ``--quality-steps N`` it
 also trains FastPPO and SB3's PPO for N steps on the native VecEnv with ``--quality-seeds``
@@ -59,41 +60,55 @@ BASELINE = "SB3 PPO, DummyVecEnv 1 env x 2048 steps (SB3 out of the box)"
 
 
 class _Clock(BaseCallback):
-    """CPU and wall time of each whole PPO iteration (rollout start to next rollout start)."""
+    """CPU and wall time of each ``learn`` call: first rollout start to training end."""
 
     def __init__(self) -> None:
         super().__init__()
-        self.marks: list[tuple[float, float]] = []
+        self.starts: list[tuple[float, float]] = []
+        self.spans: list[tuple[float, float]] = []
 
     def _on_rollout_start(self) -> None:
-        self.marks.append((time.process_time(), time.perf_counter()))
+        if len(self.starts) == len(self.spans):
+            self.starts.append((time.process_time(), time.perf_counter()))
+
+    def _on_training_end(self) -> None:
+        cpu, wall = self.starts[-1]
+        self.spans.append((time.process_time() - cpu, time.perf_counter() - wall))
 
     def _on_step(self) -> bool:
         return True
 
 
-def steps_per_second(model, iterations: int) -> dict[str, float]:
-    """Median steps/s of whole iterations (CPU and wall) and of rollouts alone, after a warm-up.
+def steps_per_second(models: dict[str, PPO], rounds: int) -> dict[str, dict[str, float]]:
+    """Median steps/s of whole iterations (CPU and wall) and of rollouts alone, per pipeline.
 
-    One ``learn`` call runs the warm-up iteration and ``iterations`` timed ones; each timed
-    iteration is the span between two rollout starts (rollout, GAE, update).
+    The pipelines take turns: each round runs one PPO iteration (rollout, GAE, update) of
+    every pipeline, then one rollout of every pipeline, so a load that comes and goes on the
+    machine falls on all of them alike. The first round (allocations, first reset) is a
+    warm-up; the medians are over the ``rounds`` after it.
     """
-    rollout = model.n_steps * model.env.num_envs
-    clock = _Clock()
-    model.learn(rollout * (iterations + 2), callback=clock)
-    spans = list(zip(clock.marks[1:-1], clock.marks[2:], strict=True))
-    callback = CallbackList([])
-    callback.init_callback(model)
-    collect = []
-    for _ in range(iterations):
-        tick = time.process_time()
-        model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
-        collect.append(time.process_time() - tick)
-    return {
-        "ppo_cpu": rollout / statistics.median(b[0] - a[0] for a, b in spans),
-        "ppo_wall": rollout / statistics.median(b[1] - a[1] for a, b in spans),
-        "rollout_cpu": rollout / statistics.median(collect),
-    }
+    clocks = {name: _Clock() for name in models}
+    collect: dict[str, list[float]] = {name: [] for name in models}
+    for round_ in range(rounds + 1):
+        for name, model in models.items():
+            size = model.n_steps * model.env.num_envs
+            model.learn(size, reset_num_timesteps=round_ == 0, callback=clocks[name])
+        for name, model in models.items():
+            callback = CallbackList([])
+            callback.init_callback(model)
+            tick = time.process_time()
+            model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+            collect[name].append(time.process_time() - tick)
+    rates = {}
+    for name, model in models.items():
+        size = model.n_steps * model.env.num_envs
+        spans = clocks[name].spans[1:]
+        rates[name] = {
+            "ppo_cpu": size / statistics.median(cpu for cpu, _ in spans),
+            "ppo_wall": size / statistics.median(wall for _, wall in spans),
+            "rollout_cpu": size / statistics.median(collect[name][1:]),
+        }
+    return rates
 
 
 def sb3_ppo(cfg, env, seed: int) -> PPO:
@@ -150,7 +165,9 @@ def _mean_sd(values) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--iterations", type=int, default=5, help="timed PPO iterations")
+    parser.add_argument(
+        "--iterations", type=int, default=5, help="timed PPO iterations per pipeline"
+    )
     parser.add_argument(
         "--quality-steps",
         type=int,
@@ -197,13 +214,13 @@ def main() -> None:
             one_ppo, make_vec_env("frarl/BA-v0", n_envs=1, seed=0, env_kwargs=gym_kwargs), 0
         ),
     }
-    rows = {name: steps_per_second(build(), args.iterations) for name, build in pipelines.items()}
+    rows = steps_per_second({name: build() for name, build in pipelines.items()}, args.iterations)
     base = rows[BASELINE]
     for row in rows.values():
         row["speedup_cpu"] = row["ppo_cpu"] / base["ppo_cpu"]
         row["speedup_wall"] = row["ppo_wall"] / base["ppo_wall"]
     print(
-        f"medians of {args.iterations} iterations; speed-up over the last row\n\n"
+        f"medians of {args.iterations} interleaved iterations; speed-up over the last row\n\n"
         "| pipeline | PPO steps/s, CPU time | PPO steps/s, wall | rollout-only steps/s, CPU "
         "| speed-up (CPU) | speed-up (wall) |"
     )

@@ -4,8 +4,8 @@ SB3's ``PPO.train`` spends almost all of a paper-sized update on per-operation o
 a tiny network: per minibatch of 128 rows it copies six numpy slices into new tensors, builds
 a validated ``torch.distributions.Normal``, records ~60 autograd nodes and walks them back,
 reads five losses with ``.item()``, and runs gradient clipping and Adam as loops over the
-policy's nine parameter tensors. :class:`FastPPO` overrides ``train`` only, and computes the
-same update with a few dozen numpy operations per minibatch on one flat parameter buffer:
+policy's nine parameter tensors. :class:`FastPPO` overrides ``train`` and computes the same
+update with a few dozen numpy operations per minibatch on one flat parameter buffer:
 
 - the epoch's shuffled rollout comes from SB3's own ``RolloutBuffer.get()`` in one piece
   (the same ``np.random.permutation`` draw per epoch), and minibatch ``k`` is rows
@@ -19,24 +19,27 @@ same update with a few dozen numpy operations per minibatch on one flat paramete
   which the policy's parameters and the optimizer's moment tensors are views, so checkpoints
   save, load and resume as before.
 
-Rollouts, GAE, schedules, saving and loading stay SB3's. Floating point sums are ordered
-differently from torch's kernels, so parameters after one ``train()`` agree with SB3's to
-about 1e-7 rather than bit for bit; ``tests/frarl/test_fast_ppo.py`` checks that, the logged
-losses, and the variants (``target_kl``, ``clip_range_vf``, advantage normalisation, entropy
-bonus, shared and separate networks, tanh and relu) against SB3's own ``PPO.train``.
+The rollout's policy pass runs the same numpy network (:class:`FastMlpPolicy`, with torch's
+random draws); the rollout loop, GAE, schedules, saving and loading stay SB3's. Floating
+point sums are ordered differently from torch's kernels, so parameters after one ``train()``
+agree with SB3's to about 1e-7 rather than bit for bit; ``tests/frarl/test_fast_ppo.py``
+checks that, the logged losses, the rollout pass, and the variants (``target_kl``,
+``clip_range_vf``, advantage normalisation, entropy bonus, shared and separate networks, tanh
+and relu) against SB3's own ``PPO.train`` and ``forward``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import DiagGaussianDistribution
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import explained_variance
@@ -190,11 +193,64 @@ class Network:
             raise ConfigError("FastPPO needs Linear action and value heads")
         return net
 
+    def forward(self, obs: np.ndarray) -> Activations:
+        """The layers' outputs, Gaussian means and values for a batch of observations."""
+        h_trunk = self.trunk.forward(obs.reshape(len(obs), -1).astype(np.float32, copy=False))
+        h_pi = self.pi.forward(h_trunk[-1])
+        h_vf = self.vf.forward(h_trunk[-1])
+        mean = _mm(h_pi[-1], self.action_net.weight.detach().numpy().T)
+        mean += self.action_net.bias.detach().numpy()
+        values = _mm(h_vf[-1], self.value_net.weight.detach().numpy().T)[:, 0]
+        values += self.value_net.bias.detach().numpy()
+        return Activations(h_trunk, h_pi, h_vf, mean, values)
+
     def parameters(self) -> list[torch.Tensor]:
         """Every trained tensor of the network."""
         layers = [*self.trunk.layers, *self.pi.layers, *self.vf.layers]
         layers += [self.action_net, self.value_net]
         return [self.log_std, *(t for m in layers for t in (m.weight, m.bias))]
+
+
+@dataclass
+class Activations:
+    """A forward pass of a :class:`Network`: each chain's ``[h_0, ..., h_L]``, then the heads."""
+
+    trunk: list[np.ndarray]
+    pi: list[np.ndarray]
+    vf: list[np.ndarray]
+    mean: np.ndarray
+    values: np.ndarray
+
+
+class FastMlpPolicy(ActorCriticPolicy):
+    """SB3's ``MlpPolicy`` whose rollout pass (``forward`` without autograd) runs in numpy.
+
+    ``forward`` samples ``a = mu + sigma * eps`` with ``eps`` drawn as
+    ``torch.distributions.Normal.rsample`` draws it (``torch.empty(shape).normal_()``, the
+    same numbers from torch's generator), ``log pi(a) = sum_j [-eps_j^2 / 2 - log sigma_j -
+    log sqrt(2 pi)]`` and ``V(s)``, from :meth:`Network.forward` instead of a validated
+    ``Normal``. With autograd on (a caller differentiating the policy) it is SB3's ``forward``.
+    """
+
+    def forward(
+        self, obs: torch.Tensor, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Actions, values and log-probabilities of a batch of observations (SB3's contract)."""
+        if torch.is_grad_enabled():
+            return super().forward(obs, deterministic)
+        out = Network.of(self).forward(obs.numpy())
+        log_std = self.log_std.detach().numpy()
+        if deterministic:
+            actions, eps = out.mean, np.zeros_like(out.mean)
+        else:
+            eps = torch.empty(out.mean.shape).normal_().numpy()
+            actions = out.mean + eps * np.exp(log_std)
+        log_prob = np.sum(-0.5 * eps * eps - log_std - np.float32(_LOG_SQRT_2PI), axis=1)
+        return (
+            torch.from_numpy(actions.reshape((-1, *self.action_space.shape))),
+            torch.from_numpy(out.values[:, None]),
+            torch.from_numpy(log_prob),
+        )
 
 
 @dataclass
@@ -212,7 +268,8 @@ class Losses:
 class FastPPO(PPO):
     """SB3's PPO whose ``train()`` computes SB3's update with far less overhead per minibatch.
 
-    Only ``train`` differs from :class:`stable_baselines3.PPO` (see the module docstring).
+    Only ``train`` and the policy's rollout pass (:class:`FastMlpPolicy`, the ``MlpPolicy``
+    alias) differ from :class:`stable_baselines3.PPO` (see the module docstring).
     It covers what :func:`frarl.training.ppo.make_ppo` builds: an ``MlpPolicy`` (SB3's own or
     the shared trunk) with tanh or relu layers and a diagonal Gaussian on Box spaces, on the
     CPU, trained by a plain ``torch.optim.Adam``. Anything else is refused at construction.
@@ -220,6 +277,11 @@ class FastPPO(PPO):
     Raises:
         ConfigError: For the refused settings above, gSDE included.
     """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        **PPO.policy_aliases,
+        "MlpPolicy": FastMlpPolicy,
+    }
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -318,13 +380,8 @@ class FastPPO(PPO):
         """Losses of one minibatch and, unless the KL stops the epoch, one optimizer step."""
         obs, actions, old_values, old_log_prob, advantages, returns = batch
         n = len(advantages)
-        h_trunk = net.trunk.forward(obs.astype(np.float32, copy=False))
-        h_pi = net.pi.forward(h_trunk[-1])
-        h_vf = net.vf.forward(h_trunk[-1])
-        mean = _mm(h_pi[-1], net.action_net.weight.detach().numpy().T)
-        mean += net.action_net.bias.detach().numpy()
-        values = _mm(h_vf[-1], net.value_net.weight.detach().numpy().T)[:, 0]
-        values += net.value_net.bias.detach().numpy()
+        out = net.forward(obs)
+        h_trunk, h_pi, h_vf, mean, values = out.trunk, out.pi, out.vf, out.mean, out.values
         log_std = net.log_std.detach().numpy()
         z = (actions - mean) / np.exp(log_std)  # (a - mu) / sigma
         log_prob = np.sum(-0.5 * z * z - log_std - np.float32(_LOG_SQRT_2PI), axis=1)

@@ -115,7 +115,7 @@ def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> d
     """
     obs_space, act_space = spaces
     return {
-        "policy_class": PPO.policy_aliases["MlpPolicy"],
+        "policy_class": FastPPO.policy_aliases["MlpPolicy"],
         "policy_kwargs": policy_kwargs(cfg),
         "observation_space": obs_space,
         "action_space": act_space,

@@ -183,3 +183,35 @@ def test_make_ppo_refuses_what_fast_ppo_cannot_run():
     env = make_vec_env("CartPole-v1", n_envs=1, seed=0)
     with pytest.raises(ConfigError, match="Box action space"):
         make_ppo(dataclasses.replace(PPOConfig(), n_steps=32, batch_size=32), env, seed=0)
+
+
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_rollout_pass_matches_sb3_forward_and_its_random_draws(deterministic):
+    """FastMlpPolicy.forward without autograd: SB3's actions, values, log-probs and draws."""
+    sb3, fast = _pair()
+    obs = torch.as_tensor(sb3.env.reset(), dtype=torch.float32).repeat(8, 1)
+    torch.manual_seed(5)
+    with torch.no_grad():
+        theirs = sb3.policy(obs, deterministic=deterministic)
+    after_sb3 = torch.rand(3)
+    torch.manual_seed(5)
+    with torch.no_grad():
+        ours = fast.policy(obs, deterministic=deterministic)
+    assert torch.equal(torch.rand(3), after_sb3)  # the same numbers drawn from torch
+    for mine, reference in zip(ours, theirs, strict=True):
+        assert mine.shape == reference.shape
+        assert mine.dtype == reference.dtype
+        torch.testing.assert_close(mine, reference, atol=ATOL, rtol=0)
+
+
+def test_rollout_pass_under_autograd_is_sb3s_forward():
+    """A caller differentiating the policy gets SB3's graph, bit for bit."""
+    sb3, fast = _pair()
+    obs = torch.as_tensor(sb3.env.reset(), dtype=torch.float32)
+    torch.manual_seed(5)
+    theirs = sb3.policy(obs)
+    torch.manual_seed(5)
+    ours = fast.policy(obs)
+    assert ours[1].requires_grad
+    for mine, reference in zip(ours, theirs, strict=True):
+        assert torch.equal(mine, reference)
