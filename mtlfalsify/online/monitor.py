@@ -400,7 +400,11 @@ class OnlineMonitor:
         sample: validated as the chunk path does -- a bad one raises the located error and
         nothing is taken -- then taken as floats.)
         """
-        self._compiled_stepper()
+        stepper = self._compiled_stepper()
+        if stepper.numpy_first is None:  # (the stream's first sample: its kinds go first)
+            values = (time, *(signals.get(name) for _, name in stepper.named))
+            stepper.numpy_first = tuple(value.__class__ is np.float64 for value in values)
+            self._enter_compiled(stepper)
         t, sample = self._sample(time, signals, self._fast_time())
         return self.update(t, **sample)
 
@@ -1278,7 +1282,8 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
     method) while the compiled engine runs.
     """
     names = tuple(name for _, name in stepper.named)
-    make = _update_factory(names, bool(stepper.derived))
+    numpy_first = stepper.numpy_first or (False,) * (1 + len(names))
+    make = _update_factory(names, bool(stepper.derived), numpy_first)
     update = make(monitor, stepper, stepper.slots, stepper.clock, stepper.call, stepper.address)
     update.__doc__ = OnlineMonitor.update.__doc__
     made: Callable[..., Verdicts] = update
@@ -1322,12 +1327,15 @@ def _given(named: dict[str, object], signals: dict[str, object]) -> dict[str, ob
 
 @functools.cache
 def _update_factory(
-    names: tuple[str, ...], derived: bool
+    names: tuple[str, ...], derived: bool, numpy_first: tuple[bool, ...]
 ) -> Callable[..., Callable[..., Verdicts]]:
     """The maker of :func:`_compiled_update`'s functions for signals ``names`` (compiled once).
 
     ``derived``: the formula has arithmetic atoms (their values go into their slots before
     the step, computed over floats: ``mixed`` says a value was an int or a numpy number).
+    ``numpy_first``: for the time and each signal, whether the stream's first sample gave
+    an ``np.float64``, whose class is then tested before ``float`` (the other order costs
+    a stream of numpy scalars about 6 ns a value: a stream keeps the kind it starts with).
     """
     keywords = all(
         name.isidentifier() and not keyword.iskeyword(name) and name not in _OWN_NAMES
@@ -1350,19 +1358,21 @@ def _update_factory(
     if derived:
         lines.append("    mixed = False")
     lines.append("    try:")
-    for j, value in enumerate(values):  # (the class read once: np.float64 costs a float's)
-        lines += [
+    kinds = [("f64", "float") if first else ("float", "f64") for first in numpy_first]
+    for j, (value, (one, other)) in enumerate(zip(values, kinds[1:], strict=True)):
+        lines += [  # (the class read once, the stream's first kind tested first)
             f"        kind = {value}.__class__",
-            "        if kind is not float:",
-            "            if kind is not f64 and kind not in _NUMBERS:",
+            f"        if kind is not {one}:",
+            f"            if kind is not {other} and kind not in _NUMBERS:",
             "                raise TypeError",
-            *(["            mixed = True"] if derived else []),
+            *(["        if kind is not float:", "            mixed = True"] if derived else []),
             f"        slots[{j}] = {value}",
         ]
+    one, other = kinds[0]
     lines += [
         "        kind = time.__class__",
-        "        if kind is not float:",
-        "            if kind is not f64 and kind not in _NUMBERS:",
+        f"        if kind is not {one}:",
+        f"            if kind is not {other} and kind not in _NUMBERS:",
         "                raise TypeError",
         "        clock[0] = time",
         "    except (TypeError, ValueError, OverflowError):",

@@ -161,6 +161,9 @@ class Stepper:
         self.named = engine.named_slots
         self.derived = engine.derived
         self.call = _entry_point(_step)
+        #: Per value (the time, then each signal), whether the stream's first sample gave an
+        #: ``np.float64`` (set by the monitor at that sample; None before).
+        self.numpy_first: tuple[bool, ...] | None = None
 
     def publish(self) -> None:
         """Write the engine's arrays' addresses and shapes into the header where they moved.
