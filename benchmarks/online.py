@@ -7,9 +7,11 @@ The three formulas of issue 13 on one stream of 20,000 samples at 1 Hz:
     U   (x < 0.5) U[0,1000] (x < 0)
 
 Ours (``Spec.online``): per-sample ``update`` (verdicts at the sample that finalises them),
-with Python floats and with numpy scalars (what iterating over a float64 array gives),
-per-sample ``update`` with ``block=1000`` (evaluated 1,000 samples at a time: verdicts up to
-999 samples late), ``update_many`` in chunks of 1,000, and 1,024 streams in lockstep, one
+with Python floats and with numpy scalars (``np.float64`` objects made before the loop, as
+the floats are; and the loop over the arrays themselves, which makes them inside the timed
+loop: what iterating over a float64 array costs the caller is in that figure), per-sample
+``update`` with ``block=1000`` (evaluated 1,000 samples at a time: verdicts up to 999
+samples late), ``update_many`` in chunks of 1,000, and 1,024 streams in lockstep, one
 sample each per call (``block=1`` and ``block=64``). Peers: mstlo-python (``update`` per
 sample, ``update_batch`` in chunks of 1,000; delayed quantitative semantics) and rtamt's
 discrete-time online monitor (``update`` after ``pastify``; a shorter stream where it is
@@ -111,9 +113,13 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
     expected = spec.robustness_signal(Trace(times, {"x": x}))
     rates = {}
 
-    def per_sample(block: int, numpy_scalars: bool = False, keep: bool = False):
+    def per_sample(block: int, numpy_scalars: bool = False, keep: bool = False, arrays=False):
         """A run of ``update`` over the stream.
 
+        ``numpy_scalars``: the times and values are ``np.float64`` objects made before the
+        loop (as the floats are: the two loops differ only in what ``update`` is given);
+        ``arrays``: the loop iterates over the arrays themselves, which makes each sample's
+        two scalars inside the timed loop (the caller's cost, about 20 ns a sample here).
         ``keep``: the caller keeps every verdict (returned: each is an object the garbage
         collector then walks); else each call's verdicts are dropped, as mstlo's loop below
         drops its outputs.
@@ -121,8 +127,12 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
 
         def run():
             monitor = spec.online(block=block)
-            # numpy scalars: what a loop over the arrays themselves passes (np.float64)
-            pairs = zip(times, x, strict=True) if numpy_scalars else zip(ts, xs, strict=True)
+            if arrays:
+                pairs = zip(times, x, strict=True)
+            elif numpy_scalars:
+                pairs = zip(tn, xn, strict=True)
+            else:
+                pairs = zip(ts, xs, strict=True)
             if not keep:
                 for t, v in pairs:
                     monitor.update(t, x=v)
@@ -143,6 +153,7 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
         check(out, expected, name)
 
     ts, xs = times.tolist(), x.tolist()
+    tn, xn = list(times), list(x)  # (np.float64 objects)
 
     def chunked():
         monitor = spec.online()
@@ -158,6 +169,8 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
     wall["update"] = x.size / WALL[-1]
     rates["update_numpy"] = x.size / timed(verified(1, numpy_scalars=True), repeats)
     wall["update_numpy"] = x.size / WALL[-1]
+    rates["update_numpy_arrays"] = x.size / timed(per_sample(1, arrays=True), repeats)
+    wall["update_numpy_arrays"] = x.size / WALL[-1]
     rates["update_keeping"] = x.size / timed(per_sample(1, keep=True), repeats, verify)
     wall["update_keeping"] = x.size / WALL[-1]
     rates["update_block1000"] = x.size / timed(verified(1000), repeats)
@@ -229,7 +242,7 @@ def arithmetic(name: str, repeats: int) -> dict:
     def per_sample(numpy_scalars: bool = False, keep: bool = False):
         """A run of ``update`` (``keep``: every verdict kept and returned, else dropped)."""
         monitor = spec.online()
-        stream = (times, numpy_samples) if numpy_scalars else (times.tolist(), samples)
+        stream = (list(times), numpy_samples) if numpy_scalars else (times.tolist(), samples)
         pairs = zip(*stream, strict=True)
         if not keep:
             for t, sample in pairs:
@@ -512,12 +525,13 @@ def _rate(value: float | None) -> str:
 def table(rows: list[dict], key: str = "rates") -> str:
     """Markdown table: our rates, the peers', and the ratios to both (``key``: which clock)."""
     lines = [
-        "| formula | delay | ours update (floats / numpy scalars / keeping every verdict) | "
-        "ours update block=1000 | "
+        "| formula | delay | ours update (floats / numpy scalars / over the arrays / keeping "
+        "every verdict) | ours update block=1000 | "
         "ours chunks of 1000 | ours 1024 lockstep (block=1 / 64) | mstlo update | "
         "mstlo update_batch | rtamt update | chunked / mstlo batch | "
-        "update / mstlo update (floats / numpy) | update / rtamt | memory growth |",
-        "|---" * 13 + "|",
+        "update / mstlo update (floats / numpy) | numpy / floats | update / rtamt | "
+        "memory growth |",
+        "|---" * 14 + "|",
     ]
     for row in rows:
         ours_rates = row["ours"][key]
@@ -534,13 +548,15 @@ def table(rows: list[dict], key: str = "rates") -> str:
         )
         lines.append(
             f"| `{row['text']}` | {row['ours']['delay']:g} | {_rate(ours_rates['update'])} / "
-            f"{_rate(ours_rates['update_numpy'])} / {_rate(ours_rates['update_keeping'])} | "
+            f"{_rate(ours_rates['update_numpy'])} / {_rate(ours_rates['update_numpy_arrays'])} / "
+            f"{_rate(ours_rates['update_keeping'])} | "
             f"{_rate(ours_rates['update_block1000'])} | {_rate(ours_rates['update_many_1000'])} | "
             f"{_rate(ours_rates['lockstep_1024'])} / "
             f"{_rate(ours_rates['lockstep_1024_block64'])} | "
             f"{_rate(peer.get('update'))} | {_rate(peer.get('update_batch_1000'))} | "
             f"{_rate(rtamt_rates['update'])} | "
             f"{ratio_batch:.1f}x | {ratio_update:.2f}x / {ratio_numpy:.2f}x | "
+            f"{ours_rates['update_numpy'] / ours_rates['update']:.2f}x | "
             f"{ours_rates['update'] / rtamt_rates['update']:.1f}x | {growth} |"
         )
     return "\n".join(lines)
