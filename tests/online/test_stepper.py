@@ -344,3 +344,32 @@ def test_keywords_the_spec_does_not_read_are_ignored_and_a_missing_one_is_named(
     with pytest.raises(TypeError):
         monitor.update(10.0, 1.0)  # (signals are keywords only, as the method's **signals)
     np.testing.assert_array_equal(monitor.finish().robustness, plain.finish().robustness)
+
+
+@pytest.mark.parametrize("kind", ["float", "float64"])
+def test_the_first_sample_sets_which_kind_is_tested_first(kind):
+    """The generated update tests the kinds the stream started with first; others still pass."""
+    spec = parse("G[0, 2] (x > 0 & y < 3)")
+    monitor, plain = spec.online(), spec.online()
+    first = KINDS[kind]
+    monitor.update(first(0.0), x=first(1.0), y=2.0)
+    plain.update(0.0, x=1.0, y=2.0)
+    assert monitor._stepper.numpy_first == (kind == "float64", kind == "float64", False)
+    converted = _counting(monitor, "_update_converted")
+    for t in range(1, 12):  # (every kind, in any order: the same verdicts, all inline)
+        make = (np.float64, float, np.float32, int)[t % 4]
+        got = monitor.update(make(t), x=make(t % 3), y=make(1))
+        want = plain.update(float(t), x=float(t % 3), y=1.0)
+        np.testing.assert_array_equal(got.robustness, want.robustness)
+    assert not converted
+
+
+def test_a_monitor_without_past_operators_builds_its_chunk_engine_when_first_used():
+    spec = parse("G[0, 2] (x > 0)")
+    monitor = spec.online()
+    for t in range(50):
+        monitor.update(float(t), x=1.0)
+    assert not monitor._built  # (50 samples, verdicts, forgetting: no chunk engine)
+    assert monitor.interval().start == (1.0, 1.0)
+    assert monitor._built
+    assert parse("H[0, 2] (x > 0)").online()._built  # (past operators: from the start)
