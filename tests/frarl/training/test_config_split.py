@@ -152,3 +152,17 @@ def test_each_world_prints_its_own_metrics_line():
         "random: 4 episodes, collisions 25.000%, reverse 0.000%, mean reward -1.5000, "
         "safe-distance violations 2.00 steps/episode"
     )
+
+
+CONFIG_MODULES = ["frarl.training.config", "frarl.training.config_ranges"]
+CONFIG_MODULES += ["frarl.car_following.training.config"]
+
+
+@pytest.mark.parametrize("name", CONFIG_MODULES)
+def test_the_config_modules_docstring_examples_run(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(name))
+    assert result.attempted > 0
+    assert result.failed == 0
