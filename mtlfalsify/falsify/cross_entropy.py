@@ -37,6 +37,20 @@ restarts (the method as published).
 
 The first round is uniform in every family (the piecewise family starts uniform; the Gaussian
 starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
+
+Flat rounds (``vertex_probability`` ``q``, 0.5 by default): a round whose samples all have
+the robustness of the old elite ranks nothing, so the fit after it follows arbitrary points
+(the tie rule above). A spec whose robustness is a constant ``+-c`` until it is violated (the
+ARCH-COMP gear specs AT51-AT54: ``0.5 - |gear - k|``) gives such rounds until a sample
+violates, and the search is then a sampler whose hit rate decides everything. After a flat
+round the next round is drawn, instead of from the fit, from the per-coordinate density
+``p(x_j) = (q / 2) (delta_0 + delta_1) + (1 - q) U[0, 1]``: each coordinate at a bound of the
+box with probability ``q``, uniform otherwise, which covers the interior as well as the faces,
+edges and vertices where saturated inputs live. On AT51 instance 1 its hit rate (0.25%) is
+about that of Beta(0.2, 0.2) per coordinate, on AT54 (0.16%) that of the uniform
+distribution, while each of those misses the other's violations (``docs/falsification.md``).
+``q = 0`` keeps the fit's samples. A round with any spread in its robustness is fitted and
+sampled as above.
 """
 
 from __future__ import annotations
@@ -80,6 +94,10 @@ class CrossEntropy(Falsifier):
             (elitist cross-entropy), instead of from this round alone.
         patience: Rounds without a new least robustness after which the search restarts
             from the first round's distribution (0: never).
+        vertex_probability: After a flat round (its samples and the old elite all equally
+            robust), the
+            probability that a coordinate of the next round's samples sits at a bound of the
+            box, the others uniform (module docstring); 0: sample the fit as usual.
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
     """
 
@@ -98,6 +116,7 @@ class CrossEntropy(Falsifier):
         truncate: bool = False,
         keep_elite: bool = True,
         patience: int = 10,
+        vertex_probability: float = 0.5,
         seed: Seed = 0,
     ) -> None:
         super().__init__(seed=seed)
@@ -111,6 +130,7 @@ class CrossEntropy(Falsifier):
         self.truncate = truncate
         self.keep_elite = keep_elite
         self.patience = patience
+        self.vertex_probability = vertex_probability
 
     @property
     def batch_size(self) -> int:
@@ -128,6 +148,8 @@ class CrossEntropy(Falsifier):
         for name in ("elite_fraction", "mixture_weight"):
             if not 0 < getattr(self, name) <= 1:
                 raise ConfigError(f"cross-entropy: {name} must lie in (0, 1]")
+        if not 0 <= self.vertex_probability <= 1:
+            raise ConfigError("cross-entropy: vertex_probability must lie in [0, 1]")
         if not 0 <= self.smoothing < 1:
             raise ConfigError("cross-entropy: smoothing must lie in [0, 1)")
         if not self.min_std > 0:
@@ -145,11 +167,17 @@ class CrossEntropy(Falsifier):
         self.mean = np.full(self.dim, 0.5)
         self.std = np.full(self.dim, 1.0 / math.sqrt(12.0))
         self._first_round = True
+        self._flat = False  # the last round told tied with the old elite: nothing to rank
         self._elite = np.empty((0, self.dim))
         self._elite_rho = np.empty(0)
 
     def ask(self, n: int) -> FloatArray:
-        """``n`` points from the current distribution (uniform in the first round)."""
+        """``n`` points from the current distribution (uniform in the first round).
+
+        After a flat round: the vertex-or-uniform density of the module docstring.
+        """
+        if self._flat and self.vertex_probability > 0:
+            return self._sample_vertices_or_uniform(n)
         if self._first_round or self.family == "piecewise":
             return self._sample_piecewise(n)
         if self.family == "gaussian":
@@ -166,6 +194,13 @@ class CrossEntropy(Falsifier):
         cell = (u[:, :, None] * cdf[None, :, -1:] >= cdf[None, :, :]).sum(axis=2)
         cell = np.minimum(cell, self.cells - 1)
         points: FloatArray = (cell + self.rng.random((n, self.dim))) / self.cells
+        return points
+
+    def _sample_vertices_or_uniform(self, n: int) -> FloatArray:
+        """Each coordinate at 0 or 1 (equally likely) with ``vertex_probability``, else uniform."""
+        at_bound = self.rng.random((n, self.dim)) < self.vertex_probability
+        bounds = self.rng.integers(0, 2, (n, self.dim)).astype(np.float64)
+        points: FloatArray = np.where(at_bound, bounds, self.rng.random((n, self.dim)))
         return points
 
     def _sample_gaussian(self, n: int) -> FloatArray:
@@ -198,6 +233,7 @@ class CrossEntropy(Falsifier):
         # on a flat stretch (a spec whose robustness is +-c until violated) the elite is then
         # the newest samples and the fit follows them, where the old elite first would keep
         # the first points drawn forever and collapse the distribution onto them
+        flat = bool(rho.min() == rho.max())  # nothing to rank: the round and the old elite tie
         order = np.argsort(rho, kind="stable")[:n_elite]
         elite = p[order]
         self._elite, self._elite_rho = elite, rho[order]
@@ -210,6 +246,7 @@ class CrossEntropy(Falsifier):
         elite_std = elite.std(axis=0) if n_elite > 1 else np.zeros(self.dim)
         self.std = np.maximum(a * self.std + (1 - a) * elite_std, self.min_std)
         self._first_round = False
+        self._flat = flat
         self._stalled = 0 if improved else self._stalled + 1
         if self.patience and self._stalled >= self.patience:
             self.restart_rounds.append(self._told_rounds)

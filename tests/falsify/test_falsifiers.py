@@ -205,6 +205,57 @@ def test_cross_entropy_elite_prefers_the_new_round_on_ties():
         np.testing.assert_array_equal(opt._elite, pts[:5])
 
 
+def test_cross_entropy_samples_bounds_or_uniform_after_a_flat_round():
+    opt = CrossEntropy(family="piecewise", samples=400, patience=0, seed=0)
+    opt.reset(dim=8)
+    first = opt.ask(opt.batch_size)
+    assert not np.isin(first, [0.0, 1.0]).any()  # the first round is uniform
+    opt.tell(first, np.full(len(first), 0.5))  # flat: nothing to rank
+    flat_next = opt.ask(opt.batch_size)
+    at_bound = np.isin(flat_next, [0.0, 1.0])
+    # 3200 coordinates, each at a bound with probability 1/2 (sd 0.009), 0 or 1 alike
+    assert abs(at_bound.mean() - 0.5) < 0.05
+    assert abs((flat_next[at_bound] == 1.0).mean() - 0.5) < 0.05
+    assert ((flat_next > 0) & (flat_next < 1)).sum() == (~at_bound).sum()
+    # a round with a spread is fitted and sampled as before: piecewise cells, never a bound
+    opt.tell(flat_next, np.abs(flat_next - 0.5).sum(axis=1))
+    assert not np.isin(opt.ask(opt.batch_size), [0.0, 1.0]).any()
+    # the old elite counts: a round tied with it is flat, one below it is not
+    opt.tell(opt.ask(opt.batch_size), np.full(opt.batch_size, float(opt._elite_rho.min())))
+    assert np.isin(opt.ask(opt.batch_size), [0.0, 1.0]).mean() > 0.4
+    off = CrossEntropy(family="piecewise", samples=400, vertex_probability=0.0, seed=0)
+    off.reset(dim=8)
+    off.tell(off.ask(off.batch_size), np.full(off.batch_size, 0.5))
+    assert not np.isin(off.ask(off.batch_size), [0.0, 1.0]).any()
+
+
+def _needle_hits(options, seed, rounds=200):
+    """Points of a needle sampled in ``rounds`` rounds on a flat +1 landscape, flat rounds."""
+    opt = CrossEntropy(**options, seed=seed)
+    opt.reset(dim=4)
+    hits = flat = 0
+    for _ in range(rounds):
+        x = opt.ask(opt.batch_size)
+        flat += opt._flat
+        # x0 = 1, x1 = 0, x2 = 1 exactly, x3 in (0.2, 0.6): measure zero for a density
+        needle = (x[:, 0] == 1) & (x[:, 1] == 0) & (x[:, 2] == 1) & (abs(x[:, 3] - 0.4) < 0.2)
+        hits += int(needle.sum())
+        opt.tell(x, np.ones(len(x)))  # a needle point's -1 is never told: the count stays flat
+    return hits, flat
+
+
+def test_cross_entropy_finds_a_needle_at_the_faces_of_a_flat_landscape():
+    # every round but the first after a (re)start is flat: 200 - 20 (patience 10: a restart
+    # every 10 stalled rounds); per sample of a flat round, (1/4)^3 * (1/2) * 0.4 = 1/320 of
+    # the needle, so 9000 / 320 = 28.1 hits expected (Poisson sd 5.3); the mixed family's fit
+    # alone reaches the faces only by clipping its Gaussian
+    for seed in range(3):
+        hits, flat = _needle_hits({}, seed)
+        assert flat == 180
+        assert 12 <= hits <= 45
+        assert _needle_hits({"vertex_probability": 0.0}, seed)[0] <= 2
+
+
 def test_montecarlo_accepts_downhill_and_adapts():
     opt = SimulatedAnnealing(chains=5, adapt_every=10, seed=0)
     opt.reset(dim=2)
@@ -234,6 +285,8 @@ def test_montecarlo_accepts_downhill_and_adapts():
         (CrossEntropy, {"patience": -1}, "patience must be an integer"),
         (CrossEntropy, {"patience": 2.5}, "patience must be an integer"),
         (CrossEntropy, {"patience": True}, "patience must be an integer"),
+        (CrossEntropy, {"vertex_probability": 1.5}, "vertex_probability"),
+        (CrossEntropy, {"vertex_probability": -0.1}, "vertex_probability"),
     ],
 )
 def test_bad_parameters_fail_at_reset_not_in_the_constructor(cls, kwargs, message):
