@@ -15,7 +15,9 @@ samples late), ``update_many`` in chunks of 1,000, and 1,024 streams in lockstep
 sample each per call (``block=1`` and ``block=64``). Peers: mstlo-python (``update`` per
 sample, ``update_batch`` in chunks of 1,000; delayed quantitative semantics) and rtamt's
 discrete-time online monitor (``update`` after ``pastify``; a shorter stream where it is
-slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs;
+slow). Rates are samples (or stream-samples) per second, the median of ``--repeats`` runs
+(the per-sample runs of ours and mstlo's ``update`` interleaved, round by round, so that a
+change of load on the shared machine falls on both alike);
 ours are checked to equal the offline ``robustness_signal`` exactly, off the clock. The timed
 per-sample loops drop each call's verdicts, as the peers' loops drop their outputs (a run
 that keeps them all is checked first); ``update_keeping`` times the loop that keeps every
@@ -83,31 +85,49 @@ LOCKSTEP_SAMPLES = 1_500
 CLOCK = {"name": "cpu"}
 
 
+def timed_together(runs: dict, repeats: int) -> dict[str, tuple[float, float]]:
+    """Median (CPU, wall-clock) seconds of each of ``runs`` over ``repeats`` rounds.
+
+    ``runs`` maps a name to ``(run, verify)``; each round runs every one once, in turn, so
+    a change of the machine's load (it is shared) falls on all of them alike: ratios of runs
+    timed together are what to compare. ``verify(result)`` (or None) checks what a run
+    returned, off the clock (the peers' runs only feed samples too: reading every verdict's
+    arrays is the caller's cost, not the monitor's).
+    """
+    cpu: dict[str, list[float]] = {name: [] for name in runs}
+    wall: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, (run, verify) in runs.items():
+            started, started_cpu = time.perf_counter(), time.process_time()
+            result = run()
+            wall[name].append(time.perf_counter() - started)
+            cpu[name].append(time.process_time() - started_cpu)
+            if verify is not None:
+                verify(result)
+    return {name: (statistics.median(cpu[name]), statistics.median(wall[name])) for name in runs}
+
+
 def timed(run, repeats: int, verify=None) -> float:
     """Median seconds of ``run()`` over ``repeats`` runs, by :data:`CLOCK`.
 
     The wall-clock medians are kept too (``WALL``): on a machine shared with other work the
     process time is the stabler figure; both peers run in this process, so both are fair.
-    ``verify(result)`` checks what a run returned, off the clock (the peers' runs only feed
-    samples too: reading every verdict's arrays is the caller's cost, not the monitor's).
     """
-    cpu, wall = [], []
-    for _ in range(repeats):
-        started, started_cpu = time.perf_counter(), time.process_time()
-        result = run()
-        wall.append(time.perf_counter() - started)
-        cpu.append(time.process_time() - started_cpu)
-        if verify is not None:
-            verify(result)
-    WALL.append(statistics.median(wall))
-    return statistics.median(cpu if CLOCK["name"] == "cpu" else wall)
+    cpu, wall = timed_together({"run": (run, verify)}, repeats)["run"]
+    WALL.append(wall)
+    return cpu if CLOCK["name"] == "cpu" else wall
 
 
 #: Wall-clock medians of every timing, in order (for the JSON file).
 WALL: list[float] = []
 
 
-def ours(name: str, x: np.ndarray, repeats: int) -> dict:
+def ours(name: str, x: np.ndarray, repeats: int, peer_update=None) -> dict:
+    """Our rates on formula ``name``; ``peer_update``: mstlo's per-sample run (or None).
+
+    The per-sample runs (floats, numpy scalars, over the arrays) and the peer's are timed
+    together (:func:`timed_together`); the peer's rates come back under ``"peer_update"``.
+    """
     spec = parse(FORMULAS[name])
     times = np.arange(x.size, dtype=np.float64)
     expected = spec.robustness_signal(Trace(times, {"x": x}))
@@ -165,12 +185,19 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
         return out
 
     wall = {}
-    rates["update"] = x.size / timed(verified(1), repeats)
-    wall["update"] = x.size / WALL[-1]
-    rates["update_numpy"] = x.size / timed(verified(1, numpy_scalars=True), repeats)
-    wall["update_numpy"] = x.size / WALL[-1]
-    rates["update_numpy_arrays"] = x.size / timed(per_sample(1, arrays=True), repeats)
-    wall["update_numpy_arrays"] = x.size / WALL[-1]
+    together = {
+        "update": (verified(1), None),
+        "update_numpy": (verified(1, numpy_scalars=True), None),
+        "update_numpy_arrays": (per_sample(1, arrays=True), None),
+    }
+    if peer_update is not None:
+        together["peer_update"] = (peer_update, None)
+    by_clock = {}
+    for key, (cpu, elapsed) in timed_together(together, repeats).items():
+        by_clock[key] = x.size / (cpu if CLOCK["name"] == "cpu" else elapsed)
+        wall[key] = x.size / elapsed
+    peer = {"rates": by_clock.pop("peer_update", None), "wall": wall.pop("peer_update", None)}
+    rates.update(by_clock)
     rates["update_keeping"] = x.size / timed(per_sample(1, keep=True), repeats, verify)
     wall["update_keeping"] = x.size / WALL[-1]
     rates["update_block1000"] = x.size / timed(verified(1000), repeats)
@@ -198,7 +225,7 @@ def ours(name: str, x: np.ndarray, repeats: int) -> dict:
     wall["lockstep_1024"] = total / WALL[-1]
     rates["lockstep_1024_block64"] = total / timed(lockstep(64), max(1, repeats // 2))
     wall["lockstep_1024_block64"] = total / WALL[-1]
-    return {"delay": spec.online().delay, "rates": rates, "wall_rates": wall}
+    return {"delay": spec.online().delay, "rates": rates, "wall_rates": wall, "peer": peer}
 
 
 def check(outputs: list, expected: np.ndarray, name: str) -> None:
@@ -352,11 +379,12 @@ def arithmetic_table(rows: list[dict], key: str = "rates") -> str:
     return "\n".join(lines)
 
 
-def mstlo(name: str, x: np.ndarray, repeats: int) -> dict:
+def mstlo_per_sample(name: str, x: np.ndarray):
+    """The per-sample run of mstlo on formula ``name`` (timed beside ours), or None."""
     try:
         import mstlo_python
     except ImportError:
-        return {"error": "mstlo-python is not installed (pip install mstlo-python)"}
+        return None
     formula = mstlo_python.parse_formula(MSTLO_TEXT[name])
     values = x.tolist()
 
@@ -365,15 +393,25 @@ def mstlo(name: str, x: np.ndarray, repeats: int) -> dict:
         for t, v in enumerate(values):
             monitor.update("x", v, float(t))
 
-    steps = [("x", v, float(t)) for t, v in enumerate(values)]
+    return per_sample
+
+
+def mstlo(name: str, x: np.ndarray, repeats: int, update: dict) -> dict:
+    """The rates of mstlo: ``update`` (timed with ours: :func:`ours`'s ``"peer"``), batches."""
+    try:
+        import mstlo_python
+    except ImportError:
+        return {"error": "mstlo-python is not installed (pip install mstlo-python)"}
+    formula = mstlo_python.parse_formula(MSTLO_TEXT[name])
+    steps = [("x", v, float(t)) for t, v in enumerate(x.tolist())]
 
     def batched():
         monitor = mstlo_python.Monitor(formula, semantics="DelayedQuantitative")
         for i in range(0, len(steps), CHUNK):
             monitor.update_batch(steps[i : i + CHUNK])
 
-    rates = {"update": x.size / timed(per_sample, repeats)}
-    wall = {"update": x.size / WALL[-1]}
+    rates = {"update": update["rates"]}
+    wall = {"update": update["wall"]}
     rates["update_batch_1000"] = x.size / timed(batched, repeats)
     wall["update_batch_1000"] = x.size / WALL[-1]
     return {"version": mstlo_python.__version__, "rates": rates, "wall_rates": wall}
@@ -464,11 +502,12 @@ def main(argv=None) -> int:
     x = np.random.default_rng(2026).uniform(-1.0, 1.0, SAMPLES) + 0.2
     rows = []
     for name in args.formulas.split(","):
+        mine = ours(name, x, args.repeats, mstlo_per_sample(name, x))
         row = {
             "formula": name,
             "text": FORMULAS[name],
-            "ours": ours(name, x, args.repeats),
-            "mstlo": mstlo(name, x, args.repeats),
+            "ours": mine,
+            "mstlo": mstlo(name, x, args.repeats, mine.pop("peer")),
             "rtamt": rtamt_rate(name, x, args.repeats),
         }
         if args.memory_samples:
