@@ -41,7 +41,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
-from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
 
@@ -66,16 +66,37 @@ _PLAIN_ADAM = {
 }
 
 
+#: Byte alignment of torch's CPU allocations (and of every matrix :func:`_mm` hands to MKL).
+_ALIGNMENT = 64
+
+
+def _operand(x: np.ndarray) -> torch.Tensor:
+    """``x`` as a tensor at a 64-byte aligned address, with ``x``'s strides.
+
+    MKL's products can round differently with the operands' alignment, and numpy's
+    allocations land at addresses that change from process to process; so a run and its
+    resume would drift apart by an ulp. An operand off the alignment is copied to an aligned
+    buffer of the same layout (transposed stays transposed), so the product depends on the
+    values and shapes only.
+    """
+    tensor = torch.from_numpy(x)
+    if x.ctypes.data % _ALIGNMENT == 0:
+        return tensor
+    aligned = torch.empty_strided(tensor.shape, tensor.stride(), dtype=tensor.dtype)
+    return aligned.copy_(tensor)
+
+
 def _mm(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``a @ b`` for float32 numpy arrays, computed by torch (no copies: shared memory).
+    """``a @ b`` for float32 numpy arrays, computed by torch on aligned operands (:func:`_operand`).
 
     numpy's bundled OpenBLAS multi-threads products of 128x64 matrices, which on a machine
     whose cores are busy costs several times the single-threaded product; torch runs them
-    on the one thread :func:`frarl.training.ppo.use_one_torch_thread` leaves it.
+    on the one thread :func:`frarl.training.ppo.use_one_torch_thread` leaves it. ``out``
+    (a view of the flat gradient buffer) sits at an offset fixed by the parameter layout.
     """
     if out is None:
-        return torch.mm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
-    torch.mm(torch.from_numpy(a), torch.from_numpy(b), out=torch.from_numpy(out))
+        return torch.mm(_operand(a), _operand(b)).numpy()
+    torch.mm(_operand(a), _operand(b), out=torch.from_numpy(out))
     return out
 
 
@@ -231,6 +252,19 @@ class FastMlpPolicy(ActorCriticPolicy):
     log sqrt(2 pi)]`` and ``V(s)``, from :meth:`Network.forward` instead of a validated
     ``Normal``. With autograd on (a caller differentiating the policy) it is SB3's ``forward``.
     """
+
+    def extract_features(  # type: ignore[override]
+        self, obs: torch.Tensor, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """SB3's features of ``obs``, read from a 64-byte aligned copy when ``obs`` is not.
+
+        ``predict`` and ``predict_values`` hand SB3 the env's numpy observations as they lie
+        in memory, and MKL's small products round differently with the alignment; a run and
+        its resume would drift apart by an ulp (see :func:`_operand`).
+        """
+        if obs.data_ptr() % _ALIGNMENT:
+            obs = obs.clone()  # torch's allocations are aligned
+        return super().extract_features(obs, features_extractor)
 
     def forward(
         self, obs: torch.Tensor, deterministic: bool = False

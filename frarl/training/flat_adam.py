@@ -16,9 +16,17 @@ from torch import nn
 
 from mtlfalsify.errors import ConfigError
 
+#: Every tensor starts at a multiple of 16 float32s (64 bytes) of the buffer, as torch's own
+#: allocations do: MKL's small products round differently with their operands' alignment, so
+#: a parameter must sit on the same alignment whether or not it has been flattened yet (a
+#: resumed RARL adversary acts before its first update; it must act as the uninterrupted one).
+_ALIGN_FLOATS = 16
+
 
 class FlatBuffer:
-    """Tensors laid end to end in one float32 buffer, each a view of it (torch and numpy).
+    """Tensors laid end to end in one float32 buffer, each a 64-byte aligned view of it.
+
+    The gaps between them hold zeros (zero gradient, zero moments: Adam leaves them zero).
 
     Args:
         params: The tensors, in the order of the optimizer's parameter group.
@@ -26,21 +34,26 @@ class FlatBuffer:
 
     def __init__(self, params: list[torch.Tensor]) -> None:
         self.params = params
-        self.sizes = [p.numel() for p in params]
-        self.offsets = np.cumsum([0, *self.sizes]).tolist()
+        self.offsets: list[int] = []
+        end = 0
+        for p in params:
+            start = -(-end // _ALIGN_FLOATS) * _ALIGN_FLOATS
+            self.offsets.append(start)
+            end = start + p.numel()
+        self.size = end
 
     def new(
         self, parts: list[torch.Tensor] | None = None
     ) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """A flat tensor holding ``parts`` (zeros if None) and its views shaped as the params."""
-        if parts is None:
-            flat = torch.zeros(self.offsets[-1], dtype=torch.float32)
-        else:
-            flat = torch.cat([t.detach().reshape(-1).to(torch.float32) for t in parts])
+        flat = torch.zeros(self.size, dtype=torch.float32)  # torch aligns it to 64 bytes
         views = [
-            flat[a:b].view_as(p)
-            for a, b, p in zip(self.offsets[:-1], self.offsets[1:], self.params, strict=True)
+            flat[start : start + p.numel()].view_as(p)
+            for start, p in zip(self.offsets, self.params, strict=True)
         ]
+        if parts is not None:
+            for view, part in zip(views, parts, strict=True):
+                view.copy_(part.detach())
         return flat, views
 
 
@@ -130,7 +143,8 @@ class FlatAdam:
     def apply(self, max_grad_norm: float) -> None:
         """Clip the gradient buffer to ``max_grad_norm`` and take one Adam step with it."""
         g, m, v, tmp = self.g, self.m, self.v, self.tmp
-        norm = math.sqrt(float(np.dot(g, g)))
+        # numpy's pairwise sum, not BLAS's dot: the same sum in every process and thread count
+        norm = math.sqrt(float(np.square(g, out=tmp).sum(dtype=np.float64)))
         coef = min(max_grad_norm / (norm + 1e-6), 1.0)
         if coef < 1.0:
             g *= np.float32(coef)

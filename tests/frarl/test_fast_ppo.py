@@ -215,3 +215,18 @@ def test_rollout_pass_under_autograd_is_sb3s_forward():
     assert ours[1].requires_grad
     for mine, reference in zip(ours, theirs, strict=True):
         assert torch.equal(mine, reference)
+
+
+def test_fast_path_builds_no_distribution_and_no_autograd_graph(monkeypatch):
+    """What makes it fast, counted: no Normal objects, no backward pass, rollout or update."""
+    _, fast = _pair()
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the slow path ran")
+
+    monkeypatch.setattr(torch.distributions.Normal, "__init__", refuse)
+    monkeypatch.setattr(torch.autograd, "backward", refuse)
+    monkeypatch.setattr(torch.autograd, "grad", refuse)
+    _collect(fast)
+    fast.train()
+    assert fast._n_updates == fast.n_epochs
