@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
@@ -84,6 +84,11 @@ def _operand(x: np.ndarray) -> torch.Tensor:
         return tensor
     aligned = torch.empty_strided(tensor.shape, tensor.stride(), dtype=tensor.dtype)
     return aligned.copy_(tensor)
+
+
+def _aligned(obs: torch.Tensor) -> torch.Tensor:
+    """``obs``, or a copy of it at a 64-byte aligned address (torch's allocations are)."""
+    return obs.clone() if obs.data_ptr() % _ALIGNMENT else obs
 
 
 def _mm(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -253,18 +258,23 @@ class FastMlpPolicy(ActorCriticPolicy):
     ``Normal``. With autograd on (a caller differentiating the policy) it is SB3's ``forward``.
     """
 
+    # SB3's torch passes over observations as the env's numpy arrays lie in memory: MKL's
+    # small products round differently with the alignment, so a run and its resume would
+    # drift apart by an ulp (see _operand). Each entry point reads an aligned copy instead.
+
     def extract_features(  # type: ignore[override]
         self, obs: torch.Tensor, features_extractor: BaseFeaturesExtractor | None = None
     ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
-        """SB3's features of ``obs``, read from a 64-byte aligned copy when ``obs`` is not.
+        """SB3's features (``evaluate_actions``, ``forward``) of an aligned ``obs``."""
+        return super().extract_features(_aligned(obs), features_extractor)
 
-        ``predict`` and ``predict_values`` hand SB3 the env's numpy observations as they lie
-        in memory, and MKL's small products round differently with the alignment; a run and
-        its resume would drift apart by an ulp (see :func:`_operand`).
-        """
-        if obs.data_ptr() % _ALIGNMENT:
-            obs = obs.clone()  # torch's allocations are aligned
-        return super().extract_features(obs, features_extractor)
+    def get_distribution(self, obs: torch.Tensor) -> Distribution:
+        """SB3's action distribution (``predict``) at an aligned ``obs``."""
+        return super().get_distribution(_aligned(obs))
+
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+        """SB3's value estimate (the rollout's bootstrap values) at an aligned ``obs``."""
+        return super().predict_values(_aligned(obs))
 
     def forward(
         self, obs: torch.Tensor, deterministic: bool = False

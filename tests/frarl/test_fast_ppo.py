@@ -15,7 +15,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
 from frarl.training.config import PPOConfig
-from frarl.training.fast_ppo import FastPPO
+from frarl.training.fast_ppo import FastMlpPolicy, FastPPO
 from frarl.training.ppo import load_ppo, make_ppo, policy_kwargs
 from mtlfalsify.errors import ConfigError
 
@@ -230,3 +230,32 @@ def test_fast_path_builds_no_distribution_and_no_autograd_graph(monkeypatch):
     _collect(fast)
     fast.train()
     assert fast._n_updates == fast.n_epochs
+
+
+def test_parameters_and_moments_sit_on_64_byte_boundaries():
+    """As torch's own allocations do, so a flattened policy acts as an unflattened one."""
+    _, fast = _pair()
+    _collect(fast)
+    fast.train()
+    state = fast.policy.optimizer.state
+    for p in fast.policy.parameters():
+        assert p.data_ptr() % 64 == 0
+        assert state[p]["exp_avg"].data_ptr() % 64 == 0
+        assert state[p]["exp_avg_sq"].data_ptr() % 64 == 0
+
+
+def test_values_do_not_depend_on_where_the_observations_lie_in_memory():
+    """MKL rounds small products by operand alignment; FastMlpPolicy reads aligned copies."""
+    space = gym.spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
+    action = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+    policy = FastMlpPolicy(space, action, lambda _: 3e-4)
+    obs = np.random.default_rng(0).standard_normal((2, 5)).astype(np.float32)
+    buffer = np.zeros(obs.size + 32, np.float32)
+    start = (-(buffer.ctypes.data // 4)) % 16  # the first 64-byte boundary in the buffer
+    with torch.no_grad():
+        reference = policy.predict_values(torch.from_numpy(obs.copy()))
+        for offset in range(16):
+            shifted = buffer[start + offset : start + offset + obs.size].reshape(obs.shape)
+            shifted[...] = obs
+            values = policy.predict_values(torch.from_numpy(shifted))
+            assert torch.equal(values, reference), offset
