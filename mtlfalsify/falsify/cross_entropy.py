@@ -78,6 +78,19 @@ MAX_CELLS = 10_000
 MAX_PATIENCE = 1_000_000
 
 
+def bounds_or_uniform(rng: np.random.Generator, n: int, dim: int, q: float) -> FloatArray:
+    """``n`` points of [0, 1]^dim, each coordinate at a bound with probability ``q``.
+
+    The per-coordinate density ``(q / 2) (delta_0 + delta_1) + (1 - q) U[0, 1]`` of the flat
+    rounds (module docstring): independently per coordinate, 0 or 1 (equally likely) with
+    probability ``q``, else uniform.
+    """
+    at_bound = rng.random((n, dim)) < q
+    bounds = rng.integers(0, 2, (n, dim)).astype(np.float64)
+    points: FloatArray = np.where(at_bound, bounds, rng.random((n, dim)))
+    return points
+
+
 class CrossEntropy(Falsifier):
     """The cross-entropy method over [0, 1]^d (module docstring).
 
@@ -95,9 +108,8 @@ class CrossEntropy(Falsifier):
         patience: Rounds without a new least robustness after which the search restarts
             from the first round's distribution (0: never).
         vertex_probability: After a flat round (its samples and the old elite all equally
-            robust), the
-            probability that a coordinate of the next round's samples sits at a bound of the
-            box, the others uniform (module docstring); 0: sample the fit as usual.
+            robust), the probability that a coordinate of the next round's samples sits at a
+            bound of the box, the others uniform (module docstring); 0: sample the fit.
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
     """
 
@@ -177,7 +189,7 @@ class CrossEntropy(Falsifier):
         After a flat round: the vertex-or-uniform density of the module docstring.
         """
         if self._flat and self.vertex_probability > 0:
-            return self._sample_vertices_or_uniform(n)
+            return bounds_or_uniform(self.rng, n, self.dim, self.vertex_probability)
         if self._first_round or self.family == "piecewise":
             return self._sample_piecewise(n)
         if self.family == "gaussian":
@@ -194,13 +206,6 @@ class CrossEntropy(Falsifier):
         cell = (u[:, :, None] * cdf[None, :, -1:] >= cdf[None, :, :]).sum(axis=2)
         cell = np.minimum(cell, self.cells - 1)
         points: FloatArray = (cell + self.rng.random((n, self.dim))) / self.cells
-        return points
-
-    def _sample_vertices_or_uniform(self, n: int) -> FloatArray:
-        """Each coordinate at 0 or 1 (equally likely) with ``vertex_probability``, else uniform."""
-        at_bound = self.rng.random((n, self.dim)) < self.vertex_probability
-        bounds = self.rng.integers(0, 2, (n, self.dim)).astype(np.float64)
-        points: FloatArray = np.where(at_bound, bounds, self.rng.random((n, self.dim)))
         return points
 
     def _sample_gaussian(self, n: int) -> FloatArray:
