@@ -892,13 +892,48 @@ def config_from_dict(
     return cfg
 
 
-def load_config(path: str | Path) -> TrainConfig:
+def without_pre_split_keys(data: Any) -> Any:
+    """A scenario env's run config written before the schema split, as the core reads it.
+
+    Until the car-following keys moved to their client's classes, every ``config.yaml`` a run
+    wrote held them, and ``system: ba``, on ``env.id`` too, where nothing read them. Here
+    those keys are dropped where they hold the default of :data:`DEFAULT_SYSTEM`'s config
+    (what such a run wrote, since no scenario env could set them), and ``system: ba`` with
+    them. A key with any other value stays, and the load refuses it at its line as it refuses
+    it in a config a user writes. Anything not on ``env.id``, or without such keys, comes back
+    unchanged (no client is imported for it).
+    """
+    env = data.get("env") if isinstance(data, Mapping) else None
+    if not isinstance(env, Mapping) or env.get("id") is None:
+        return data
+    core = config_to_dict(TrainConfig(env=EnvConfig(id=str(env["id"]))))
+    extra = {
+        section: set(values) - set(core.get(section, {}))
+        for section, values in data.items()
+        if isinstance(values, Mapping) and isinstance(core.get(section), dict)
+    }
+    if data.get("system") != DEFAULT_SYSTEM and not any(extra.values()):
+        return data
+    defaults = config_to_dict(system_config(DEFAULT_SYSTEM)())
+    out = {key: dict(value) if key in extra else value for key, value in data.items()}
+    if out.get("system") == DEFAULT_SYSTEM:
+        out["system"] = None
+    for section, keys in extra.items():
+        for key in keys:
+            if key in defaults.get(section, {}) and out[section][key] == defaults[section][key]:
+                del out[section][key]
+    return out
+
+
+def load_config(path: str | Path, *, run_folder: bool = False) -> TrainConfig:
     """Read a YAML config file into a validated :class:`TrainConfig`.
 
     The file is read with :class:`~frarl.training.config_yaml.ConfigLoader` (plain data, no
     duplicate keys, YAML 1.2 floats, bounded in bytes, depth and alias-expanded nodes); errors
     name the file and, where the key is known, its line. Relative file paths in it (its
     class's ``SCHEMA.path_keys``) are read from the file's folder (:func:`resolve_paths`).
+    With ``run_folder`` (a run's own ``config.yaml``), a scenario env's run written before the
+    schema split loads as well (:func:`without_pre_split_keys`).
 
     Raises:
         ConfigError: If the file is missing, too large, not UTF-8 or valid YAML, empty, or has
@@ -906,6 +941,8 @@ def load_config(path: str | Path) -> TrainConfig:
     """
     path = Path(path)
     data, node = parse_config_yaml(read_config_text(path), str(path))
+    if run_folder:
+        data = without_pre_split_keys(data)
     if data is None or (isinstance(data, Mapping) and not data):
         raise ConfigError(
             f"{path}: the config is empty; state at least its method (method: ppo, rarl or "

@@ -395,7 +395,8 @@ class RunFolder:
         refuse_link(path)
         if not path.is_file():
             raise ConfigError(f"{self.root}: not a frarl run folder (no config.yaml)")
-        cfg = load_config(path)  # located errors; it fills in defaults, hence the check below
+        # located errors; it fills in defaults, hence the check below
+        cfg = load_config(path, run_folder=True)
         raw = yaml.safe_load(read_text(path, "a run's config"))
         missing = [key for key in RUN_CONFIG_KEYS if not isinstance(raw, dict) or key not in raw]
         if missing:

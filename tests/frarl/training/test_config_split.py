@@ -166,3 +166,54 @@ def test_the_config_modules_docstring_examples_run(name):
     result = doctest.testmod(importlib.import_module(name))
     assert result.attempted > 0
     assert result.failed == 0
+
+
+# -- a scenario env's run folder written before the split --------------------------------
+def pre_split_pendulum_config():
+    """The pendulum example as a run wrote it before the split (the golden fixture's dump)."""
+    import json
+
+    import yaml
+
+    from tests.frarl.data.make_config_golden import OUT
+
+    old = json.loads(OUT.read_text())["frarl/examples/pendulum.yaml"]
+    assert old["system"] == "ba"
+    assert "standstill" in old["env"]  # the car-following keys every run wrote
+    text = json.dumps(old).replace("<repo>", str(core.Path(__file__).resolve().parents[3]))
+    return yaml.safe_load(text)
+
+
+def test_a_scenario_env_run_written_before_the_split_still_loads(tmp_path):
+    import yaml
+
+    from frarl.training.run_folder import RunFolder
+    from tests.frarl.data.make_config_golden import ROOT
+
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(pre_split_pendulum_config()))
+    cfg = RunFolder(tmp_path).read_config()
+    assert type(cfg) is TrainConfig
+    assert cfg.system is None
+    assert cfg == core.load_config(ROOT / "frarl/examples/pendulum.yaml")
+    # a user's config is not a run folder's: the same keys there are refused
+    with pytest.raises(ConfigError, match="unknown key"):
+        core.load_config(tmp_path / "config.yaml")
+
+
+def test_a_pre_split_key_off_its_default_is_refused_at_its_line(tmp_path):
+    import yaml
+
+    from frarl.training.run_folder import RunFolder
+
+    old = pre_split_pendulum_config()
+    old["env"]["standstill"] = "hold"  # no run wrote this: something edited the file
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    with pytest.raises(ConfigError, match=r"config\.yaml:\d+: unknown key .env\.standstill."):
+        RunFolder(tmp_path).read_config()
+
+
+def test_a_current_or_car_following_mapping_passes_through_unchanged():
+    current = core.config_to_dict(TrainConfig(env=core.EnvConfig(id="frarl/Pendulum-v0")))
+    assert core.without_pre_split_keys(current) is current
+    following = {"system": "ba", "env": {"standstill": "reverse"}}
+    assert core.without_pre_split_keys(following) is following
