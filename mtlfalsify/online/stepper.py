@@ -6,15 +6,19 @@ every call and unboxes each (about 0.5 us a sample, most of a sample's cost); th
 arrays do not change between calls, only when a ring or the kept table grows. So
 :class:`Stepper` writes their addresses and shapes once into an int64 *header* and calls
 :func:`_step` -- the compiled entry point of its one signature, not the dispatcher -- with
-two scalars: the header's address and the sample's time. :func:`_step` rebuilds the arrays
-from the header (:func:`numba.carray`, no copies), checks the sample, runs the engine's
+one scalar, the header's address. :func:`_step` rebuilds the arrays from the header
+(:func:`numba.carray`, no copies), checks the sample, runs the engine's
 :func:`~mtlfalsify.online.compiled_kernels._advance` (the same node rules and floats as
-every other path) and keeps the sample for the chunk engine (:mod:`mtlfalsify.online.kept`).
+every other path), keeps the sample for the chunk engine (:mod:`mtlfalsify.online.kept`)
+and answers with one complex number (see :func:`_step`).
 
-The sample's signal values are written before the call into the engine's slots through a
-memoryview of ``params[0]`` (:attr:`Stepper.slots`): a float, an int or a numpy integer or
-floating scalar becomes the same float64 as ``np.asarray(value, np.float64)`` gives (the
-chunk path's conversion), at the cost of a list store.
+The sample's time and signal values are written before the call into the scratch slot
+(:attr:`Stepper.clock`) and the engine's slots (a memoryview of ``params[0]``,
+:attr:`Stepper.slots`): a float, an int or a numpy integer or floating scalar becomes the
+same float64 as ``np.asarray(value, np.float64)`` gives (the chunk path's conversion), at
+the cost of a list store, the same for an ``np.float64`` as for a float (an argument of the
+entry point would cost a float less and an ``np.float64`` more: numba converts it to a new
+float first).
 
 Safety: the arrays whose addresses the header holds are referenced by the engine and the
 kept table; every place that replaces one (:meth:`Stepper.grow`, after a chunk,
