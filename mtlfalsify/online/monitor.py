@@ -1338,7 +1338,10 @@ def _update_factory(
     a stream of numpy scalars about 6 ns a value: a stream keeps the kind it starts with).
     """
     keywords = all(
-        name.isidentifier() and not keyword.iskeyword(name) and name not in _OWN_NAMES
+        name.isascii()  # (Python normalises other identifiers: "ﬁ" would be "fi")
+        and name.isidentifier()
+        and not keyword.iskeyword(name)
+        and name not in _OWN_NAMES
         for name in names
     )
     if keywords:  # (each value is its keyword parameter)

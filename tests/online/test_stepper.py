@@ -373,3 +373,17 @@ def test_a_monitor_without_past_operators_builds_its_chunk_engine_when_first_use
     assert monitor.interval().start == (1.0, 1.0)
     assert monitor._built
     assert parse("H[0, 2] (x > 0)").online()._built  # (past operators: from the start)
+
+
+@pytest.mark.parametrize("name", ["\ufb01", "a b", "\u00e9t\u00e9"])
+def test_signal_names_of_a_built_formula_that_are_not_ascii_identifiers(name):
+    """A formula built in Python may name any signal: read from the dict, as the method does."""
+    formula = ast.Always(ast.Predicate(">", ast.Signal(name), ast.Num(0.0)), ast.Interval(0.0, 2.0))
+    monitor, plain = OnlineMonitor(formula), OnlineMonitor(formula)
+    plain._fast = None  # (the chunk engine alone)
+    plain._lazy = False
+    for t in range(12):
+        got = monitor.update(float(t), **{name: float(t % 4) - 1.0})
+        want = plain.update(float(t), **{name: float(t % 4) - 1.0})
+        np.testing.assert_array_equal(got.robustness, want.robustness)
+    assert monitor._stepper is not None
