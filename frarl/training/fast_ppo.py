@@ -155,7 +155,8 @@ def _chain(modules: list[nn.Module], where: str) -> Chain:
     )
     if not ok:
         raise ConfigError(f"FastPPO supports Linear+tanh/relu stacks only; {where} is not one")
-    return Chain(layers, _ACTIVATIONS[acts.pop()] if acts else "tanh")
+    linears = [m for m in layers if isinstance(m, nn.Linear)]
+    return Chain(linears, _ACTIVATIONS[acts.pop()] if acts else "tanh")
 
 
 def _extractor_modules(extractor: nn.Module, where: str) -> list[nn.Module]:
@@ -207,17 +208,17 @@ class Network:
             trunk = []
             pi_pre = _extractor_modules(policy.pi_features_extractor, "pi_features_extractor")
             vf_pre = _extractor_modules(policy.vf_features_extractor, "vf_features_extractor")
-        net = cls(
+        action_net, value_net = policy.action_net, policy.value_net
+        if type(action_net) is not nn.Linear or type(value_net) is not nn.Linear:
+            raise ConfigError("FastPPO needs Linear action and value heads")
+        return cls(
             trunk=_chain(trunk, "the features extractor"),
             pi=_chain([*pi_pre, *mlp.policy_net], "the policy network"),
             vf=_chain([*vf_pre, *mlp.value_net], "the value network"),
-            action_net=policy.action_net,
-            value_net=policy.value_net,
+            action_net=action_net,
+            value_net=value_net,
             log_std=policy.log_std,
         )
-        if type(net.action_net) is not nn.Linear or type(net.value_net) is not nn.Linear:
-            raise ConfigError("FastPPO needs Linear action and value heads")
-        return net
 
     def forward(self, obs: np.ndarray) -> Activations:
         """The layers' outputs, Gaussian means and values for a batch of observations."""
@@ -268,11 +269,11 @@ class FastMlpPolicy(ActorCriticPolicy):
         """SB3's features (``evaluate_actions``, ``forward``) of an aligned ``obs``."""
         return super().extract_features(_aligned(obs), features_extractor)
 
-    def get_distribution(self, obs: torch.Tensor) -> Distribution:
+    def get_distribution(self, obs: torch.Tensor) -> Distribution:  # type: ignore[override]
         """SB3's action distribution (``predict``) at an aligned ``obs``."""
         return super().get_distribution(_aligned(obs))
 
-    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
         """SB3's value estimate (the rollout's bootstrap values) at an aligned ``obs``."""
         return super().predict_values(_aligned(obs))
 
@@ -291,7 +292,7 @@ class FastMlpPolicy(ActorCriticPolicy):
             actions = out.mean + eps * np.exp(log_std)
         log_prob = np.sum(-0.5 * eps * eps - log_std - np.float32(_LOG_SQRT_2PI), axis=1)
         return (
-            torch.from_numpy(actions.reshape((-1, *self.action_space.shape))),
+            torch.from_numpy(actions.reshape((-1, *(self.action_space.shape or ())))),
             torch.from_numpy(out.values[:, None]),
             torch.from_numpy(log_prob),
         )
@@ -467,7 +468,7 @@ class FastPPO(PPO):
             chain.backward(hs, d, adam, trunk_input_grad)
             for chain, hs, d in ((net.pi, h_pi, d_pi), (net.vf, h_vf, d_vf))
         ]
-        if trunk_input_grad:
+        if d_trunk[0] is not None and d_trunk[1] is not None:  # the trunk has layers
             net.trunk.backward(h_trunk, d_trunk[0] + d_trunk[1], adam, input_grad=False)
         adam.apply(self.max_grad_norm)
         return losses, False
