@@ -15,6 +15,7 @@ alongside.
     .venv/bin/python benchmarks/falsification.py --steps    # step-halving check of the model
     .venv/bin/python benchmarks/falsification.py --system at            # the AT rows
     .venv/bin/python benchmarks/falsification.py --system at --peers    # psy-taliro beside ours
+    .venv/bin/python benchmarks/falsification.py --system at --hit-rates    # flat-spec samplers
 
 Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run), atomically
 after every row, so a long run that is stopped keeps the rows it finished (``"complete": false``).
@@ -28,6 +29,7 @@ import platform
 import shlex
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +37,7 @@ from run_summary import summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.falsify import falsify
+from mtlfalsify.falsify.cross_entropy import bounds_or_uniform
 from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.spec import load
 from mtlfalsify.systems import AutomaticTransmission, ChasingCars
@@ -190,6 +193,46 @@ def step_halving(samples, seed=0, system_name="cc"):
     return rows
 
 
+#: Per-coordinate samplers of the unit box, name -> sample(rng, n, d).
+SAMPLERS = {
+    "uniform": lambda rng, n, d: rng.random((n, d)),
+    "Beta(0.2, 0.2)": lambda rng, n, d: rng.beta(0.2, 0.2, (n, d)),
+    "random vertex": lambda rng, n, d: rng.integers(0, 2, (n, d)).astype(float),
+    # cross-entropy's flat rounds draw q = 0.5
+    **{
+        f"bound w.p. {q:g}, else uniform": partial(bounds_or_uniform, q=q)
+        for q in (0.4, 0.5, 0.6, 0.75)
+    },
+}
+
+
+def hit_rates(system_name, specs, samples=30_000, instance=1, seed=1, chunk=2000):
+    """Share of each sampler's points that violate each spec (no search: rho < 0 per sample).
+
+    On a spec whose robustness is flat until violated (AT51-AT54), a falsifier is a sampler
+    and this share is its chance per simulation. Every sampler draws from its own
+    ``default_rng(seed)`` in chunks of ``chunk`` points.
+    """
+    system = SYSTEMS[system_name][0]()
+    space = system.default_search_space(instance=instance)
+    loaded = {name: load(SPECS_DIR / "arch" / f"{name}.mtl") for name in specs}
+    print(f"hit rates of {samples} samples, instance {instance}, seed {seed}")
+    print(f"{'sampler':<32} " + " ".join(f"{name:>8}" for name in specs))
+    rows = []
+    for sampler, sample in SAMPLERS.items():
+        rng = np.random.default_rng(seed)
+        hits = dict.fromkeys(specs, 0)
+        for start in range(0, samples, chunk):
+            x0, inputs = space.decode(sample(rng, min(chunk, samples - start), space.dim))
+            traces = system.simulate(x0, inputs, space.times)
+            for name, spec in loaded.items():
+                hits[name] += int((np.asarray(spec.robustness(traces)) < 0).sum())
+        rows.append({"sampler": sampler, "samples": samples, "violations": hits})
+        shares = " ".join(f"{100 * hits[name] / samples:>7.2f}%" for name in specs)
+        print(f"{sampler:<32} {shares}", flush=True)
+    return rows
+
+
 def throughput(system_name, batch=2000, seed=0):
     """Simulated runs per second of one batch of random instance-2 inputs (compiled first)."""
     system = SYSTEMS[system_name][0]()
@@ -221,6 +264,10 @@ def main(argv=None):
     )
     parser.add_argument("--steps", action="store_true", help="only the step-halving check")
     parser.add_argument("--throughput", action="store_true", help="only simulated runs/s")
+    parser.add_argument(
+        "--hit-rates", action="store_true", help="only the samplers' violation rates (--specs)"
+    )
+    parser.add_argument("--samples", type=int, default=30_000, help="per sampler (--hit-rates)")
     parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
     args = parser.parse_args(argv)
     rerun = shlex.join(["python", "benchmarks/falsification.py", *(argv or sys.argv[1:])])
@@ -232,6 +279,16 @@ def main(argv=None):
     }
     if args.throughput:
         print(json.dumps(throughput(args.system)))
+        print(f"rerun: {rerun}")
+        return 0
+    if args.hit_rates:
+        default = ("AT51", "AT52", "AT53", "AT54") if args.system == "at" else SPECS
+        rows = hit_rates(args.system, args.specs or list(default), samples=args.samples)
+        stem = "falsification" if args.system == "cc" else f"falsification_{args.system}"
+        path = Path(args.out or RESULTS / f"{stem}_hit_rates.json")
+        text = json.dumps({**meta, "command": rerun, "instance": 1, "rows": rows}, indent=2)
+        atomic_write_text(path, text + "\n", overwrite=True)
+        print(f"wrote {path}", file=sys.stderr)
         print(f"rerun: {rerun}")
         return 0
     if args.steps:

@@ -40,15 +40,14 @@ starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
 
 Flat rounds (``vertex_probability`` ``q``, 0.5 by default): a round whose samples all have
 the robustness of the old elite ranks nothing, so the fit after it follows arbitrary points
-(the tie rule above). A spec whose robustness is a constant ``+-c`` until it is violated (the
-ARCH-COMP gear specs AT51-AT54: ``0.5 - |gear - k|``) gives such rounds until a sample
-violates, and the search is then a sampler whose hit rate decides everything. After a flat
+(the tie rule above). A spec whose robustness takes a few values and the same one on most
+inputs (the ARCH-COMP gear specs AT51-AT54, built on ``0.5 - |gear - k|``) gives such rounds,
+and the search is then a sampler whose hit rate decides everything. After a flat
 round the next round is drawn, instead of from the fit, from the per-coordinate density
 ``p(x_j) = (q / 2) (delta_0 + delta_1) + (1 - q) U[0, 1]``: each coordinate at a bound of the
 box with probability ``q``, uniform otherwise, which covers the interior as well as the faces,
-edges and vertices where saturated inputs live. On AT51 instance 1 its hit rate (0.25%) is
-about that of Beta(0.2, 0.2) per coordinate, on AT54 (0.16%) that of the uniform
-distribution, while each of those misses the other's violations (``docs/falsification.md``).
+edges and vertices where saturated inputs live. On AT51 instance 1 it violates at 0.25% of
+its samples (uniform: 0.003%), on AT54 at 0.08% (uniform: 0.15%; ``docs/falsification.md``).
 ``q = 0`` keeps the fit's samples. A round with any spread in its robustness is fitted and
 sampled as above.
 """
