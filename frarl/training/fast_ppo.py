@@ -333,7 +333,10 @@ class FastPPO(PPO):
         if self.use_sde:
             raise ConfigError("FastPPO does not support gSDE (use_sde=True)")
         if self.device.type != "cpu":
-            raise ConfigError(f"FastPPO trains on the CPU only, not on {self.device}")
+            raise ConfigError(
+                f"FastPPO trains on the CPU only, not on {self.device} (ppo.device: cpu, the "
+                "fastest for these small networks)"
+            )
         optimizer = self.policy.optimizer
         if type(optimizer) is not torch.optim.Adam or len(optimizer.param_groups) != 1:
             raise ConfigError("FastPPO needs a torch.optim.Adam with one parameter group")
