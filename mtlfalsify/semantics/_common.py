@@ -108,7 +108,11 @@ def apply_arith(
     """Apply the operation of a non-leaf expression node to its evaluated operands.
 
     ``^`` is ``numpy.power``; ``abs``, ``sqrt``, ``exp``, ``min``, ``max`` are the numpy
-    ufuncs. ``out`` (an operand array nobody else reads) receives the result in place.
+    ufuncs. ``out`` (an operand array nobody else reads) receives the result in place, except
+    for ``^``: numpy's ``power`` into one of its own one-element inputs takes a fast path for
+    the exponents 2, 0.5 and -1 (``b*b``, ``sqrt``, ``1/b``) that differs from ``pow`` in the
+    last bit on about 5% of bases, so a one-sample trace would get other floats than a longer
+    one and than the compiled engines' ``pow``.
     Floating-point warnings are silenced here because non-finite results are reported by
     :func:`check_finite` with a located message instead.
     """
@@ -116,6 +120,8 @@ def apply_arith(
         if isinstance(expr, ast.Neg):
             return np.negative(operands[0], out=out)
         if isinstance(expr, ast.BinOp):
+            if expr.op == "^":
+                return np.power(operands[0], operands[1])
             return _BINARY[expr.op](operands[0], operands[1], out=out)
         return _CALLS[expr.func](*operands, out=out)
 

@@ -140,3 +140,18 @@ def test_in_place_arithmetic_never_overwrites_shared_values_or_trace_data():
     )
     for name, values in before.items():
         np.testing.assert_array_equal(trace[name], values)
+
+
+@pytest.mark.parametrize("exponent", [2.0, 0.5, -1.0])
+@pytest.mark.parametrize("engine", ENGINES)
+def test_power_gives_the_same_floats_on_one_sample_as_on_a_long_trace(engine, exponent):
+    """numpy's power into a one-element input takes a fast path for 2, 0.5 and -1 (b*b,
+    sqrt, 1/b) that differs from pow in the last bit on ~5% of bases: ``^`` must not use it."""
+    y = ast.Signal("y")
+    formula = ast.Predicate(">", ast.BinOp("^", ast.BinOp("+", X, ast.Num(0.0)), y), ast.Num(0.0))
+    bases = np.random.default_rng(0).uniform(0.1, 10.0, 400)
+    long = Trace(np.arange(400.0), {"x": bases, "y": np.full(400, exponent)})
+    whole = engine(formula, long)
+    ones = [engine(formula, Trace([0.0], {"x": [b], "y": [exponent]}))[0] for b in bases]
+    np.testing.assert_array_equal(np.asarray(ones), whole)
+    np.testing.assert_array_equal(whole, np.power(bases, np.full(400, exponent)))
