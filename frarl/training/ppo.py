@@ -89,12 +89,31 @@ def ppo_kwargs(cfg: PPOConfig, *, seed: int, tensorboard_log: str | None = None)
     }
 
 
+def agent_class(spaces: tuple[gym.Space, gym.Space], device: str = "cpu") -> type[PPO]:
+    """The PPO class that trains on these (observation, action) spaces and ``device``.
+
+    :class:`frarl.training.fast_ppo.FastPPO` (SB3's update at a fraction of its cost) where
+    it runs: Box observations that are not images, Box actions (a diagonal Gaussian), the
+    CPU. Anything else (Discrete or MultiDiscrete actions, images, a GPU) trains with SB3's
+    own :class:`~stable_baselines3.PPO`, the update FastPPO computes, rather than being
+    refused.
+    """
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.common.utils import get_device
+
+    obs, act = spaces
+    box_obs = isinstance(obs, gym.spaces.Box) and not is_image_space(obs)
+    on_cpu = get_device(device).type == "cpu"
+    return FastPPO if box_obs and isinstance(act, gym.spaces.Box) and on_cpu else PPO
+
+
 def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | None = None) -> PPO:
     """Build a PPO agent with every hyper-parameter taken from ``cfg`` (:func:`ppo_kwargs`).
 
-    The agent is a :class:`frarl.training.fast_ppo.FastPPO`: SB3's PPO with SB3's update
-    computed at a fraction of its cost, for every client (the car-following and generic
-    trainers, RARL and FRARL alike).
+    The agent is a :class:`frarl.training.fast_ppo.FastPPO` (SB3's PPO with SB3's update
+    computed at a fraction of its cost) for every client (the car-following and generic
+    trainers, RARL and FRARL alike), or SB3's PPO where FastPPO does not run
+    (:func:`agent_class`).
 
     Args:
         cfg: PPO hyper-parameters.
@@ -103,7 +122,8 @@ def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | N
         tensorboard_log: Folder for TensorBoard files, or None.
     """
     use_one_torch_thread()
-    return FastPPO("MlpPolicy", env, **ppo_kwargs(cfg, seed=seed, tensorboard_log=tensorboard_log))
+    cls = agent_class((env.observation_space, env.action_space), cfg.device)
+    return cls("MlpPolicy", env, **ppo_kwargs(cfg, seed=seed, tensorboard_log=tensorboard_log))
 
 
 def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> dict[str, Any]:
@@ -115,7 +135,7 @@ def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> d
     """
     obs_space, act_space = spaces
     return {
-        "policy_class": FastPPO.policy_aliases["MlpPolicy"],
+        "policy_class": agent_class(spaces, cfg.device).policy_aliases["MlpPolicy"],
         "policy_kwargs": policy_kwargs(cfg),
         "observation_space": obs_space,
         "action_space": act_space,
@@ -245,7 +265,8 @@ def load_ppo(
         custom = _custom_objects(str(path), cfg, spaces)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's "could not deserialize" never applies here
-            return FastPPO.load(path, env=env, device=device, custom_objects=custom)
+            cls = agent_class(spaces, device)
+            return cls.load(path, env=env, device=device, custom_objects=custom)
     except _BAD_FILE as exc:
         raise ConfigError(f"{path}: cannot load this policy: {_reason(exc)}") from None
 

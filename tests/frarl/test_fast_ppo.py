@@ -179,10 +179,14 @@ def test_discrete_actions_are_refused_at_construction():
         FastPPO("MlpPolicy", env, n_steps=32, batch_size=32)
 
 
-def test_make_ppo_refuses_what_fast_ppo_cannot_run():
+def test_make_ppo_trains_with_sb3s_ppo_where_fast_ppo_cannot_run(tmp_path):
     env = make_vec_env("CartPole-v1", n_envs=1, seed=0)
-    with pytest.raises(ConfigError, match="Box action space"):
-        make_ppo(dataclasses.replace(PPOConfig(), n_steps=32, batch_size=32), env, seed=0)
+    cfg = dataclasses.replace(PPOConfig(), n_steps=32, batch_size=32, n_epochs=1)
+    model = make_ppo(cfg, env, seed=0)
+    assert type(model) is PPO  # Discrete actions: SB3's own update, not a refusal
+    model.learn(64)
+    model.save(tmp_path / "m.zip")
+    assert type(load_ppo(tmp_path / "m.zip", cfg, env)) is PPO
 
 
 @pytest.mark.parametrize("deterministic", [False, True])
