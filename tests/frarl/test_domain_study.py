@@ -57,7 +57,13 @@ def test_the_study_writes_every_file_and_a_second_call_does_nothing_new(tmp_path
         assert set(measured["by_falsifier"]) == set(domains.PORTFOLIO)
         assert set(measured["no_corners"]["by_falsifier"]) == set(domains.PORTFOLIO)
     log = (root / "frarl" / "seed_0" / "falsification_log.csv").read_text().splitlines()
-    assert [row.split(",")[2] for row in log[1:3]] == ["cross-entropy", "cma"]  # round-robin
+    # round-robin: each falsifier attacks every one of the domain's spaces before the next
+    spaces = globals()[domain].adversary_spaces
+    per_member = len(spaces()) if spaces else 1
+    expected = ["cross-entropy"] * per_member + ["cma"] * per_member
+    methods = [row.split(",")[2] for row in log[1:]][: len(expected)]
+    assert len(methods) >= 2
+    assert methods == expected[: len(methods)]
     assert json.loads((root / "rarl" / "seed_0" / "train.json").read_text())["adversary_steps"] > 0
     for f in ("summary.json", "tables.md", "curves.png"):
         assert (root / f).is_file()

@@ -100,6 +100,8 @@ def test_every_engine_builds_a_doubling_dag_once_per_distinct_node(shape, n):
     assert len(offline._program) == len(plan)
     np.testing.assert_array_equal(offline.robustness_signal(TRACE), expected)
     monitor = OnlineMonitor(formula)
+    if not monitor._built:  # a lazy monitor builds its chunk engine when first used
+        monitor._build_chunk_engine()
     assert len(monitor._nodes) == len(plan)
     if monitor._fast is not None:
         assert built_nodes(monitor._fast) == len(plan)

@@ -164,6 +164,8 @@ def test_doubling_lets_stream_online_in_linear_time(n, batch):
     for name in "stu":
         spec = parse(doubling_lets(n), name=name)
         monitor = spec.online(batch=batch)
+        if not monitor._built:  # a lazy monitor builds its chunk engine when first used
+            monitor._build_chunk_engine()
         assert len(monitor._nodes) == len(monitor.plan) <= n + 6  # one node per distinct one
         values = []
         for i, time in enumerate(trace.times):
