@@ -467,7 +467,14 @@ def _prepare_polytope(region: Polytope) -> _PreparedPolytope:
     norms = row_norms(a)  # (np.linalg.norm of a row (1e-203, 0) is 0)
     if (norms == 0.0).any():
         raise ConfigError(f"polytope A has a zero row (row {int(np.argmin(norms))})")
-    normals, offsets = a / norms[:, None], b / norms
+    with np.errstate(over="ignore"):  # a tiny row's offset overflows: refused below
+        normals, offsets = a / norms[:, None], b / norms
+    if not np.isfinite(offsets).all():
+        row = int(np.argmin(np.isfinite(offsets)))
+        raise ConfigError(
+            f"polytope row {row}: b / |A row| is not finite (|A row| = {norms[row]:.3g}, "
+            f"b = {b[row]:.3g}): the face lies beyond the largest float; scale the row up"
+        )
     k = normals.shape[1]
     feasible = linprog(
         np.zeros(k), A_ub=normals, b_ub=offsets, bounds=[(None, None)] * k, method="highs"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mtlfalsify import Trace, load_all, parse
@@ -111,6 +111,11 @@ def _same(got, want) -> None:
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(formula=FORMULAS, trace=_traces(), data=st.data())
 def test_compiled_arithmetic_equals_the_chunk_engine_and_offline(formula, trace, data):
+    # exp and pow are exact on the numpy side and on the side this machine measures; a forced
+    # libm side where libm disagrees is checked against libm (tests/online/test_scalar_expr.py)
+    exact = scalar_expr.libm_side() == "numpy" or scalar_expr.libm_agrees()
+    uses_libm = "op='^'" in repr(formula) or "func='exp'" in repr(formula)
+    assume(exact or not uses_libm)
     until = data.draw(st.sampled_from(UNTIL_VARIANTS))
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(compiled, "INITIAL_CAPACITY", 2)  # the rings grow as the stream goes

@@ -415,6 +415,7 @@ def test_scaling_a_row_by_any_power_of_two_keeps_the_distance(rows, powers, seed
     # the region itself would change
     for before, after in ((a, scaled_rows), (b, scaled_b)):
         moved = before != 0
+        assume(np.all(np.abs(before[moved]) >= tiny))  # (a subnormal row: refused below)
         assume(np.all((np.abs(after[moved]) >= tiny) & np.isfinite(after[moved])))
     try:
         plain = signed_distance(polytope(a, b), point)
@@ -424,3 +425,9 @@ def test_scaling_a_row_by_any_power_of_two_keeps_the_distance(rows, powers, seed
         return
     scaled = signed_distance(polytope(scaled_rows, scaled_b), point)
     assert scaled == pytest.approx(plain, rel=1e-9, abs=1e-9)
+
+
+def test_a_row_too_small_for_its_offset_is_a_located_error() -> None:
+    # b / |a| overflows: the face {x : 2e-311 y <= -0.9} lies beyond the largest float
+    with pytest.raises(ConfigError, match=r"polytope row 0: b / \|A row\| is not finite"):
+        signed_distance(polytope([[0.0, 2.225073858507e-311]], [-0.918]), np.zeros(2))
