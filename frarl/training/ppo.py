@@ -126,7 +126,9 @@ def make_ppo(cfg: PPOConfig, env: VecEnv, *, seed: int, tensorboard_log: str | N
     return cls("MlpPolicy", env, **ppo_kwargs(cfg, seed=seed, tensorboard_log=tensorboard_log))
 
 
-def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> dict[str, Any]:
+def _pickled_overrides(
+    cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space], agent: type[PPO]
+) -> dict[str, Any]:
     """What replaces each entry of a PPO zip's ``data`` that SB3 stores cloudpickled.
 
     Rebuilt from our config (schedules, architecture) and the env's (observation, action)
@@ -135,7 +137,7 @@ def _pickled_overrides(cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]) -> d
     """
     obs_space, act_space = spaces
     return {
-        "policy_class": agent_class(spaces, cfg.device).policy_aliases["MlpPolicy"],
+        "policy_class": agent.policy_aliases["MlpPolicy"],
         "policy_kwargs": policy_kwargs(cfg),
         "observation_space": obs_space,
         "action_space": act_space,
@@ -209,14 +211,14 @@ def _zip_entries(path: str) -> dict[str, Any]:
 
 
 def _custom_objects(
-    path: str, cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space]
+    path: str, cfg: PPOConfig, spaces: tuple[gym.Space, gym.Space], agent: type[PPO]
 ) -> dict[str, Any]:
     """Replacements for every entry of ``path``'s data that SB3 would otherwise unpickle.
 
     Raises:
         ValueError: If the zip holds an entry we neither know as plain data nor replace.
     """
-    overrides = _pickled_overrides(cfg, spaces)
+    overrides = _pickled_overrides(cfg, spaces, agent)
     for key, value in _zip_entries(path).items():
         pickled = isinstance(value, dict) and ":serialized:" in value
         if key in overrides:
@@ -262,11 +264,11 @@ def load_ppo(
     if spaces is None:
         raise TypeError("load_ppo needs the env or its (observation, action) spaces")
     try:
-        custom = _custom_objects(str(path), cfg, spaces)
+        agent = agent_class(spaces, device)  # its policy class is the one the zip loads into
+        custom = _custom_objects(str(path), cfg, spaces, agent)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's "could not deserialize" never applies here
-            cls = agent_class(spaces, device)
-            return cls.load(path, env=env, device=device, custom_objects=custom)
+            return agent.load(path, env=env, device=device, custom_objects=custom)
     except _BAD_FILE as exc:
         raise ConfigError(f"{path}: cannot load this policy: {_reason(exc)}") from None
 
