@@ -26,11 +26,13 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 # The suite with each machine decision forced to each side (mtlfalsify/machine.py): libm's
-# or numpy's exp/pow in the per-sample path, numba or plain Python in the built-in systems.
+# or numpy's exp/pow in the per-sample path, numba or plain Python in the built-in systems,
+# the per-sample update's C path or its Python update.
 test-sides: setup
 	MTLFALSIFY_LIBM=libm $(BIN)/python -m pytest -q -p no:cacheprovider
 	MTLFALSIFY_LIBM=numpy $(BIN)/python -m pytest -q -p no:cacheprovider
 	MTLFALSIFY_NUMBA=off $(BIN)/python -m pytest -q -p no:cacheprovider $(NUMBA_OFF_TESTS)
+	MTLFALSIFY_NATIVE=off $(BIN)/python -m pytest -q -p no:cacheprovider tests/online
 
 # Two suites at once on the same machine: nothing may depend on the machine being idle.
 test-load: setup

@@ -9,7 +9,9 @@ The three formulas of issue 13 on one stream of 20,000 samples at 1 Hz:
 Ours (``Spec.online``): per-sample ``update`` (verdicts at the sample that finalises them),
 with Python floats and with numpy scalars (``np.float64`` objects made before the loop, as
 the floats are; and the loop over the arrays themselves, which makes them inside the timed
-loop: what iterating over a float64 array costs the caller is in that figure), per-sample
+loop: what iterating over a float64 array costs the caller is in that figure; ``update``
+takes the C path of mtlfalsify/online/native_update.py where it builds, and the "Python
+update" column forces ``MTLFALSIFY_NATIVE=off``, the path without a C compiler), per-sample
 ``update`` with ``block=1000`` (evaluated 1,000 samples at a time: verdicts up to 999
 samples late), ``update_many`` in chunks of 1,000, and 1,024 streams in lockstep, one
 sample each per call (``block=1`` and ``block=64``). Peers: mstlo-python (``update`` per
@@ -40,6 +42,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -56,6 +59,7 @@ sys.path.insert(0, str(ROOT))
 
 from mtlfalsify import Trace, parse  # noqa: E402
 from mtlfalsify.atomic import atomic_write_text  # noqa: E402
+from mtlfalsify.online import native_update  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "online.json"
 FORMULAS = {
@@ -169,6 +173,15 @@ def ours(name: str, x: np.ndarray, repeats: int, peer_update=None) -> dict:
         check(per_sample(block, numpy_scalars, keep=True)(), expected, name)
         return per_sample(block, numpy_scalars)
 
+    def python_update(run):
+        """``run`` with the Python update (``MTLFALSIFY_NATIVE=off``): the C path's baseline."""
+
+        def forced():
+            with native_side("off"):
+                return run()
+
+        return forced
+
     def verify(out: list) -> None:
         check(out, expected, name)
 
@@ -185,10 +198,12 @@ def ours(name: str, x: np.ndarray, repeats: int, peer_update=None) -> dict:
         return out
 
     wall = {}
+    check(python_update(per_sample(1, keep=True))(), expected, name)
     together = {
         "update": (verified(1), None),
         "update_numpy": (verified(1, numpy_scalars=True), None),
         "update_numpy_arrays": (per_sample(1, arrays=True), None),
+        "update_python": (python_update(per_sample(1)), None),
     }
     if peer_update is not None:
         together["peer_update"] = (peer_update, None)
@@ -226,6 +241,22 @@ def ours(name: str, x: np.ndarray, repeats: int, peer_update=None) -> dict:
     rates["lockstep_1024_block64"] = total / timed(lockstep(64), max(1, repeats // 2))
     wall["lockstep_1024_block64"] = total / WALL[-1]
     return {"delay": spec.online().delay, "rates": rates, "wall_rates": wall, "peer": peer}
+
+
+@contextlib.contextmanager
+def native_side(side: str):
+    """Force ``MTLFALSIFY_NATIVE`` to ``side`` inside the block (monitors bound there keep it)."""
+    before = os.environ.get(native_update.NATIVE_VARIABLE)
+    os.environ[native_update.NATIVE_VARIABLE] = side
+    native_update.native_module.cache_clear()
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(native_update.NATIVE_VARIABLE, None)
+        else:
+            os.environ[native_update.NATIVE_VARIABLE] = before
+        native_update.native_module.cache_clear()
 
 
 def check(outputs: list, expected: np.ndarray, name: str) -> None:
@@ -536,6 +567,8 @@ def main(argv=None) -> int:
             "load_average_at_start": load_start,
             "load_average_at_end": os.getloadavg(),
         },
+        # (whether ``update`` took the C path: where it cannot be built, both columns are Python)
+        "native_update": native_update.native_module() is not None,
         "samples": SAMPLES,
         "repeats": args.repeats,
         "clock": args.clock,
@@ -565,12 +598,12 @@ def table(rows: list[dict], key: str = "rates") -> str:
     """Markdown table: our rates, the peers', and the ratios to both (``key``: which clock)."""
     lines = [
         "| formula | delay | ours update (floats / numpy scalars / over the arrays / keeping "
-        "every verdict) | ours update block=1000 | "
+        "every verdict) | ours update, Python update | ours update block=1000 | "
         "ours chunks of 1000 | ours 1024 lockstep (block=1 / 64) | mstlo update | "
         "mstlo update_batch | rtamt update | chunked / mstlo batch | "
         "update / mstlo update (floats / numpy) | numpy / floats | update / rtamt | "
         "memory growth |",
-        "|---" * 14 + "|",
+        "|---" * 15 + "|",
     ]
     for row in rows:
         ours_rates = row["ours"][key]
@@ -588,7 +621,7 @@ def table(rows: list[dict], key: str = "rates") -> str:
         lines.append(
             f"| `{row['text']}` | {row['ours']['delay']:g} | {_rate(ours_rates['update'])} / "
             f"{_rate(ours_rates['update_numpy'])} / {_rate(ours_rates['update_numpy_arrays'])} / "
-            f"{_rate(ours_rates['update_keeping'])} | "
+            f"{_rate(ours_rates['update_keeping'])} | {_rate(ours_rates.get('update_python'))} | "
             f"{_rate(ours_rates['update_block1000'])} | {_rate(ours_rates['update_many_1000'])} | "
             f"{_rate(ours_rates['lockstep_1024'])} / "
             f"{_rate(ours_rates['lockstep_1024_block64'])} | "

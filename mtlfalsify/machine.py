@@ -2,8 +2,9 @@
 
 A few code paths are chosen by the machine the package runs on, not by the user: whether
 Python's C library computes ``exp``/``pow`` as numpy does on this CPU (numpy may dispatch to
-its own SIMD kernels), and whether numba is installed. Both sides of each decision must be
-right, so each can be forced, for tests and for users who want one side everywhere:
+its own SIMD kernels), whether numba is installed, and whether a C compiler builds the
+per-sample update's C path. Both sides of each decision must be right, so each can be
+forced, for tests and for users who want one side everywhere:
 
 =====================  ===========================================================
 ``MTLFALSIFY_LIBM``    ``auto`` (measure, the default), ``libm`` (:func:`math.exp`,
@@ -11,11 +12,14 @@ right, so each can be forced, for tests and for users who want one side everywhe
                        what the online per-sample path calls for ``exp`` and ``^``
 ``MTLFALSIFY_NUMBA``   ``auto`` (numba where installed, the default), ``off`` (the
                        built-in systems' kernels run as plain Python)
+``MTLFALSIFY_NATIVE``  ``auto`` (the C update where it builds, the default), ``on``
+                       (required: an error where it cannot be built), ``off`` (the
+                       Python update): :mod:`mtlfalsify.online.native_update`
 =====================  ===========================================================
 
 ``libm`` on a machine where the two differ gives floats one ulp away from the offline
 engine's on some arguments (the reason ``auto`` measures); ``numpy`` is exact everywhere and
-slower per call. ``off`` is exact and slower.
+slower per call. ``off`` is exact and slower (both ``off`` settings give the same verdicts).
 """
 
 from __future__ import annotations

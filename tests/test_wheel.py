@@ -39,8 +39,11 @@ pathlib.Path(out, "warnings.txt").write_text(text)
 """
 
 
-def _run(args, cwd, timeout=120):
-    done = subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+def _run(args, cwd, timeout=120, env=None):
+    environment = None if env is None else {**os.environ, **env}
+    done = subprocess.run(
+        args, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=environment
+    )
     assert done.returncode in (0, 1), f"{args}: exit {done.returncode}\n{done.stderr[-3000:]}"
     return done
 
@@ -169,3 +172,18 @@ def test_the_wheel_marks_both_packages_typed(installed, tmp_path):
     out = _run([str(installed / "python"), "-c", code], tmp_path).stdout.split("\n")
     assert out[0] == "True True"
     assert out[1].startswith(str(installed.parent)), "imported from the checkout, not the wheel"
+
+
+def test_the_installed_wheel_compiles_and_runs_the_c_update(installed, tmp_path):
+    """The C update's source ships in the wheel, and a monitor there takes its fast path."""
+    (wheel,) = installed.parent.parent.glob("mtlfalsify-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        assert "mtlfalsify/online/native_update.c" in archive.namelist()
+    code = (
+        "from mtlfalsify import parse; m = parse('G[0, 1] (x > 0)').online(); "
+        "out = [m.update(float(t), x=float(t)) for t in range(4)]; "
+        "print(type(m.update).__name__, out[-1].robustness.tolist())"
+    )
+    env = {"MTLFALSIFY_NATIVE": "on", "MTLFALSIFY_CACHE_DIR": str(tmp_path / "cache")}
+    run = _run([str(installed / "python"), "-c", code], tmp_path, timeout=600, env=env)
+    assert run.stdout.split("\n")[0] == "Update [1.0]", run.stderr[-3000:]

@@ -458,6 +458,15 @@ class OnlineMonitor:
             slots[j] = value
         return True
 
+    def _after_native_step(self, code: int, time: float, signals: Mapping[str, Any]) -> Verdicts:
+        """The C update's step answered ``code``: a count of new root values, or a refusal."""
+        if code < 0:
+            return self._step_refused(code, time, signals)
+        verdicts = self._other_verdicts(code)
+        if self._pending is not self._empty:
+            return self._deliver(verdicts)
+        return verdicts
+
     def _step_refused(self, code: int, time: float, signals: Mapping[str, Any]) -> Verdicts:
         """The compiled step took nothing (``code``): make room and take it, or raise.
 
@@ -1280,6 +1289,11 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
     :meth:`~OnlineMonitor._step_refused` (the step took nothing), the general verdicts. The
     monitor binds the function as its ``update`` (an instance attribute, which shadows the
     method) while the compiled engine runs.
+
+    For a formula without arithmetic atoms, where the C update can be built
+    (:mod:`mtlfalsify.online.native_update`), the monitor's ``update`` is instead its
+    ``Update`` object standing for this function: the same verdicts, the function itself
+    taking every call but a plain one (float or ``np.float64`` time and signals).
     """
     names = tuple(name for _, name in stepper.named)
     numpy_first = stepper.numpy_first or (False,) * (1 + len(names))
@@ -1287,7 +1301,29 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
     update = make(monitor, stepper, stepper.slots, stepper.clock, stepper.call, stepper.address)
     update.__doc__ = OnlineMonitor.update.__doc__
     made: Callable[..., Verdicts] = update
-    return made
+    if stepper.derived:  # (the atoms' values are computed in Python before the step)
+        return made
+    from mtlfalsify.online.native_update import native_module
+
+    native = native_module()
+    if native is None:
+        return made
+    from mtlfalsify.online.stepper import STEADY, _native_step
+
+    native_update: Callable[..., Verdicts] = native.Update(
+        names=names,
+        slots=stepper.engine.params.ctypes.data,
+        scratch=stepper.scratch_address,
+        step=_native_step.address,
+        header=stepper.address,
+        steady=STEADY,
+        numpy_float=np.float64,
+        monitor=monitor,
+        single=_Single,
+        before=update,
+        after=monitor._after_native_step,
+    )
+    return native_update
 
 
 #: The names :func:`_update_factory`'s functions use, which no signal parameter may shadow.

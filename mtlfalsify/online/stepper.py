@@ -31,7 +31,7 @@ import math
 import operator
 
 import numpy as np
-from numba import carray, njit, types
+from numba import carray, cfunc, njit, types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -71,20 +71,23 @@ def _int_pointer(typingctx, address):  # pragma: no cover - compiled
     return signature, codegen
 
 
-@njit("complex128(int64)", cache=True)
-def _step(address):  # pragma: no cover - compiled
+#: The code of :func:`_take`'s steady state (one root value became final, the first the
+#: monitor has not returned and not the first of the stream): no count of new values is
+#: that large.
+STEADY = 1 << 62
+
+
+@njit(inline="always")
+def _take(address):  # pragma: no cover - compiled
     """Take the sample whose time is in the scratch slot and values in ``params[0]``; keep it.
 
-    Returns one complex number (one boxed object: a 4-tuple of code, count, time and value
-    cost about 30 ns more a call): in the steady state, ``time + value * 1j`` -- one root
-    value became final, the first the monitor has not returned and not the first of the
-    stream, at ``time``, and the header's ``DELIVERED`` counts it; otherwise
-    ``nan + code * 1j`` (the real part NaN, which no sample time is) with ``code``
-    :data:`NOTHING` (it took the sample, no new root value), a positive count (it took the
-    sample; that many new root values, to be read from the rings), or, taking nothing,
-    :data:`INVALID` (a time not finite or not after the last one, a value not finite: the
-    monitor's validation names it), :data:`GROW` (a ring must grow first) or
-    :data:`KEPT_FULL` (the kept table is at its limit or full).
+    Returns ``(code, time, value)``: :data:`STEADY` with the root value's time and value
+    (the header's ``DELIVERED`` then counts it); otherwise :data:`NOTHING` (it took the
+    sample, no new root value), a positive count (it took the sample; that many new root
+    values, to be read from the rings), or, taking nothing, :data:`INVALID` (a time not
+    finite or not after the last one, a value not finite: the monitor's validation names
+    it), :data:`GROW` (a ring must grow first) or :data:`KEPT_FULL` (the kept table is at
+    its limit or full).
     """
     header = carray(_int_pointer(address), HEADER)
     rings = carray(_float_pointer(header[RINGS]), (header[RINGS + 1], header[RINGS + 2]))
@@ -97,17 +100,17 @@ def _step(address):  # pragma: no cover - compiled
     time = times[0]
     n = state[0, N]
     if time - time != 0.0 or (n and not time > rings[0, (n - 1) & state[0, MASK]]):
-        return complex(math.nan, INVALID)
+        return INVALID, 0.0, 0.0
     for j in range(header[SLOTS]):
         value = params[0, j]
         if value - value != 0.0:  # NaN or an infinity
-            return complex(math.nan, INVALID)
+            return INVALID, 0.0, 0.0
     count = meta[COUNT]
     if count >= meta[LIMIT] or count >= kept.shape[0]:
-        return complex(math.nan, KEPT_FULL)
+        return KEPT_FULL, 0.0, 0.0
     new = compiled_kernels._advance(rings, wedges, state, params, times, params[:1].T)
     if new < 0:
-        return complex(math.nan, GROW)
+        return GROW, 0.0, 0.0
     kept[count, 0] = time
     for j in range(header[NAMED]):
         kept[count, 1 + j] = params[0, j]
@@ -119,8 +122,37 @@ def _step(address):  # pragma: no cover - compiled
         if first >= delivered[0] and first:
             delivered[0] = first + 1
             at = first & state[0, MASK]
-            return complex(rings[0, at], rings[state[root, ROW], at])
-    return complex(math.nan, new)
+            return STEADY, rings[0, at], rings[state[root, ROW], at]
+    return new, 0.0, 0.0
+
+
+@njit("complex128(int64)", cache=True)
+def _step(address):  # pragma: no cover - compiled
+    """:func:`_take`, answered with one complex number (the Python update's call).
+
+    One boxed object (a 4-tuple of code, count, time and value cost about 30 ns more a
+    call): in the steady state ``time + value * 1j``, otherwise ``nan + code * 1j`` (the
+    real part NaN, which no sample time is).
+    """
+    code, time, value = _take(address)
+    if code == STEADY:
+        return complex(time, value)
+    return complex(math.nan, code)
+
+
+@cfunc(types.int64(types.int64), cache=True)
+def _native_step(address):  # pragma: no cover - compiled
+    """:func:`_take` for :mod:`mtlfalsify.online.native_update`'s C call: returns the code.
+
+    In the steady state the root value's time and value go into the scratch slots 1 and 2.
+    """
+    code, time, value = _take(address)
+    if code == STEADY:
+        header = carray(_int_pointer(address), HEADER)
+        scratch = carray(_float_pointer(header[SCRATCH]), 3)
+        scratch[1] = time
+        scratch[2] = value
+    return code
 
 
 class Stepper:
@@ -148,7 +180,7 @@ class Stepper:
         self.engine = engine
         self.kept = kept
         self.header = np.zeros(HEADER, np.int64)
-        self._scratch = np.zeros(1)
+        self._scratch = np.zeros(3)  # (the time; the C call's verdict)
         self.header[META] = kept.meta.ctypes.data
         self.header[SCRATCH] = self._scratch.ctypes.data
         self.header[DELIVERED] = delivered.ctypes.data
@@ -160,6 +192,7 @@ class Stepper:
         self._published: tuple = (None,) * 4
         self.publish()
         self.address = self.header.ctypes.data
+        self.scratch_address = self._scratch.ctypes.data
         self.slots = memoryview(engine.params[0])
         self.clock = memoryview(self._scratch)
         self.named = engine.named_slots
