@@ -16,6 +16,11 @@ alongside.
     .venv/bin/python benchmarks/falsification.py --system at            # the AT rows
     .venv/bin/python benchmarks/falsification.py --system at --peers    # psy-taliro beside ours
     .venv/bin/python benchmarks/falsification.py --system at --hit-rates    # flat-spec samplers
+    .venv/bin/python benchmarks/falsification.py --methods cma cma:boundary=clip,patience=20
+
+A method is a registry name, optionally with options after a colon (``name:key=value,...``,
+values read as JSON, else strings, as ``mtlfalsify falsify --option``); the same options apply
+to every row.
 
 Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run), atomically
 after every row, so a long run that is stopped keeps the rows it finished (``"complete": false``).
@@ -36,6 +41,7 @@ import numpy as np
 from run_summary import summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
+from mtlfalsify.commands.falsify import _parse_options
 from mtlfalsify.falsify import falsify
 from mtlfalsify.falsify.cross_entropy import bounds_or_uniform
 from mtlfalsify.resources import SPECS_DIR
@@ -91,6 +97,12 @@ ZLSCHECK_ARCH2020 = {
 }
 
 
+def method_options(method):
+    """``"name:key=value,..."`` as ``(name, options)``; a bare name has no options."""
+    name, _, items = method.partition(":")
+    return name, _parse_options(items.split(",")) if items else None
+
+
 def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,), write=None):
     """Every (spec, instance, method) row of ``runs`` runs; ``write(rows)`` after each row."""
     system = SYSTEMS[system_name][0]()
@@ -100,8 +112,9 @@ def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,),
         for instance in instances:
             space = system.default_search_space(instance=instance)
             for method in methods:
+                name, options = method_options(method)
                 results = [
-                    falsify(system, spec, space, method=method, budget=budget, seed=seed)
+                    falsify(system, spec, space, name, budget, seed, options)
                     for seed in range(runs)
                 ]
                 rows.append({"instance": instance, **summarise(spec_name, method, results)})
@@ -137,7 +150,7 @@ def _published(table, spec):
 
 
 HEADER = (
-    f"{'spec':<6} {'inst':>4} {'method':<14} {'rate':>5} {'mean':>7} {'median':>7} "
+    f"{'spec':<6} {'inst':>4} {'method':<29} {'rate':>5} {'mean':>7} {'median':>7} "
     f"{'sim ms':>7} {'mon ms':>7} {'opt ms':>7}   {'FalCAuN 2026':>13} {'ratio':>6} "
     f"{'zlscheck 2020':>14}"
 )
@@ -150,7 +163,7 @@ def print_row(row):
     ms = row["ms_per_simulation"]
     ratio = row["ratio_to_falcaun_2026"]
     print(
-        f"{row['spec']:<6} {row.get('instance', 2):>4} {row['method']:<14} "
+        f"{row['spec']:<6} {row.get('instance', 2):>4} {row['method']:<29} "
         f"{row['falsified']:>2}/{row['runs']:<2} "
         f"{fmt(row['mean_simulations']):>7} {fmt(row['median_simulations']):>7} "
         f"{ms['simulator']:>7.2f} {ms['monitor']:>7.2f} {ms['falsifier']:>7.2f}   "
