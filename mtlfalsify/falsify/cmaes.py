@@ -43,6 +43,7 @@ Install with ``pip install mtlfalsify[optimizers]`` (or ``pip install cma``).
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -70,8 +71,9 @@ def clip_penalty(raw: FloatArray, robustness: FloatArray) -> FloatArray:
     """
     finite_rho = robustness[np.isfinite(robustness)]
     spread = float(finite_rho.max() - finite_rho.min()) if finite_rho.size else 0.0
-    outside = raw - np.clip(raw, 0.0, 1.0)
-    return PENALTY * spread * (outside**2).sum(axis=1)
+    outside: FloatArray = raw - np.clip(raw, 0.0, 1.0)
+    penalty: FloatArray = PENALTY * spread * (outside**2).sum(axis=1)
+    return penalty
 
 
 class CMAES(Falsifier):
@@ -129,7 +131,7 @@ class CMAES(Falsifier):
         self._new_strategy(np.full(self.dim, 0.5))
 
     def _new_strategy(self, mean: FloatArray) -> None:
-        options = {
+        options: dict[str, Any] = {
             "bounds": [0.0, 1.0] if self.boundary == "transform" else [None, None],
             "popsize": self._popsize,
             "randn": lambda *shape: self.rng.standard_normal(shape),
