@@ -9,8 +9,8 @@ whatever else uses numpy's global random state.
 **The box** (``boundary``). Requirements are often violated on a face of the input box: an
 input held at a bound over part of the horizon (CC4 instance 1: no throttle from 17 to 33 s,
 ``throttle`` knots 2 and 3 both 0, the only counterexamples found). A smooth map of R^d onto
-the box, cma's own ``BoundTransform`` (``boundary="transform"``, the default), gives a face
-probability zero. ``boundary="clip"`` samples the Gaussian unbounded and evaluates each sample
+the box, cma's own ``BoundTransform`` (``boundary="transform"``), gives a face probability
+zero. ``boundary="clip"`` (the default) samples the Gaussian unbounded and evaluates each sample
 ``x`` at its projection ``p(x) = clip(x, 0, 1)``, so every face and corner within reach of the
 Gaussian has positive probability; cma ranks ``x`` by
 
@@ -24,12 +24,13 @@ that clip to the same point, by their distance to the box, so the mean does not 
 along directions that leave the robustness unchanged (with a weight of 1e-3, 40% of the
 coordinates of AT6c's instance-1 samples sat on a face and the runs slowed); scaled by the
 generation's range, it keeps CMA-ES's invariance to affine changes of the robustness scale.
-The faces cost where the counterexamples are inside the box (AT6a instance 1: 80 -> 103 mean
-simulations over seeds 10..29), so the default stays the transform; docs/falsification.md has
-the whole table.
+The faces cost a little where the counterexamples are inside the box (AT6a instance 1: 80 ->
+103 mean simulations over seeds 10..29) and gain much where they lie on a face or a corner
+(CC4 instance 1: 8/10 771 -> 10/10 296; CCx 140 -> 80), so clip is the default;
+docs/falsification.md has the whole table.
 
 **Restarts** (``restarts``). When CMA-ES stops by its own termination criteria (step size
-collapsed, ranking flat) or, with ``patience=n > 0`` (default 0: off), its run has not
+collapsed, ranking flat) or, with ``patience=n > 0`` (default 20; 0: off), its run has not
 lowered its least robustness for ``n`` generations, it restarts from a uniform random mean with
 the population doubled (IPOP-CMA-ES, Auger and Hansen 2005), so the whole budget is spent
 searching. cma's own criteria are sized for unlimited budgets (its stagnation test waits
@@ -86,8 +87,8 @@ class CMAES(Falsifier):
         restarts: Whether to restart (with a doubled population) when CMA-ES stops or stalls.
         patience: Generations without a new least robustness of the current run after which
             it restarts (0: only when CMA-ES stops by its own criteria).
-        boundary: ``"transform"`` (cma's smooth map onto the box) or ``"clip"`` (evaluate
-            the projection onto the box, so its faces have positive probability).
+        boundary: ``"clip"`` (evaluate the projection onto the box, so its faces have
+            positive probability) or ``"transform"`` (cma's smooth map onto the box).
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
     """
 
@@ -99,8 +100,8 @@ class CMAES(Falsifier):
         population: int | None = None,
         sigma0: float = 0.3,
         restarts: bool = True,
-        patience: int = 0,
-        boundary: str = "transform",
+        patience: int = 20,
+        boundary: str = "clip",
         seed: Seed = 0,
     ) -> None:
         super().__init__(seed=seed)
