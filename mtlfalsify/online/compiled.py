@@ -162,12 +162,7 @@ class CompiledEngine:
             self._grow()
         first = self.done
         self.done += count
-        at = first & self._mask()
-        if at + count <= self.rings.shape[1]:  # (one run of the rings: copies of slices)
-            rows = self.rings[[0, self._root_row], at : at + count]
-            return rows[0], rows[1]
-        at = np.arange(first, first + count) & self._mask()
-        return self.rings[0, at], self.rings[self._root_row, at]
+        return self._between(0, first, self.done), self._between(self._root_row, first, self.done)
 
     def taken(self) -> int:
         """How many samples the engine has taken (the absolute index of the next one)."""
@@ -189,10 +184,17 @@ class CompiledEngine:
         return self._between(0, first, last)
 
     def _between(self, row: int, first: int, last: int) -> FloatArray:
-        at = first & self._mask()
-        if at + last - first <= self.rings.shape[1]:  # (one run of the ring: a slice's copy)
-            return self.rings[row, at : at + last - first].copy()
-        return self.rings[row, np.arange(first, last) & self._mask()]
+        """Ring ``row``'s entries of absolute samples ``[first, last)``, a new array.
+
+        (At most two slices: the run up to the ring's end and the one from its start; a
+        chunk nearly as long as the ring wraps on most calls, and an index array of the
+        run cost several microseconds more.)
+        """
+        ring = self.rings[row]
+        at, count = first & self._mask(), last - first
+        if at + count <= ring.size:  # (one run of the ring: a slice's copy)
+            return ring[at : at + count].copy()
+        return np.concatenate((ring[at:], ring[: at + count - ring.size]))
 
     def _mask(self) -> int:
         return self.rings.shape[1] - 1
