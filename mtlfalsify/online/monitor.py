@@ -1301,8 +1301,8 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
     update = make(monitor, stepper, stepper.slots, stepper.clock, stepper.call, stepper.address)
     update.__doc__ = OnlineMonitor.update.__doc__
     made: Callable[..., Verdicts] = update
-    if stepper.derived:  # (the atoms' values are computed in Python before the step)
-        return made
+    if stepper.derived or "time" in names:  # (atoms computed in Python first; a signal
+        return made  # named like the time parameter: the Python update's TypeError)
     from mtlfalsify.online.native_update import native_module
 
     native = native_module()

@@ -206,6 +206,14 @@ def test_bad_samples_raise_the_python_sides_located_error_and_take_nothing(side,
     assert len(set(errors)) == 1, errors
 
 
+def test_a_signal_named_time_keeps_the_python_updates_type_error(side):
+    monitor = parse("G[0, 1] (x > 0 & time > 0)").online()
+    for call in range(2):  # (the method's error, then the same from whatever is bound)
+        with pytest.raises(TypeError, match="multiple values for argument 'time'"):
+            monitor.update(float(call), x=1.0, time=1.0)
+    assert _bound(monitor) in ("method", "off")
+
+
 def test_extra_keywords_are_ignored_and_built_keywords_are_found(side):
     spec = parse("G[0, 1] (x > y)")
     monitor, plain = spec.online(), spec.online()
