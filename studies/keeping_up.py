@@ -28,8 +28,7 @@ from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.car_following.training.envs import world_params
 from frarl.policy import deterministic_policy
 from frarl.training.post import load_run_policy
-from mtlfalsify.atomic import atomic_write_text
-from studies.tables import run_folders, run_key
+from studies.tables import run_key, select_runs, write_run_study
 
 #: Issue 26 item 2: the ego's mean speed at least this share of the leader's.
 TARGET_RATIO = 0.95
@@ -101,25 +100,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--sets: expected names among {', '.join(SETS)}, got {args.sets!r}")
     if args.n is not None and args.n < 1:
         parser.error("--n must be positive")
-    wanted = {label for label in args.labels.split(",") if label}
     systems = {name for name in args.systems.split(",") if name}
-    runs = [
-        run
-        for root in args.runs
-        for run in run_folders(root)
-        if run_key(run)[0] in systems and (not wanted or run_key(run)[1] in wanted)
-    ]
+    runs = select_runs(args.runs, args.labels, systems)
     if not runs:
         parser.error(f"no finished run folders of {args.systems} under the --runs folders")
-    rows = []
-    for i, run in enumerate(runs, 1):
-        rows.extend(run_rows(run, sets, args.n))
-        print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
-    per_run = pd.DataFrame(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "per_run.csv", per_run.to_csv(index=False), overwrite=True)
-    atomic_write_text(args.out / "tables.md", markdown(per_run), overwrite=True)
-    print(markdown(per_run))
+    write_run_study(args.out, runs, lambda run: run_rows(run, sets, args.n), markdown)
     print(
         "rerun: python -m studies.keeping_up " + shlex.join(sys.argv[1:] if argv is None else argv)
     )

@@ -27,8 +27,7 @@ from frarl.car_following.training.data import fixed_subset, scenario_set
 from frarl.car_following.training.envs import world_params
 from frarl.policy import deterministic_policy
 from frarl.training.post import load_run_policy
-from mtlfalsify.atomic import atomic_write_text
-from studies.tables import run_folders, run_key
+from studies.tables import run_key, select_runs, write_run_study
 
 
 def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
@@ -74,24 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=None, help="a fixed subset (default: all)")
     parser.add_argument("--out", type=Path, required=True, help="results folder")
     args = parser.parse_args(argv)
-    wanted = {label for label in args.labels.split(",") if label}
-    runs = [
-        run
-        for root in args.runs
-        for run in run_folders(root)
-        if run_key(run)[0] == "acc" and (not wanted or run_key(run)[1] in wanted)
-    ]
+    runs = select_runs(args.runs, args.labels, {"acc"})
     if not runs:
         parser.error(f"no finished ACC run folders under {' '.join(map(str, args.runs))}")
-    rows = []
-    for i, run in enumerate(runs, 1):
-        rows.append(run_terms(run, args.scenarios, args.n))
-        print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
-    per_run = pd.DataFrame(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "per_run.csv", per_run.to_csv(index=False), overwrite=True)
-    atomic_write_text(args.out / "tables.md", markdown(per_run), overwrite=True)
-    print(markdown(per_run))
+    write_run_study(args.out, runs, lambda run: [run_terms(run, args.scenarios, args.n)], markdown)
     roots = " ".join(map(str, args.runs))
     rerun = f"python -m studies.reward_terms --runs {roots} --scenarios {args.scenarios}"
     rerun += f" --out {args.out}"

@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from mtlfalsify.atomic import atomic_write_text
 
 SETS = ("test", "random")
 #: Paper's Tables II (HighD) and III (random): (reverse, collision) in percent.
@@ -63,6 +67,43 @@ def run_key(run: Path) -> tuple[str, str, int]:
     """``(system, label, seed)`` of a ``<system>_<label>/seed_<k>`` run folder."""
     system, label = run.parent.name.split("_", 1)
     return system, label, int(run.name.split("_")[1])
+
+
+def write_run_study(
+    out: Path,
+    runs: list[Path],
+    measure: Callable[[Path], list[dict]],
+    markdown: Callable[[pd.DataFrame], str],
+) -> pd.DataFrame:
+    """Measure each run, write ``out/per_run.csv`` and ``out/tables.md``, print the tables.
+
+    ``measure(run)`` gives a run's rows (progress on stderr); ``markdown`` makes the tables of
+    all rows. Both files are written atomically. Returns the rows.
+    """
+    rows = []
+    for i, run in enumerate(runs, 1):
+        rows.extend(measure(run))
+        print(f"[{i}/{len(runs)}] {run}", file=sys.stderr, flush=True)
+    per_run = pd.DataFrame(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "per_run.csv", per_run.to_csv(index=False), overwrite=True)
+    atomic_write_text(out / "tables.md", markdown(per_run), overwrite=True)
+    print(markdown(per_run))
+    return per_run
+
+
+def select_runs(roots: list[Path], labels: str, systems: set[str]) -> list[Path]:
+    """The finished run folders under ``roots`` of ``systems`` and ``labels``.
+
+    ``labels`` is comma-separated (empty: every label).
+    """
+    wanted = {label for label in labels.split(",") if label}
+    return [
+        run
+        for root in roots
+        for run in run_folders(root)
+        if run_key(run)[0] in systems and (not wanted or run_key(run)[1] in wanted)
+    ]
 
 
 def per_seed_table(runs: list[Path]) -> pd.DataFrame:

@@ -72,6 +72,21 @@ class RolloutResult:
     def __len__(self) -> int:
         return int(self.returns.size)
 
+    def driven(self, *names: str) -> tuple[NDArray[np.bool_], list[NDArray[np.float64]]]:
+        """The recorded signals ``names`` as ``(N, T)`` float arrays, and the driven steps.
+
+        Step t of episode i (1 <= t <= steps_i) is sample t of its trace, the state after the
+        step (as the rewards read it); ``driven`` is True exactly there.
+
+        Raises:
+            ConfigError: If the rollout was not recorded (``rollout(..., record=True)``).
+        """
+        if self.trace is None:
+            raise ConfigError("this needs a recorded rollout (rollout(..., record=True))")
+        signals = [np.asarray(self.trace[name], dtype=np.float64) for name in names]
+        t = np.arange(len(self.trace.times))[None, :]
+        return (t >= 1) & (t <= self.steps[:, None]), signals
+
     def outcome_names(self) -> list[str]:
         """Outcome codes as lower-case names (``"collision"``, ``"lane_end"``, ...)."""
         return [Outcome(int(c)).name.lower() for c in self.outcomes]

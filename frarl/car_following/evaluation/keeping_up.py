@@ -64,14 +64,7 @@ def keeping_up(result: RolloutResult) -> KeepingUp:
         ConfigError: If the rollout was not recorded (``rollout(..., record=True)``), nothing
             was driven, or the leader never moved (the ratio is undefined).
     """
-    if result.trace is None:
-        raise ConfigError("keeping_up needs a recorded rollout (rollout(..., record=True))")
-    gap, s_safe, v_ego, v_lead = (
-        np.asarray(result.trace[name], dtype=np.float64)
-        for name in ("gap", "s_safe", "v_ego", "v_lead")
-    )
-    t = np.arange(gap.shape[1])[None, :]
-    driven = (t >= 1) & (t <= result.steps[:, None])
+    driven, (gap, s_safe, v_ego, v_lead) = result.driven("gap", "s_safe", "v_ego", "v_lead")
     gaps = gap[driven]
     if not gaps.size:
         raise ConfigError("keeping_up: no driven step in the rollout")

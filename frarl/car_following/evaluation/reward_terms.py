@@ -17,7 +17,6 @@ import numpy as np
 from frarl.car_following.envs.dynamics import Outcome
 from frarl.car_following.envs.rewards import acc_cases, acc_reward
 from frarl.car_following.envs.rollout import RolloutResult
-from mtlfalsify.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -61,15 +60,9 @@ def acc_reward_terms(result: RolloutResult) -> AccRewardTerms:
     Raises:
         ConfigError: If the rollout was not recorded.
     """
-    if result.trace is None:
-        raise ConfigError("acc_reward_terms needs a recorded rollout (rollout(..., record=True))")
-    gap, s_safe, v_ego, v_lead = (
-        np.asarray(result.trace[name], dtype=np.float64)
-        for name in ("gap", "s_safe", "v_ego", "v_lead")
-    )
+    rewarded, (gap, s_safe, v_ego, v_lead) = result.driven("gap", "s_safe", "v_ego", "v_lead")
     t = np.arange(gap.shape[1])[None, :]
     steps = result.steps[:, None]
-    rewarded = (t >= 1) & (t <= steps)
     failed_episode = np.isin(result.outcomes, [Outcome.COLLISION, Outcome.REVERSE])
     failed = rewarded & (t == steps) & failed_episode[:, None]
     with np.errstate(invalid="ignore"):  # samples after an episode's end are not compared
