@@ -458,8 +458,12 @@ class OnlineMonitor:
             slots[j] = value
         return True
 
-    def _after_native_step(self, code: int, time: float, signals: Mapping[str, Any]) -> Verdicts:
-        """The C update's step answered ``code``: a count of new root values, or a refusal."""
+    def _after_step(self, code: int, time: float, signals: Mapping[str, Any]) -> Verdicts:
+        """The compiled step answered ``code``: a count of new root values, or a refusal.
+
+        (Both per-sample updates, the generated Python one and the C one, hand these answers
+        here; the steady state and "nothing new" they answer themselves.)
+        """
         if code < 0:
             return self._step_refused(code, time, signals)
         verdicts = self._other_verdicts(code)
@@ -1286,7 +1290,7 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
     else takes the method's paths: :meth:`~OnlineMonitor._update_converted` (another type,
     a missing signal: the located error or the converted floats),
     :meth:`~OnlineMonitor._update_slow` (arithmetic offline rejects),
-    :meth:`~OnlineMonitor._step_refused` (the step took nothing), the general verdicts. The
+    :meth:`~OnlineMonitor._after_step` (several new values, or the step took nothing). The
     monitor binds the function as its ``update`` (an instance attribute, which shadows the
     method) while the compiled engine runs.
 
@@ -1321,7 +1325,7 @@ def _compiled_update(monitor: OnlineMonitor, stepper: Stepper) -> Callable[..., 
         monitor=monitor,
         single=_Single,
         before=update,
-        after=monitor._after_native_step,
+        after=monitor._after_step,
     )
     return native_update
 
@@ -1434,12 +1438,9 @@ def _update_factory(
         "        verdicts = last",
         "    else:",
         "        code = result.imag",
-        "        if not code:",
-        "            verdicts = empty",
-        "        elif code > 0:",
-        "            verdicts = monitor._other_verdicts(int(code))",
-        "        else:",
-        f"            return monitor._step_refused(int(code), time, {given})",
+        "        if code:  # (several new values, or the step took nothing)",
+        f"            return monitor._after_step(int(code), time, {given})",
+        "        verdicts = empty",
         "    if monitor._pending is not empty:",
         "        return monitor._deliver(verdicts)",
         "    return verdicts",
