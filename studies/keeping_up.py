@@ -22,13 +22,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.evaluation.keeping_up import KeepingUp, keeping_up
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import world_params
-from frarl.policy import deterministic_policy
-from frarl.training.post import load_run_policy
-from studies.tables import run_key, select_runs, write_run_study
+from studies.tables import final_policy_rollouts, run_key, select_runs, write_run_study
 
 #: Issue 26 item 2: the ego's mean speed at least this share of the leader's.
 TARGET_RATIO = 0.95
@@ -37,15 +32,9 @@ SETS = ("test", "random")
 
 def run_rows(run: Path, sets: tuple[str, ...], n: int | None) -> list[dict]:
     """One run's rows: :class:`KeepingUp` of its final policy on each of ``sets``."""
-    cfg, model = load_run_policy(run)
-    policy = deterministic_policy(model)
-    params = world_params(cfg.env)
     system, label, seed = run_key(run)
     rows = []
-    for name in sets:
-        chosen = fixed_subset(scenario_set(cfg.env, name), n, cfg.evaluation.seed)
-        # (one rollout, as evaluate() runs it: the same initial gaps; ~33 kB a scenario)
-        result = rollout(system, policy, chosen, record=True, params=params)
+    for cfg, name, size, result in final_policy_rollouts(run, sets, n):
         measured: KeepingUp = keeping_up(result)
         rows.append(
             {
@@ -54,7 +43,7 @@ def run_rows(run: Path, sets: tuple[str, ...], n: int | None) -> list[dict]:
                 "seed": seed,
                 "standstill": cfg.env.standstill,
                 "scenarios": name,
-                "n": len(chosen),
+                "n": size,
                 **measured.to_dict(),
             }
         )

@@ -21,29 +21,21 @@ from pathlib import Path
 
 import pandas as pd
 
-from frarl.car_following.envs.rollout import rollout
 from frarl.car_following.evaluation.reward_terms import AccRewardTerms, acc_reward_terms
-from frarl.car_following.training.data import fixed_subset, scenario_set
-from frarl.car_following.training.envs import world_params
-from frarl.policy import deterministic_policy
-from frarl.training.post import load_run_policy
-from studies.tables import run_key, select_runs, write_run_study
+from studies.tables import final_policy_rollouts, run_key, select_runs, write_run_study
 
 
 def run_terms(run: Path, scenarios: str, n: int | None) -> dict:
     """One run's row: the mean eq. (14) terms of its final policy on ``scenarios``."""
-    cfg, model = load_run_policy(run)
-    policy = deterministic_policy(model)
-    chosen = fixed_subset(scenario_set(cfg.env, scenarios), n, cfg.evaluation.seed)
-    params = world_params(cfg.env)  # one recorded rollout: ~1 GB at 28,037 scenarios
-    terms = acc_reward_terms(rollout("acc", policy, chosen, record=True, params=params))
+    ((cfg, _, size, result),) = final_policy_rollouts(run, [scenarios], n)
+    terms = acc_reward_terms(result)
     _, label, seed = run_key(run)
     return {
         "label": label,
         "seed": seed,
         "standstill": cfg.env.standstill,
         "scenarios": scenarios,
-        "n": len(chosen),
+        "n": size,
         **terms.to_dict(),
     }
 

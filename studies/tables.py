@@ -9,8 +9,9 @@ from __future__ import annotations
 import itertools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -67,6 +68,31 @@ def run_key(run: Path) -> tuple[str, str, int]:
     """``(system, label, seed)`` of a ``<system>_<label>/seed_<k>`` run folder."""
     system, label = run.parent.name.split("_", 1)
     return system, label, int(run.name.split("_")[1])
+
+
+def final_policy_rollouts(
+    run: Path, sets: Sequence[str], n: int | None
+) -> Iterator[tuple[Any, str, int, Any]]:
+    """For each of ``sets``: the recorded rollout of ``run``'s final deterministic policy.
+
+    Each set is the fixed subset of ``n`` scenarios (all where None) drawn with the run's
+    evaluation seed, rolled out as ``evaluate`` does (the same initial gaps) in the world the
+    run trained in. Yields ``(cfg, set name, scenarios, RolloutResult)``; the policy loads
+    once. (One recorded rollout is ~33 kB a scenario: ~1 GB at 28,037.)
+    """
+    from frarl.car_following.envs.rollout import rollout  # (frarl: only for studies of runs)
+    from frarl.car_following.training.data import fixed_subset, scenario_set
+    from frarl.car_following.training.envs import world_params
+    from frarl.policy import deterministic_policy
+    from frarl.training.post import load_run_policy
+
+    cfg, model = load_run_policy(run)
+    policy = deterministic_policy(model)
+    params = world_params(cfg.env)
+    system = run_key(run)[0]
+    for name in sets:
+        chosen = fixed_subset(scenario_set(cfg.env, name), n, cfg.evaluation.seed)
+        yield cfg, name, len(chosen), rollout(system, policy, chosen, record=True, params=params)
 
 
 def write_run_study(
