@@ -70,7 +70,7 @@ static PyObject *keyword(PyObject *name, PyObject *const *values, PyObject *kwna
 }
 
 static PyObject *call_after(Update *self, int64_t code, PyObject *const *args,
-                            size_t nargsf, PyObject *kwnames) {
+                            PyObject *kwnames) {
     PyObject *signals = PyDict_New();
     if (signals == NULL) {
         return NULL;
@@ -130,7 +130,7 @@ static PyObject *update_vectorcall(PyObject *callable, PyObject *const *args, si
     } else if (code == 0) {
         verdicts = self->empty;
     } else {
-        return call_after(self, code, args, nargsf, kwnames);
+        return call_after(self, code, args, kwnames);
     }
     PyObject *pending = PyObject_GetAttr(self->monitor, PENDING_NAME);
     if (pending == NULL) {
