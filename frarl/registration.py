@@ -50,6 +50,7 @@ STANDSTILL_MODES: tuple[str, ...] = ("reverse", "hold")
 EXAMPLE_IDS: dict[str, str] = {
     "frarl/Pendulum-v0": "frarl.examples.pendulum:GustyPendulumEnv",
     "frarl/LaneKeeping-v0": "frarl.examples.lane_keeping:LaneKeepingEnv",
+    "frarl/Quadrotor-v0": "frarl.examples.quadrotor:QuadrotorEnv",
 }
 
 #: Steps of an example episode.

@@ -1,8 +1,9 @@
 """PPO vs RARL vs FRARL on any scenario-env domain (issue 26 item 3): train, measure, summarise.
 
 A *domain* (:class:`Domain`) is a registered scenario env with its spec, search space and
-held-out test set: ``pendulum`` (frarl/Pendulum-v0) and ``lane_keeping``
-(frarl/LaneKeeping-v0) are built in, and ``--domain my_pkg.module:NAME`` names any other.
+held-out test set: ``pendulum`` (frarl/Pendulum-v0), ``lane_keeping``
+(frarl/LaneKeeping-v0) and ``quadrotor`` (frarl/Quadrotor-v0) are built in, and ``--domain
+my_pkg.module:NAME`` names any other.
 Each method trains through the public API only: SB3 PPO on ``make_vec_env(...,
 wrapper_class=frarl.ScenarioWrapper)``; FRARL adds ``frarl.FrarlCallback`` with the portfolio
 :data:`PORTFOLIO` (round-robin) after a quarter of the steps; RARL is ``frarl.rarl.learn``
@@ -101,8 +102,8 @@ class Domain:
 
 
 def builtin_domains() -> dict[str, Domain]:
-    """The built-in domains: the gusty pendulum and lane keeping (frarl.examples)."""
-    from frarl.examples import lane_keeping, pendulum
+    """The built-in domains: the gusty pendulum, lane keeping and the quadrotor (frarl.examples)."""
+    from frarl.examples import lane_keeping, pendulum, quadrotor
 
     return {
         "pendulum": Domain(
@@ -113,6 +114,11 @@ def builtin_domains() -> dict[str, Domain]:
             "lane_keeping", "frarl/LaneKeeping-v0", lane_keeping.SPEC_PATH, "in_lane",
             lane_keeping.search_space, lane_keeping.held_out_scenarios,
             adversary_spaces=lane_keeping.adversary_spaces,
+        ),
+        "quadrotor": Domain(
+            "quadrotor", "frarl/Quadrotor-v0", quadrotor.SPEC_PATH, "on_station",
+            quadrotor.search_space, quadrotor.held_out_scenarios,
+            adversary_spaces=quadrotor.adversary_spaces,
         ),
     }  # fmt: skip
 
@@ -583,7 +589,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("stage", choices=("run", "summarise"))
     parser.add_argument(
-        "--domain", default="lane_keeping", help="pendulum, lane_keeping or module:NAME"
+        "--domain", default="lane_keeping", help="pendulum, lane_keeping, quadrotor or module:NAME"
     )
     parser.add_argument("--methods", nargs="+", default=["ppo", "rarl", "frarl"], choices=METHODS)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5])

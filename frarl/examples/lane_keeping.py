@@ -86,6 +86,12 @@ import numpy as np
 from gymnasium import spaces
 from scipy.linalg import expm, solve_discrete_are
 
+from frarl.examples.disturbances import (
+    dryden_scale_and_intensity,
+    dryden_turbulence,
+    one_minus_cos_gust,
+    per_step,
+)
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
 
@@ -104,9 +110,9 @@ VEHICLE = {"m": 1573.0, "iz": 2873.0, "lf": 1.1, "lr": 1.58, "cf": 160_000.0, "c
 AERO = {"rho": 1.2, "area": 2.2, "slope": 2.5, "lw": 0.3}
 
 #: Dryden turbulence at 2 m (6.6 ft), MIL-F-8785C low altitude, light (W20 = 15 kn = 7.7 m/s).
-_H_FT = 2.0 / 0.3048
-DRYDEN_SCALE = 0.3048 * _H_FT / (0.177 + 0.000823 * _H_FT) ** 1.2  # m (15.5)
-DRYDEN_SIGMA = 0.1 * 7.7 / (0.177 + 0.000823 * _H_FT) ** 0.4  # m/s (1.5)
+_DRYDEN = dryden_scale_and_intensity(2.0, 7.7)
+DRYDEN_SCALE = _DRYDEN["scale_u"]  # m (15.5)
+DRYDEN_SIGMA = _DRYDEN["sigma_u"]  # m/s (1.5)
 
 
 def search_space(
@@ -180,19 +186,14 @@ def road_curvature(
 
 def gust(amplitude: float, start: float, duration: float) -> np.ndarray:
     """A ``1 - cos`` gust (CS-25.341 shape) sampled at the step times: ``(U/2)(1 - cos ...)``."""
-    t = np.arange(STEPS + 1) * DT - start
-    inside = (t >= 0.0) & (t <= duration)
-    return np.where(inside, 0.5 * amplitude * (1.0 - np.cos(2 * np.pi * t / duration)), 0.0)
+    return one_minus_cos_gust(np.arange(STEPS + 1) * DT, amplitude, start, duration)
 
 
 def crosswind(rng: np.random.Generator, p_gust: float = 0.3) -> np.ndarray:
     """A naturalistic crosswind: mean ``U(-4, 4)`` m/s, Dryden turbulence, maybe a mild gust."""
-    a = np.exp(-SPEED * DT / DRYDEN_SCALE)
-    noise = rng.standard_normal(STEPS + 1) * DRYDEN_SIGMA * np.sqrt(1.0 - a * a)
-    turbulence = np.empty(STEPS + 1)
-    turbulence[0] = rng.standard_normal() * DRYDEN_SIGMA  # the stationary distribution
-    for k in range(1, STEPS + 1):
-        turbulence[k] = a * turbulence[k - 1] + noise[k]
+    turbulence = dryden_turbulence(
+        rng, STEPS + 1, sigma=DRYDEN_SIGMA, scale=DRYDEN_SCALE, speed=SPEED, dt=DT
+    )
     wind = rng.uniform(-4.0, 4.0) + turbulence
     if rng.random() < p_gust:
         u = rng.uniform(1.0, 4.0) * rng.choice([-1.0, 1.0])
@@ -340,8 +341,8 @@ class LaneKeepingEnv(gym.Env):
                 "options['scenario'] needs 'offset0' (m), 'heading0' (rad), 'curvature' (1/m "
                 "per step) and 'wind' (m/s per step)"
             )
-        self._curvature = _per_step(scenario["curvature"])
-        self._wind = _per_step(scenario["wind"])
+        self._curvature = per_step(scenario["curvature"], STEPS + 1)
+        self._wind = per_step(scenario["wind"], STEPS + 1)
         self.state = np.array([float(scenario["offset0"]), float(scenario["heading0"]), 0.0, 0.0])
         self.steer = self.ay = 0.0
         self.t = 0
@@ -435,11 +436,3 @@ class LaneKeepingEnv(gym.Env):
         x = int(np.clip(round(32 - float(self.state[0]) * scale), 3, 60))
         frame[28:36, x - 3 : x + 4] = 0
         return frame
-
-
-def _per_step(signal: Any) -> np.ndarray:
-    """A scenario input as STEPS + 1 float samples (shorter ones held at their last value)."""
-    values = np.asarray(signal, dtype=np.float64).reshape(-1)
-    if values.size == 0:
-        raise ConfigError("a scenario input signal needs at least one sample")
-    return np.pad(values[: STEPS + 1], (0, max(0, STEPS + 1 - values.size)), mode="edge").copy()
