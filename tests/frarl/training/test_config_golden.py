@@ -49,7 +49,7 @@ def test_the_fixture_holds_every_shipped_and_example_config():
     curated = [f for f in config_files() if not f.startswith("results/")]
     assert set(curated) <= set(GOLDEN), "rerun tests/frarl/data/make_config_golden.py"
     assert sum(f.startswith("results/") for f in GOLDEN) >= 162  # the run folders' configs
-    assert sum(g["env"]["id"] is not None for g in GOLDEN.values()) == 2  # the examples'
+    assert sum(g["env"]["id"] is not None for g in GOLDEN.values()) == 3  # the examples'
 
 
 @pytest.mark.parametrize("relative", sorted(GOLDEN))
