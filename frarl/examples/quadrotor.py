@@ -59,7 +59,7 @@ The spec (``quadrotor.mtl``): ``G (abs(x) < 1 and abs(z) < 0.5)``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -351,36 +351,48 @@ class QuadrotorEnv(gym.Env):
 
 
 def derivative(
-    state: np.ndarray, thrust: float, command: float, wind: float, updraft: float
-) -> np.ndarray:
+    state: Sequence[float], thrust: float, command: float, wind: float, updraft: float
+) -> tuple[float, float, float, float, float]:
     """The right-hand side of the ODE (module docstring) at ``state = (x, z, v_x, v_z, theta)``."""
     m, g, tau = AIRFRAME["m"], AIRFRAME["g"], AIRFRAME["tau"]
     _, _, vx, vz, theta = state
     rel_x, rel_z = wind - vx, updraft - vz
     drag_x = 0.5 * DRAG["rho"] * DRAG["cda_x"] * abs(rel_x) * rel_x
     drag_z = 0.5 * DRAG["rho"] * DRAG["cda_z"] * abs(rel_z) * rel_z
-    return np.array([
+    return (
         vx,
         vz,
         (thrust * math.sin(theta) + drag_x) / m,
         (thrust * math.cos(theta) - m * g + drag_z) / m,
         (command - theta) / tau,
-    ])  # fmt: skip
+    )
 
 
 def advance(state: np.ndarray, action: np.ndarray, wind: float, updraft: float) -> np.ndarray:
     """One 0.05 s step of the dynamics: classical RK4 over ``SUBSTEPS`` substeps of 0.01 s.
 
-    The action and the wind are held over the step (zero-order hold).
+    The action and the wind are held over the step (zero-order hold). Plain floats, not
+    numpy arrays of five: a step is some 80 small operations, and numpy's per-call cost
+    would be most of the falsifier's simulation time.
     """
     thrust = AIRFRAME["m"] * AIRFRAME["g"] * (1.0 + AIRFRAME["thrust_span"] * float(action[0]))
     command = AIRFRAME["max_pitch"] * float(action[1])
     h = DT / SUBSTEPS
-    s = np.asarray(state, dtype=np.float64)
+    half, sixth = h / 2, h / 6
+    s = [float(v) for v in state]
     for _ in range(SUBSTEPS):
         k1 = derivative(s, thrust, command, wind, updraft)
-        k2 = derivative(s + h / 2 * k1, thrust, command, wind, updraft)
-        k3 = derivative(s + h / 2 * k2, thrust, command, wind, updraft)
-        k4 = derivative(s + h * k3, thrust, command, wind, updraft)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return s
+        k2 = derivative(
+            [a + half * b for a, b in zip(s, k1, strict=True)], thrust, command, wind, updraft
+        )
+        k3 = derivative(
+            [a + half * b for a, b in zip(s, k2, strict=True)], thrust, command, wind, updraft
+        )
+        k4 = derivative(
+            [a + h * b for a, b in zip(s, k3, strict=True)], thrust, command, wind, updraft
+        )
+        s = [
+            a + sixth * (b1 + 2 * b2 + 2 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+        ]
+    return np.array(s)
