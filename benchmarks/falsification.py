@@ -17,10 +17,13 @@ alongside.
     .venv/bin/python benchmarks/falsification.py --system at --peers    # psy-taliro beside ours
     .venv/bin/python benchmarks/falsification.py --system at --hit-rates    # flat-spec samplers
     .venv/bin/python benchmarks/falsification.py --methods cma cma:boundary=clip,patience=20
+    .venv/bin/python benchmarks/falsification.py --system at --seed-offset 10   # seeds 10..19
 
 A method is a registry name, optionally with options after a colon (``name:key=value,...``,
-values read as JSON, else strings, as ``mtlfalsify falsify --option``); the same options apply
-to every row.
+values read as JSON, else strings, as ``mtlfalsify falsify --option``:
+:func:`mtlfalsify.falsify.registry.parse_method`); the same options apply to every row.
+``--seed-offset S`` runs seeds ``S .. S + runs - 1`` instead of ``0 .. runs - 1`` (held-out
+seeds for options chosen on the first ones).
 
 Results are written as JSON to ``benchmarks/results/`` (overwriting the previous run), atomically
 after every row, so a long run that is stopped keeps the rows it finished (``"complete": false``).
@@ -41,9 +44,9 @@ import numpy as np
 from run_summary import summarise_runs
 
 from mtlfalsify.atomic import atomic_write_text
-from mtlfalsify.commands.falsify import _parse_options
 from mtlfalsify.falsify import falsify
 from mtlfalsify.falsify.cross_entropy import bounds_or_uniform
+from mtlfalsify.falsify.registry import parse_method
 from mtlfalsify.resources import SPECS_DIR
 from mtlfalsify.spec import load
 from mtlfalsify.systems import AutomaticTransmission, ChasingCars
@@ -97,14 +100,13 @@ ZLSCHECK_ARCH2020 = {
 }
 
 
-def method_options(method):
-    """``"name:key=value,..."`` as ``(name, options)``; a bare name has no options."""
-    name, _, items = method.partition(":")
-    return name, _parse_options(items.split(",")) if items else None
+def run_protocol(
+    specs, methods, runs, budget, system_name="cc", instances=(2,), write=None, seed_offset=0
+):
+    """Every (spec, instance, method) row of ``runs`` runs (seeds ``seed_offset + i``).
 
-
-def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,), write=None):
-    """Every (spec, instance, method) row of ``runs`` runs; ``write(rows)`` after each row."""
+    ``write(rows)`` is called after each row.
+    """
     system = SYSTEMS[system_name][0]()
     rows = []
     for spec_name in specs:
@@ -112,10 +114,10 @@ def run_protocol(specs, methods, runs, budget, system_name="cc", instances=(2,),
         for instance in instances:
             space = system.default_search_space(instance=instance)
             for method in methods:
-                name, options = method_options(method)
+                name, options = parse_method(method)
                 results = [
                     falsify(system, spec, space, name, budget, seed, options)
-                    for seed in range(runs)
+                    for seed in range(seed_offset, seed_offset + runs)
                 ]
                 rows.append({"instance": instance, **summarise(spec_name, method, results)})
                 print_row(rows[-1])
@@ -266,6 +268,9 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="3 runs per row")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--budget", type=int, default=1500)
+    parser.add_argument(
+        "--seed-offset", type=int, default=0, metavar="S", help="seeds S .. S + runs - 1"
+    )
     parser.add_argument("--system", choices=sorted(SYSTEMS), default="cc")
     parser.add_argument("--specs", nargs="+", choices=SPECS + AT_SPECS, help="default: all")
     parser.add_argument(
@@ -283,6 +288,8 @@ def main(argv=None):
     parser.add_argument("--samples", type=int, default=30_000, help="per sampler (--hit-rates)")
     parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
     args = parser.parse_args(argv)
+    if args.seed_offset < 0:
+        parser.error(f"--seed-offset must be a non-negative integer, got {args.seed_offset}")
     rerun = shlex.join(["python", "benchmarks/falsification.py", *(argv or sys.argv[1:])])
     RESULTS.mkdir(exist_ok=True)
     meta = {
@@ -326,7 +333,8 @@ def main(argv=None):
         return 0
     title = {"cc": "chasing cars", "at": "automatic transmission"}[args.system]
     instances = " and ".join(map(str, args.instances))
-    print(f"ARCH-COMP {title}, instance {instances}, {runs} runs x budget {args.budget}")
+    seeds = f"seeds {args.seed_offset}..{args.seed_offset + runs - 1}"
+    print(f"ARCH-COMP {title}, instance {instances}, {runs} runs ({seeds}) x budget {args.budget}")
     print(f"rerun: {rerun}")
     print("ms: wall milliseconds per simulation in the simulator, monitor, and falsifier")
     print("ratio: our mean simulations / FalCAuN ARCH 2026's")
@@ -341,6 +349,7 @@ def main(argv=None):
             "command": rerun,
             "complete": complete,
             "runs": runs,
+            "seeds": list(range(args.seed_offset, args.seed_offset + runs)),
             "budget": args.budget,
             "instances": args.instances,
             "wall_time_s": time.perf_counter() - start,
@@ -353,7 +362,9 @@ def main(argv=None):
         }
         atomic_write_text(path, json.dumps(payload, indent=2) + "\n", overwrite=True)
 
-    rows = run_protocol(specs, args.methods, runs, args.budget, args.system, args.instances, write)
+    rows = run_protocol(
+        specs, args.methods, runs, args.budget, args.system, args.instances, write, args.seed_offset
+    )
     write(rows, complete=True)
     print(f"total wall time {time.perf_counter() - start:.1f} s")
     print(f"wrote {path}", file=sys.stderr)

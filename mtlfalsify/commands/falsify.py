@@ -19,7 +19,6 @@ terminated when the command fails or is interrupted, and (on Linux) when it dies
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import multiprocessing
 import os
@@ -176,7 +175,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the falsification runs; print a summary; return 1 if any run falsified, else 0."""
-    from mtlfalsify.falsify.registry import get_falsifier
+    from mtlfalsify.falsify.registry import get_falsifier, parse_options
 
     _check_numbers(args)
     if args.address is not None and args.backend != "ray":
@@ -184,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
     if args.force and args.out is None and args.plot is None:
         raise ConfigError("--force applies only together with --out or --plot")
     _check_plot(args.plot, force=args.force)
-    options = _parse_options(args.option)
+    options = parse_options(args.option)
     falsifier = get_falsifier(args.method)  # fail on an unknown name before any simulation
     spec = _select_spec(args.spec, args.spec_name)
     user = UserCode.of(_check_system_reference(args.system))
@@ -295,19 +294,6 @@ def _check_plot(plot: str | None, *, force: bool) -> None:
             f"cannot save a figure as '{target.name}': use one of the suffixes "
             f"{', '.join('.' + name for name in sorted(formats))}"
         )
-
-
-def _parse_options(items: list[str]) -> dict[str, Any]:
-    options: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--option needs KEY=VALUE, got '{item}'")
-        try:
-            options[key] = json.loads(text)
-        except json.JSONDecodeError:
-            options[key] = text
-    return options
 
 
 def _select_spec(path: str, name: str | None) -> Spec:

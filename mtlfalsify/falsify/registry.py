@@ -6,11 +6,15 @@ of a name that is not built in, and a built-in name always wins.
 
 >>> type(make_falsifier("cross-entropy", {"samples": 20}, seed=3)).__name__
 'CrossEntropy'
+>>> parse_method("cma:boundary=transform,patience=0")
+('cma', {'boundary': 'transform', 'patience': 0})
 """
 
 from __future__ import annotations
 
 import inspect
+import json
+from collections.abc import Iterable
 from importlib.metadata import entry_points
 from typing import Any
 
@@ -87,6 +91,42 @@ def make_falsifier(
             )
         _check_option_type(name, key, value, parameters[key].default)
     return cls(**options, seed=seed)
+
+
+def parse_options(items: Iterable[str], *, flag: str = "--option") -> dict[str, Any]:
+    """``KEY=VALUE`` items as falsifier options: a value is read as JSON, else kept as text.
+
+    ``samples=20`` gives 20, ``truncate=true`` True, ``members=["cma","uniform"]`` a list and
+    ``family=gaussian`` the string ``"gaussian"``.
+
+    Raises:
+        ConfigError: An item without ``=`` or without a key (``flag`` names where it came from).
+    """
+    options: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"{flag} needs KEY=VALUE, got '{item}'")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    return options
+
+
+def parse_method(text: str) -> tuple[str, dict[str, Any]]:
+    """``"name"`` or ``"name:key=value,..."`` as ``(name, options)`` (:func:`parse_options`).
+
+    How the falsification benchmark's ``--methods`` and the ``portfolio`` falsifier's
+    ``members`` spell a falsifier with options. A value cannot hold a comma.
+
+    Raises:
+        ConfigError: An empty name, or an option item that is not ``KEY=VALUE``.
+    """
+    name, _, items = text.partition(":")
+    if not name:
+        raise ConfigError(f"'{text}' names no falsifier (expected name or name:key=value,...)")
+    return name, parse_options(items.split(","), flag=f"'{text}'") if items else {}
 
 
 def _check_option_type(name: str, key: str, value: Any, default: Any) -> None:
