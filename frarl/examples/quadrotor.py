@@ -122,8 +122,24 @@ def search_space(
 
 
 def adversary_spaces() -> list[SearchSpace]:
-    """The spaces a FRARL adversary attacks in turn: :func:`search_space`, smooth and stepped."""
-    return [search_space(), search_space(interpolation="constant")]
+    """The spaces a FRARL adversary attacks in turn, all in :func:`search_space`'s box.
+
+    :func:`search_space` (pchip), the same knots as equal steps, and steps with their switch
+    times searched too: twice the segments, each at least 1/4 of an equal one (5/64 s). Lane
+    keeping's policies, trained on the first two alone, were broken by free-switching steps
+    (docs/frarl_domains.md); these contain every bang-bang wind of 16 switches or fewer.
+    """
+    box = search_space()
+    free = {
+        name: InputSignal(signal.bounds, 2 * signal.control_points, "constant",
+                          min_dwell=box.horizon / (8 * signal.control_points))
+        for name, signal in box.inputs.items()
+    }  # fmt: skip
+    return [
+        box,
+        search_space(interpolation="constant"),
+        SearchSpace(initial=box.initial, inputs=free, horizon=box.horizon, dt=DT),
+    ]
 
 
 def gust(amplitude: float, start: float, duration: float) -> np.ndarray:

@@ -224,6 +224,18 @@ def test_held_out_set_is_reproducible_inside_the_space_and_harder():
         np.testing.assert_array_equal(calm[name], np.clip(nat[name], *signal.bounds))
 
 
+def test_the_adversary_attacks_smooth_equal_step_and_free_step_winds_of_one_box():
+    smooth, stepped, free = qr.adversary_spaces()
+    assert smooth.inputs == qr.search_space().inputs
+    for name, signal in smooth.inputs.items():
+        assert stepped.inputs[name].interpolation == "constant"
+        assert free.inputs[name].control_points == 2 * signal.control_points
+        assert free.inputs[name].min_dwell == pytest.approx(5.0 / 64)
+        assert stepped.inputs[name].bounds == free.inputs[name].bounds == signal.bounds
+    assert smooth.initial == stepped.initial == free.initial
+    np.testing.assert_array_equal(free.times, smooth.times)
+
+
 def test_the_reference_controller_holds_station_on_the_whole_space():
     """A witness that the spec holds on the search space (a certificate is reachable).
 
