@@ -9,10 +9,13 @@ unit box. Every member keeps its own state; a round belongs to one member, which
 batch and is told the robustness of its own points only.
 
 **Which member plays.** Let ``n_i`` be the simulations member ``i`` has been told so far,
-``N = sum_i n_i``, and ``q_i`` the ``quantile`` (default 0.2) of the robustness of member
-``i``'s latest round, clipped to +-1e12: the level of the lowest fifth of what its search
-distribution proposes now. A member's distribution changes only when it plays, so ``q_i`` is
-a fresh estimate even for a member that has been idle. The next round goes to
+``N = sum_i n_i``, and its level
+
+    q_i = min over member i's rounds r of Q_quantile(rho_r),
+
+the least, over its rounds so far, of the ``quantile`` (default 0.2) of a round's robustness
+(clipped to +-1e12): the lowest fifth of what its search distribution has proposed, at its
+best. The next round goes to
 
 1. the member with the smallest ``n_i`` among those with ``n_i < max(warmup, floor * N)``
    (first in portfolio order on ties): every member in turn until each has had ``warmup``
@@ -22,10 +25,13 @@ a fresh estimate even for a member that has been idle. The next round goes to
 2. otherwise the member with the least ``q_i``, the first in portfolio order on ties.
 
 The quantile, not the least value, ranks the members: the least robustness of a round is one
-lucky sample (on ARCH-COMP CC4, one round of cross-entropy that happened to hold a point at
-0.5 while CMA-ES's mean was still at 1.8 kept the rounds for 400 simulations), while the lowest
-fifth moves only when the distribution does (CMA-ES's generations concentrate, so it takes the
-rounds on CC4 and CCx; after one of its restarts its quantile rises and the other member plays).
+lucky sample (on ARCH-COMP CC4, one round of cross-entropy that held a point at 0.5 while
+CMA-ES's generations were still at 1.8 kept a rule that ranked by gains of the least value on
+cross-entropy for 400 simulations), while the lowest fifth moves only when the distribution
+does: CMA-ES's generations concentrate, so it takes the rounds on CC4 and CCx. The least over
+the rounds, not the latest round, because a member's restart (cma's ``patience``,
+cross-entropy's) draws wide again: ranked by its latest round, CMA-ES lost CC4's rounds to
+cross-entropy at every restart and kept only its floor.
 Where the robustness is flat (AT51: 0.5 on nearly every input) every ``q_i`` ties and the
 rounds go to the first member, ``cross-entropy`` by default, whose flat rounds are built for
 that case (:mod:`~mtlfalsify.falsify.cross_entropy`), the others keeping their floor.
@@ -71,7 +77,8 @@ class Portfolio(Falsifier):
         members: Registry names, each optionally with options after a colon
             (``"name:key=value,..."``, values read as JSON, else as strings); at least one, no
             two alike, none that needs gradients and no portfolio.
-        quantile: The quantile of a member's latest round that ranks it (lower plays).
+        quantile: The quantile of a round's robustness whose least over a member's rounds
+            ranks it (the lower plays).
         warmup: Simulations each member gets, in turn, before the ranking.
         floor: The least share of the simulations a member gets, at most ``1 / k``.
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
@@ -79,7 +86,7 @@ class Portfolio(Falsifier):
     Attributes:
         choices: The member (index) of every round told, in order (after :meth:`reset`).
         spent: Simulations told to each member.
-        levels: Each member's ``q_i`` (``inf`` before its first round).
+        levels: Each member's level ``q_i`` (``inf`` before its first round).
     """
 
     name = "portfolio"
@@ -138,7 +145,7 @@ class Portfolio(Falsifier):
         i, self._playing = self._playing, None
         p, rho = check_told(points, robustness, self.dim)
         self._falsifiers[i].tell(p, rho)
-        self.levels[i] = float(np.quantile(finite(rho), self.quantile))
+        self.levels[i] = min(self.levels[i], float(np.quantile(finite(rho), self.quantile)))
         self.choices.append(i)
         self.spent[i] += len(rho)
         self._next = self._choose()

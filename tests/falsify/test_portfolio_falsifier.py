@@ -54,9 +54,23 @@ class Fixed(Falsifier):
         pass
 
 
+class Restarting(Fixed):
+    """Proposes the target (0.3, ...) and the far corner in turn, as a search that restarts."""
+
+    name = "restarting-stub"
+
+    def _start(self):
+        self.rounds = 0
+
+    def ask(self, n):
+        self.rounds += 1
+        return np.full((n, self.dim), 0.3 if self.rounds % 2 else 1.0)
+
+
 @pytest.fixture
 def fixed_stub(monkeypatch):
     monkeypatch.setitem(BUILTIN_FALSIFIERS, "fixed-stub", Fixed)
+    monkeypatch.setitem(BUILTIN_FALSIFIERS, "restarting-stub", Restarting)
 
 
 def test_registered_under_its_name():
@@ -140,6 +154,16 @@ def test_a_rank_by_quantile_not_by_the_least_value(fixed_stub):
     by_least = Portfolio(members=["fixed-stub", "cross-entropy:samples=20"], quantile=0, seed=0)
     drive(by_least, objective, 30)
     assert by_least.spent[0] > by_least.spent[1]
+
+
+def test_a_restart_does_not_cost_a_member_its_standing(fixed_stub):
+    # the stub's rounds alternate between the target (distance 0) and the far corner: its
+    # level is its best round's, so it keeps the rounds through its far ones
+    p = Portfolio(members=["cross-entropy:samples=20", "restarting-stub"], seed=0)
+    drive(p, distance, 60)
+    assert p.levels[1] == 0.0
+    after_warmup = p.choices[p.choices.index(1) + 5 :]
+    assert after_warmup.count(1) > 0.9 * len(after_warmup)
 
 
 def test_partial_round_asks_the_playing_member_for_fewer_points():
