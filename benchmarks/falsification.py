@@ -18,6 +18,7 @@ alongside.
     .venv/bin/python benchmarks/falsification.py --system at --hit-rates    # flat-spec samplers
     .venv/bin/python benchmarks/falsification.py --methods cma cma:boundary=clip,patience=20
     .venv/bin/python benchmarks/falsification.py --system at --seed-offset 10   # seeds 10..19
+    .venv/bin/python benchmarks/falsification.py --compare a.json b.json   # rows across runs
 
 A method is a registry name, optionally with options after a colon (``name:key=value,...``,
 values read as JSON, else strings, as ``mtlfalsify falsify --option``:
@@ -176,6 +177,56 @@ def print_row(row):
     )
 
 
+def compare(paths):
+    """Each (spec, instance, method) row of the JSONs ``paths`` side by side, and pooled.
+
+    A cell is the rate and the mean simulations of the successful runs; the pooled column
+    counts every run of the row over all files.
+    """
+    tables = [json.loads(Path(path).read_text()) for path in paths]
+    labels = [_seed_label(table) for table in tables]
+    print(f"{'spec':<6} {'inst':>4} {'method':<14} " + " ".join(f"{x:>13}" for x in labels), end="")
+    print(f" {'pooled':>13}   {'FalCAuN 2026':>13}")
+    keys = dict.fromkeys((r["spec"], r["instance"], r["method"]) for t in tables for r in t["rows"])
+    for spec, instance, method in keys:
+        rows = [
+            next(
+                (
+                    r
+                    for r in t["rows"]
+                    if (r["spec"], r["instance"], r["method"]) == (spec, instance, method)
+                ),
+                None,
+            )
+            for t in tables
+        ]
+        cells = [
+            _cell(r["falsified"], r["runs"], r["mean_simulations"]) if r else "-" for r in rows
+        ]
+        found = [r for r in rows if r]
+        hits = [
+            n
+            for r in found
+            for n, rho in zip(r["simulations_per_run"], r["robustness_per_run"], strict=True)
+            if rho < 0
+        ]
+        pooled = _cell(len(hits), sum(r["runs"] for r in found), np.mean(hits) if hits else None)
+        print(
+            f"{spec:<6} {instance:>4} {method:<14} "
+            + " ".join(f"{c:>13}" for c in cells)
+            + f" {pooled:>13}   {_published(FALCAUN_ARCH2026, spec):>13}"
+        )
+
+
+def _seed_label(table):
+    seeds = table.get("seeds") or list(range(table["runs"]))
+    return f"seeds {seeds[0]}..{seeds[-1]}"
+
+
+def _cell(falsified, runs, mean):
+    return f"{falsified}/{runs}" + ("" if mean is None else f" {mean:.0f}")
+
+
 def step_halving(samples, seed=0, system_name="cc"):
     """Robustness of every spec on random instance-2 inputs, default max_step vs its half."""
     model, specs = SYSTEMS[system_name]
@@ -287,6 +338,12 @@ def main(argv=None):
     )
     parser.add_argument("--samples", type=int, default=30_000, help="per sampler (--hit-rates)")
     parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
+    parser.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="JSON",
+        help="only print the rows of these runs side by side",
+    )
     args = parser.parse_args(argv)
     if args.seed_offset < 0:
         parser.error(f"--seed-offset must be a non-negative integer, got {args.seed_offset}")
@@ -297,6 +354,10 @@ def main(argv=None):
         "machine": platform.machine(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
     }
+    if args.compare:
+        compare(args.compare)
+        print(f"rerun: {rerun}")
+        return 0
     if args.throughput:
         print(json.dumps(throughput(args.system)))
         print(f"rerun: {rerun}")
