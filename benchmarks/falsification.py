@@ -185,9 +185,10 @@ def compare(paths):
     """
     tables = [json.loads(Path(path).read_text()) for path in paths]
     labels = [_seed_label(table) for table in tables]
-    print(f"{'spec':<6} {'inst':>4} {'method':<14} " + " ".join(f"{x:>13}" for x in labels), end="")
-    print(f" {'pooled':>13}   {'FalCAuN 2026':>13}")
     keys = dict.fromkeys((r["spec"], r["instance"], r["method"]) for t in tables for r in t["rows"])
+    width = max(len(method) for _, _, method in keys)
+    head = f"{'spec':<6} {'inst':>4} {'method':<{width}} " + " ".join(f"{x:>13}" for x in labels)
+    print(f"{head} {'pooled':>13}   {'FalCAuN 2026':>13}")
     for spec, instance, method in keys:
         rows = [
             next(
@@ -212,7 +213,7 @@ def compare(paths):
         ]
         pooled = _cell(len(hits), sum(r["runs"] for r in found), np.mean(hits) if hits else None)
         print(
-            f"{spec:<6} {instance:>4} {method:<14} "
+            f"{spec:<6} {instance:>4} {method:<{width}} "
             + " ".join(f"{c:>13}" for c in cells)
             + f" {pooled:>13}   {_published(FALCAUN_ARCH2026, spec):>13}"
         )
