@@ -114,12 +114,12 @@ class Portfolio(Falsifier):
     def _start(self) -> None:
         self._falsifiers = build_members(self.members)
         k = len(self._falsifiers)
-        if not (isinstance(self.quantile, (int, float)) and 0 <= self.quantile <= 1):
+        if not (_is_number(self.quantile) and 0 <= self.quantile <= 1):
             raise ConfigError(f"portfolio: quantile must lie in [0, 1], got {self.quantile!r}")
         check_count("portfolio", "warmup", self.warmup, 0, 10**9)
-        if not (isinstance(self.floor, (int, float)) and 0 <= self.floor <= 1 / k):
+        if not (_is_number(self.floor) and 0 <= self.floor <= 1 / k):
             raise ConfigError(
-                f"portfolio: floor must lie in [0, 1/{k}] for {k} members, got {self.floor!r}"
+                f"portfolio: floor must lie in [0, 1/{k}] with {k} member(s), got {self.floor!r}"
             )
         seeds = self.rng.integers(2**63 - 1, size=k)
         for falsifier, seed in zip(self._falsifiers, seeds, strict=True):
@@ -183,10 +183,10 @@ def build_members(members: object) -> list[Falsifier]:
         where = f"portfolio: members[{index}]"
         if not isinstance(entry, str):
             raise ConfigError(f"{where} must be a string 'name' or 'name:key=value,...'")
-        name, options = parse_method(entry)
         try:
+            name, options = parse_method(entry)
             cls = get_falsifier(name)
-        except UnknownNameError as error:
+        except (ConfigError, UnknownNameError) as error:
             raise ConfigError(f"{where}: {error}") from None
         if cls.needs_gradients:
             raise ConfigError(
@@ -203,3 +203,8 @@ def build_members(members: object) -> list[Falsifier]:
         except ConfigError as error:
             raise ConfigError(f"{where}: {error}") from None
     return built
+
+
+def _is_number(value: object) -> bool:
+    """An int or float (numpy's too), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
