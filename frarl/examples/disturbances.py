@@ -1,4 +1,4 @@
-"""Wind disturbances shared by the examples: Dryden turbulence, ``1 - cos`` gusts, per-step inputs.
+"""What the wind examples share: Dryden turbulence, ``1 - cos`` gusts, per-step inputs, free steps.
 
 **Dryden turbulence** (MIL-F-8785C, low-altitude form, below 1,000 ft). At height ``h`` (ft)
 the along-wind scale and intensity are::
@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mtlfalsify.errors import ConfigError
+from mtlfalsify.falsify.space import InputSignal, SearchSpace
 
 FEET = 0.3048  # m
 
@@ -76,3 +77,21 @@ def per_step(signal: Any, samples: int) -> np.ndarray:
     if values.size == 0:
         raise ConfigError("a scenario input signal needs at least one sample")
     return np.pad(values[:samples], (0, max(0, samples - values.size)), mode="edge").copy()
+
+
+def free_switching_steps(space: SearchSpace) -> SearchSpace:
+    """``space``'s box with every input as steps whose switch times are searched too.
+
+    Twice the control points of each input, piecewise constant, every segment at least a
+    quarter of an equal one (``min_dwell = horizon / (8 k)`` for ``k`` control points of
+    ``space``): it contains every bang-bang input with ``2 k - 1`` switches or fewer. The
+    initial ranges, bounds and sampling times are ``space``'s.
+    """
+    inputs = {
+        name: InputSignal(signal.bounds, 2 * signal.control_points, "constant",
+                          min_dwell=space.horizon / (8 * signal.control_points))
+        for name, signal in space.inputs.items()
+    }  # fmt: skip
+    return SearchSpace(
+        initial=dict(space.initial), inputs=inputs, horizon=space.horizon, times=space.times
+    )

@@ -89,6 +89,7 @@ from scipy.linalg import expm, solve_discrete_are
 from frarl.examples.disturbances import (
     dryden_scale_and_intensity,
     dryden_turbulence,
+    free_switching_steps,
     one_minus_cos_gust,
     per_step,
 )
@@ -145,14 +146,17 @@ def search_space(
 
 
 def adversary_spaces() -> list[SearchSpace]:
-    """The spaces a FRARL adversary attacks in turn: :func:`search_space`, smooth and stepped.
+    """The spaces a FRARL adversary attacks in turn, all in :func:`search_space`'s box.
 
-    The first is :func:`search_space` (pchip); the second has the same bounds and knots,
-    piecewise constant (steps of curvature and wind at 8 instants). A policy hardened
-    against smooth signals alone was broken by steps (docs/frarl_domains.md);
-    :func:`reference_controller` keeps the lane under both.
+    :func:`search_space` (pchip); the same bounds and knots as equal steps (curvature and
+    wind step at 8 instants); and steps with their switch times searched too
+    (:func:`~frarl.examples.disturbances.free_switching_steps`: 16 segments of at least
+    5/32 s). A policy hardened against smooth signals alone was broken by equal steps, and
+    one hardened against both by free-switching steps (docs/frarl_domains.md);
+    :func:`reference_controller` keeps the lane under all three.
     """
-    return [search_space(), search_space(interpolation="constant")]
+    box = search_space()
+    return [box, search_space(interpolation="constant"), free_switching_steps(box)]
 
 
 def road_curvature(

@@ -71,6 +71,7 @@ from scipy.linalg import expm, solve_discrete_are
 from frarl.examples.disturbances import (
     dryden_scale_and_intensity,
     dryden_turbulence,
+    free_switching_steps,
     one_minus_cos_gust,
     per_step,
 )
@@ -130,16 +131,7 @@ def adversary_spaces() -> list[SearchSpace]:
     (docs/frarl_domains.md); these contain every bang-bang wind of 16 switches or fewer.
     """
     box = search_space()
-    free = {
-        name: InputSignal(signal.bounds, 2 * signal.control_points, "constant",
-                          min_dwell=box.horizon / (8 * signal.control_points))
-        for name, signal in box.inputs.items()
-    }  # fmt: skip
-    return [
-        box,
-        search_space(interpolation="constant"),
-        SearchSpace(initial=box.initial, inputs=free, horizon=box.horizon, dt=DT),
-    ]
+    return [box, search_space(interpolation="constant"), free_switching_steps(box)]
 
 
 def gust(amplitude: float, start: float, duration: float) -> np.ndarray:

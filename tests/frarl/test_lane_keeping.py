@@ -247,12 +247,16 @@ def test_the_reference_controller_keeps_the_lane_on_the_whole_space():
     assert report["min_robustness"] > 0.2
 
 
-def test_the_adversary_attacks_smooth_and_stepped_signals_of_one_box():
-    smooth, stepped = lk.adversary_spaces()
+def test_the_adversary_attacks_smooth_equal_step_and_free_step_signals_of_one_box():
+    smooth, stepped, free = lk.adversary_spaces()
     assert smooth.inputs == lk.search_space().inputs
     for name, signal in stepped.inputs.items():
         assert signal.interpolation == "constant"
-        assert signal.bounds == smooth.inputs[name].bounds
-    assert stepped.initial == smooth.initial
+        assert signal.bounds == smooth.inputs[name].bounds == free.inputs[name].bounds
+        assert free.inputs[name].interpolation == "constant"
+        assert free.inputs[name].control_points == 2 * signal.control_points
+        assert free.inputs[name].min_dwell == pytest.approx(10.0 / 64)  # 1/4 of an equal one
+    assert stepped.initial == smooth.initial == free.initial
+    np.testing.assert_array_equal(free.times, smooth.times)
     spec = load(str(lk.SPEC_PATH))
-    frarl.check_scenario_env("frarl/LaneKeeping-v0", [smooth, stepped], spec)
+    frarl.check_scenario_env("frarl/LaneKeeping-v0", [smooth, stepped, free], spec)
