@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from frarl.examples.disturbances import free_switching_signal
 from mtlfalsify.atomic import atomic_write_text
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
@@ -40,11 +41,6 @@ from studies.domains import METHODS, Domain, progress, resolve_domain
 
 FAMILY_SEED = 8_000_000
 FALSIFIERS = ("cma", "cross-entropy")
-
-
-def _steps_free(signal: InputSignal, horizon: float) -> InputSignal:
-    k = signal.control_points
-    return dataclasses.replace(signal, interpolation="constant", min_dwell=horizon / (4 * k))
 
 
 #: Family name -> how one input signal of the domain's space becomes the family's.
@@ -56,7 +52,7 @@ FAMILIES: dict[str, Callable[[InputSignal, float], InputSignal]] = {
     "steps-2x": lambda s, _: dataclasses.replace(
         s, control_points=2 * s.control_points, interpolation="constant", min_dwell=None
     ),
-    "steps-free": _steps_free,
+    "steps-free": lambda s, horizon: free_switching_signal(s, horizon, s.control_points),
 }
 
 
@@ -71,6 +67,11 @@ def family_space(space: SearchSpace, family: str) -> SearchSpace:
     )
 
 
+def settings_of(budget: int) -> dict[str, Any]:
+    """What a cell's ``families.json`` records as its settings (a rerun must match them)."""
+    return {"budget": budget, "falsifiers": list(FALSIFIERS)}
+
+
 def attack_cell(domain: Domain, cell: Path, budget: int) -> dict[str, Any]:
     """Attack one cell's ``model.zip`` with every family (module docstring); its record."""
     from stable_baselines3 import PPO
@@ -78,7 +79,7 @@ def attack_cell(domain: Domain, cell: Path, budget: int) -> dict[str, Any]:
     import frarl
 
     model = PPO.load(cell / "model.zip", device="cpu")
-    record: dict[str, Any] = {"settings": {"budget": budget, "falsifiers": list(FALSIFIERS)}}
+    record: dict[str, Any] = {"settings": settings_of(budget)}
     for f, family in enumerate(FAMILIES):
         space = family_space(domain.space(), family)
         members = {}
@@ -112,7 +113,7 @@ def run(
                 progress(f"{cell}: not measured yet, skipped")
                 continue
             path = cell / "families.json"
-            settings = {"budget": budget, "falsifiers": list(FALSIFIERS)}
+            settings = settings_of(budget)
             if path.is_file():
                 record = json.loads(path.read_text(encoding="utf-8"))
                 if record.get("settings") != settings:

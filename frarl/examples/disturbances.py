@@ -79,19 +79,26 @@ def per_step(signal: Any, samples: int) -> np.ndarray:
     return np.pad(values[:samples], (0, max(0, samples - values.size)), mode="edge").copy()
 
 
-def free_switching_steps(space: SearchSpace) -> SearchSpace:
-    """``space``'s box with every input as steps whose switch times are searched too.
+def free_switching_signal(signal: InputSignal, horizon: float, segments: int) -> InputSignal:
+    """``signal``'s bounds as ``segments`` steps whose switch times are searched too.
 
-    Twice the control points of each input, piecewise constant, every segment at least a
-    quarter of an equal one (``min_dwell = horizon / (8 k)`` for ``k`` control points of
-    ``space``): it contains every bang-bang input with ``2 k - 1`` switches or fewer. The
-    initial ranges, bounds and sampling times are ``space``'s.
+    Every segment lasts at least a quarter of an equal one: ``min_dwell = horizon / (4
+    segments)``. It contains every bang-bang input with ``segments - 1`` switches or fewer.
+    """
+    return InputSignal(signal.bounds, segments, "constant", min_dwell=horizon / (4 * segments))
+
+
+def free_switching_steps(space: SearchSpace) -> SearchSpace:
+    """``space``'s box with every input as free-switching steps of twice its control points.
+
+    :func:`free_switching_signal` with ``2 k`` segments for an input of ``k`` control points
+    (``min_dwell = horizon / (8 k)``). The initial ranges, bounds and sampling times are
+    ``space``'s.
     """
     inputs = {
-        name: InputSignal(signal.bounds, 2 * signal.control_points, "constant",
-                          min_dwell=space.horizon / (8 * signal.control_points))
+        name: free_switching_signal(signal, space.horizon, 2 * signal.control_points)
         for name, signal in space.inputs.items()
-    }  # fmt: skip
+    }
     return SearchSpace(
         initial=dict(space.initial), inputs=inputs, horizon=space.horizon, times=space.times
     )
