@@ -330,14 +330,13 @@ class QuadrotorEnv(gym.Env):
     def _signals(self) -> dict[str, float]:
         k = min(self.t, STEPS)
         x, z, vx, vz, theta = (float(v) for v in self.state)
-        thrust = AIRFRAME["m"] * AIRFRAME["g"] * (1.0 + AIRFRAME["thrust_span"] * self.action[0])
         return {
             "x": x,
             "z": z,
             "vx": vx,
             "vz": vz,
             "pitch": theta,
-            "thrust": float(thrust),
+            "thrust": thrust(float(self.action[0])),
             "wind": float(self._wind[k]),
             "updraft": float(self._updraft[k]),
         }
@@ -358,8 +357,13 @@ class QuadrotorEnv(gym.Env):
         return frame
 
 
+def thrust(a_thrust: float) -> float:
+    """The collective thrust ``T = m g (1 + 0.8 a_T)`` (N) the action's first value commands."""
+    return AIRFRAME["m"] * AIRFRAME["g"] * (1.0 + AIRFRAME["thrust_span"] * a_thrust)
+
+
 def derivative(
-    state: Sequence[float], thrust: float, command: float, wind: float, updraft: float
+    state: Sequence[float], force: float, command: float, wind: float, updraft: float
 ) -> tuple[float, float, float, float, float]:
     """The right-hand side of the ODE (module docstring) at ``state = (x, z, v_x, v_z, theta)``."""
     m, g, tau = AIRFRAME["m"], AIRFRAME["g"], AIRFRAME["tau"]
@@ -370,8 +374,8 @@ def derivative(
     return (
         vx,
         vz,
-        (thrust * math.sin(theta) + drag_x) / m,
-        (thrust * math.cos(theta) - m * g + drag_z) / m,
+        (force * math.sin(theta) + drag_x) / m,
+        (force * math.cos(theta) - m * g + drag_z) / m,
         (command - theta) / tau,
     )
 
@@ -383,21 +387,21 @@ def advance(state: np.ndarray, action: np.ndarray, wind: float, updraft: float) 
     numpy arrays of five: a step is some 80 small operations, and numpy's per-call cost
     would be most of the falsifier's simulation time.
     """
-    thrust = AIRFRAME["m"] * AIRFRAME["g"] * (1.0 + AIRFRAME["thrust_span"] * float(action[0]))
+    force = thrust(float(action[0]))
     command = AIRFRAME["max_pitch"] * float(action[1])
     h = DT / SUBSTEPS
     half, sixth = h / 2, h / 6
     s = [float(v) for v in state]
     for _ in range(SUBSTEPS):
-        k1 = derivative(s, thrust, command, wind, updraft)
+        k1 = derivative(s, force, command, wind, updraft)
         k2 = derivative(
-            [a + half * b for a, b in zip(s, k1, strict=True)], thrust, command, wind, updraft
+            [a + half * b for a, b in zip(s, k1, strict=True)], force, command, wind, updraft
         )
         k3 = derivative(
-            [a + half * b for a, b in zip(s, k2, strict=True)], thrust, command, wind, updraft
+            [a + half * b for a, b in zip(s, k2, strict=True)], force, command, wind, updraft
         )
         k4 = derivative(
-            [a + h * b for a, b in zip(s, k3, strict=True)], thrust, command, wind, updraft
+            [a + h * b for a, b in zip(s, k3, strict=True)], force, command, wind, updraft
         )
         s = [
             a + sixth * (b1 + 2 * b2 + 2 * b3 + b4)
