@@ -261,26 +261,19 @@ def test_default_members_are_cross_entropy_and_cma(bowl_problem):
     assert all(n >= p.warmup for n in p.spent)
 
 
+def falsify_cc1(members: str, budget: int, *extra: str) -> int:
+    """``mtlfalsify falsify`` of ARCH-COMP CC1 by a portfolio of ``members`` (its exit code)."""
+    return cli.main(
+        ["falsify", "--no-progress", "--system", "chasing-cars", "--spec",
+         str(SPECS_DIR / "arch" / "CC1.mtl"), "--method", "portfolio", "--option",
+         f"members={members}", "--budget", str(budget), *extra]
+    )  # fmt: skip
+
+
 def test_command_line_portfolio_on_chasing_cars(tmp_path, capsys):
     out = tmp_path / "run"
-    code = cli.main(
-        [
-            "falsify",
-            "--no-progress",
-            "--system",
-            "chasing-cars",
-            "--spec",
-            str(SPECS_DIR / "arch" / "CC1.mtl"),
-            "--method",
-            "portfolio",
-            "--option",
-            """members=["uniform","cross-entropy:samples=20"]""",
-            "--budget",
-            "200",
-            "--no-corners",
-            "--out",
-            str(out),
-        ]
+    code = falsify_cc1(
+        """["uniform","cross-entropy:samples=20"]""", 200, "--no-corners", "--out", str(out)
     )
     assert code == 1
     assert "falsified 1/1 runs" in capsys.readouterr().out
@@ -290,21 +283,6 @@ def test_command_line_portfolio_on_chasing_cars(tmp_path, capsys):
 
 
 def test_command_line_bad_member_exits_2(capsys):
-    code = cli.main(
-        [
-            "falsify",
-            "--no-progress",
-            "--system",
-            "chasing-cars",
-            "--spec",
-            str(SPECS_DIR / "arch" / "CC1.mtl"),
-            "--method",
-            "portfolio",
-            "--option",
-            """members=["uniform","nope"]""",
-            "--budget",
-            "20",
-        ]
-    )
+    code = falsify_cc1("""["uniform","nope"]""", 20)
     assert code == 2
     assert "members[1]: unknown falsifier 'nope'" in capsys.readouterr().err
