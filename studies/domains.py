@@ -109,6 +109,7 @@ def builtin_domains() -> dict[str, Domain]:
         "pendulum": Domain(
             "pendulum", "frarl/Pendulum-v0", pendulum.SPEC_PATH, "upright",
             pendulum.search_space, pendulum.held_out_scenarios,
+            adversary_spaces=pendulum.adversary_spaces,
         ),
         "lane_keeping": Domain(
             "lane_keeping", "frarl/LaneKeeping-v0", lane_keeping.SPEC_PATH, "in_lane",

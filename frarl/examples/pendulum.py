@@ -31,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from frarl.examples.disturbances import free_switching_steps
 from mtlfalsify.errors import ConfigError
 from mtlfalsify.falsify.space import InputSignal, SearchSpace
 
@@ -42,15 +43,30 @@ CONFIG_PATH = Path(__file__).with_name("pendulum.yaml")
 
 
 def search_space(
-    gust_bound: float = 4.5, control_points: int = 6, theta_bound: float = 0.1
+    gust_bound: float = 4.5,
+    control_points: int = 6,
+    theta_bound: float = 0.1,
+    interpolation: str = "pchip",
 ) -> SearchSpace:
     """The falsifier's space: ``theta0`` in +-theta_bound, the gust in +-gust_bound (pchip)."""
     return SearchSpace(
         initial={"theta0": (-theta_bound, theta_bound)},
-        inputs={"gust": InputSignal((-gust_bound, gust_bound), control_points, "pchip")},
+        inputs={"gust": InputSignal((-gust_bound, gust_bound), control_points, interpolation)},
         horizon=STEPS * DT,
         dt=DT,
     )
+
+
+def adversary_spaces() -> list[SearchSpace]:
+    """The spaces a FRARL adversary attacks in turn, all in :func:`search_space`'s box.
+
+    :func:`search_space` (pchip), the same knots as equal steps, and steps with their switch
+    times searched too (12 segments, each at least 5/48 s): the three families of the other
+    two domains. FRARL's pendulum policies trained on pchip alone fell to step gusts that
+    PPO's held (docs/frarl_domains.md, "Scenario families no training saw").
+    """
+    box = search_space()
+    return [box, search_space(interpolation="constant"), free_switching_steps(box)]
 
 
 def _mild_gust(rng: np.random.Generator, amplitude: float) -> np.ndarray:

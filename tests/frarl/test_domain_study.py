@@ -105,15 +105,15 @@ def test_an_unknown_domain_is_exit_2_naming_the_built_in_ones(capsys):
 
 
 def test_steps_to_certificate_is_where_the_callbacks_certificate_first_fired(tmp_path):
-    """A spec nothing violates: every round is clean; round-robin over 3 falsifiers with
-    certify_rounds=1 certifies at the 3rd round (every member clean in the streak).
+    """A spec nothing violates: every round is clean; round-robin over 3 falsifiers on one
+    space with certify_rounds=1 certifies at the 3rd round (every member clean in the streak).
 
     768 steps in iterations of 128, warm-up 192: rounds at 256, 384, 512, 640; the 3rd at 512.
     Training goes on to 768 (equal steps for every method).
     """
     spec = tmp_path / "never.mtl"
     spec.write_text("spec never = G (abs(theta) < 1000)\n", encoding="utf-8")
-    domain = dataclasses.replace(TINY_PENDULUM, spec=spec, spec_name="never")
+    domain = dataclasses.replace(TINY_PENDULUM, spec=spec, spec_name="never", adversary_spaces=None)
     cell = tmp_path / "cell"
     cell.mkdir()
     settings = {"steps": 768, "curve_every": 10_000, "curve_n": 2, "certify_rounds": 1}

@@ -98,3 +98,23 @@ def test_make_vec_env_takes_frarl_colon_id_without_importing_frarl():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "(2, 5)"
+
+
+def test_the_pendulum_adversary_attacks_smooth_equal_step_and_free_step_gusts_of_one_box():
+    """``pendulum.adversary_spaces``: the three families of the other domains, one box, and
+    each a space the env and its spec accept (``check_scenario_env``)."""
+    from frarl.examples import pendulum
+    from mtlfalsify.spec import load
+
+    smooth, stepped, free = pendulum.adversary_spaces()
+    assert smooth.inputs == pendulum.search_space().inputs
+    gust = smooth.inputs["gust"]
+    assert stepped.inputs["gust"].interpolation == "constant"
+    assert stepped.inputs["gust"].control_points == gust.control_points
+    assert free.inputs["gust"].control_points == 2 * gust.control_points
+    assert free.inputs["gust"].min_dwell == pytest.approx(5.0 / 48)
+    assert stepped.inputs["gust"].bounds == free.inputs["gust"].bounds == gust.bounds
+    assert smooth.initial == stepped.initial == free.initial
+    np.testing.assert_array_equal(free.times, smooth.times)
+    spec = load(str(pendulum.SPEC_PATH))
+    frarl.check_scenario_env("frarl/Pendulum-v0", [smooth, stepped, free], spec)
