@@ -643,4 +643,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # The importable module's main: under ``python -m`` this file is ``__main__``, whose Domain
+    # is another class than the ``studies.domains.Domain`` a user's ``module:NAME`` is built of.
+    from studies.domains import main as importable_main
+
+    sys.exit(importable_main())

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,7 @@ TINY = {
 }
 TINY_PENDULUM = dataclasses.replace(domains.builtin_domains()["pendulum"], **TINY)
 TINY_LANE_KEEPING = dataclasses.replace(domains.builtin_domains()["lane_keeping"], **TINY)
+ROOT = Path(__file__).resolve().parents[2]
 FILES = ("model.zip", "train.json", "curve.json", "eval.json")
 
 
@@ -90,6 +93,20 @@ def test_a_trained_cell_without_its_measurement_is_measured_only(tmp_path, capsy
     assert "measuring" in err
     assert (cell / "model.zip").stat().st_mtime_ns == model
     assert (cell / "eval.json").is_file()
+
+
+def test_python_dash_m_takes_a_users_module_name_domain(tmp_path):
+    """``python -m studies.domains --domain module:NAME``: the user's Domain is built of
+    ``studies.domains.Domain``, which under ``-m`` is not ``__main__.Domain``; it is accepted."""
+    assert domains.main(study(tmp_path, "TINY_PENDULUM", "--methods", "ppo", steps=256)) == 0
+    (tmp_path / "pendulum" / "tables.md").unlink()
+    done = subprocess.run(
+        [sys.executable, "-m", "studies.domains", "summarise", "--domain",
+         "tests.frarl.test_domain_study:TINY_PENDULUM", "--out", str(tmp_path)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "| ppo | 1 |" in (tmp_path / "pendulum" / "tables.md").read_text()
 
 
 def test_other_settings_on_an_existing_cell_are_refused_with_exit_2(tmp_path, capsys):
