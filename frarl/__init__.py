@@ -6,6 +6,7 @@ aliases of the same environments)::
     frarl/BA-v0    frarl/BrakingAssist-v0             braking assistance, reward eq. (13)
     frarl/ACC-v0   frarl/AdaptiveCruiseControl-v0     adaptive cruise control, reward eq. (14)
     frarl/Pendulum-v0                                 a gusty inverted pendulum (an example)
+    frarl/SmoothPendulum-v0                           the same, its reward pricing torque changes
     frarl/LaneKeeping-v0                              lane keeping in bends and crosswind (example)
     frarl/Quadrotor-v0                                a quadrotor holding station in wind (example)
 

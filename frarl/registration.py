@@ -49,9 +49,13 @@ STANDSTILL_MODES: tuple[str, ...] = ("reverse", "hold")
 #: Registered ids of the worked examples (not car following) -> entry point.
 EXAMPLE_IDS: dict[str, str] = {
     "frarl/Pendulum-v0": "frarl.examples.pendulum:GustyPendulumEnv",
+    "frarl/SmoothPendulum-v0": "frarl.examples.pendulum:GustyPendulumEnv",
     "frarl/LaneKeeping-v0": "frarl.examples.lane_keeping:LaneKeepingEnv",
     "frarl/Quadrotor-v0": "frarl.examples.quadrotor:QuadrotorEnv",
 }
+
+#: Constructor keywords of the :data:`EXAMPLE_IDS` that are not their class's defaults.
+EXAMPLE_KWARGS: dict[str, dict[str, Any]] = {"frarl/SmoothPendulum-v0": {"rate_penalty": 0.025}}
 
 #: Steps of an example episode.
 EXAMPLE_MAX_STEPS = 100
@@ -102,7 +106,10 @@ def register_envs() -> None:
     for env_id, entry_point in EXAMPLE_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(
-                id=env_id, entry_point=entry_point, max_episode_steps=EXAMPLE_MAX_STEPS
+                id=env_id,
+                entry_point=entry_point,
+                max_episode_steps=EXAMPLE_MAX_STEPS,
+                kwargs=EXAMPLE_KWARGS.get(env_id, {}),
             )
 
 

@@ -1,7 +1,8 @@
 """PPO vs RARL vs FRARL on any scenario-env domain (issue 26 item 3): train, measure, summarise.
 
 A *domain* (:class:`Domain`) is a registered scenario env with its spec, search space and
-held-out test set: ``pendulum`` (frarl/Pendulum-v0), ``lane_keeping``
+held-out test set: ``pendulum`` (frarl/Pendulum-v0), ``smooth_pendulum``
+(frarl/SmoothPendulum-v0, its reward pricing torque changes), ``lane_keeping``
 (frarl/LaneKeeping-v0) and ``quadrotor`` (frarl/Quadrotor-v0) are built in, and ``--domain
 my_pkg.module:NAME`` names any other.
 Each method trains through the public API only: SB3 PPO on ``make_vec_env(...,
@@ -102,12 +103,17 @@ class Domain:
 
 
 def builtin_domains() -> dict[str, Domain]:
-    """The built-in domains: the gusty pendulum, lane keeping and the quadrotor (frarl.examples)."""
+    """The built-in domains of :mod:`frarl.examples`: two pendulums, lane keeping, quadrotor."""
     from frarl.examples import lane_keeping, pendulum, quadrotor
 
     return {
         "pendulum": Domain(
             "pendulum", "frarl/Pendulum-v0", pendulum.SPEC_PATH, "upright",
+            pendulum.search_space, pendulum.held_out_scenarios,
+            adversary_spaces=pendulum.adversary_spaces,
+        ),
+        "smooth_pendulum": Domain(
+            "smooth_pendulum", "frarl/SmoothPendulum-v0", pendulum.SPEC_PATH, "upright",
             pendulum.search_space, pendulum.held_out_scenarios,
             adversary_spaces=pendulum.adversary_spaces,
         ),
@@ -590,7 +596,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("stage", choices=("run", "summarise"))
     parser.add_argument(
-        "--domain", default="lane_keeping", help="pendulum, lane_keeping, quadrotor or module:NAME"
+        "--domain",
+        default="lane_keeping",
+        help="pendulum, smooth_pendulum, lane_keeping, quadrotor or module:NAME",
     )
     parser.add_argument("--methods", nargs="+", default=["ppo", "rarl", "frarl"], choices=METHODS)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5])

@@ -7,11 +7,15 @@ torque ``u * max_torque``; a disturbance torque ``gust(t)`` pushes it. The scena
 
     omega' = (g / l) sin(theta) + (torque + gust) / (m l^2) - damping * omega
 
-Reward per step: ``1 - theta^2 - 0.1 omega^2 - 0.001 u^2``; the episode terminates when
-``|theta| > 1`` rad (fallen) and truncates after 100 steps. Without a scenario, ``reset``
-draws a *naturalistic* one: ``theta0 ~ U(-0.1, 0.1)`` and a gentle gust (a sum of two slow
-sinusoids, amplitude at most ``mild_gust``); :func:`held_out_scenarios` adds rare strong gust
-pulses, the test set of the comparison in ``docs/frarl_library.md``.
+Reward per step: ``1 - theta^2 - 0.1 omega^2 - 0.001 u^2 - rate_penalty (u - u_prev)^2``
+(``u_prev`` the previous step's command, observed); the episode terminates when
+``|theta| > 1`` rad (fallen) and truncates after 100 steps. ``frarl/Pendulum-v0`` has
+``rate_penalty = 0``; ``frarl/SmoothPendulum-v0`` prices command changes with the quadrotor's
+weight (0.025), so that a bang-bang policy chattering at rest pays less than a smooth one.
+Without a scenario, ``reset`` draws a *naturalistic* one: ``theta0 ~ U(-0.1, 0.1)`` and a
+gentle gust (a sum of two slow sinusoids, amplitude at most ``mild_gust``);
+:func:`held_out_scenarios` adds rare strong gust pulses, the test set of the comparison in
+``docs/frarl_library.md``.
 
 The spec (``pendulum.mtl``): ``G (abs(theta) < 0.5)``.
 
@@ -108,6 +112,7 @@ class GustyPendulumEnv(gym.Env):
         max_torque: Torque at ``u = 1``, N m.
         damping: Viscous damping, 1/s.
         mild_gust: Amplitude bound of the naturalistic gusts drawn when no scenario is given.
+        rate_penalty: Weight of the squared change of the command ``u`` in the reward.
         render_mode: None or ``"rgb_array"`` (a 64 x 64 frame of the rod, black on white).
     """
 
@@ -120,12 +125,14 @@ class GustyPendulumEnv(gym.Env):
         max_torque: float = 6.0,
         damping: float = 0.1,
         mild_gust: float = 1.0,
+        rate_penalty: float = 0.0,
         render_mode: str | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"unknown render_mode '{render_mode}' (known: rgb_array)")
         self.render_mode = render_mode
         self.max_torque, self.damping, self.mild_gust = max_torque, damping, mild_gust
+        self.rate_penalty = rate_penalty
         high = np.array([np.pi, 10.0, 10.0], dtype=np.float32)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -182,6 +189,7 @@ class GustyPendulumEnv(gym.Env):
         gust = self._gust[self.t] if self._next_gust is None else self._next_gust
         self._gust[self.t] = gust
         self._next_gust = None
+        change = u - self.torque / self.max_torque
         self.torque = u * self.max_torque
         accel = 10.0 * np.sin(self.theta) + self.torque + gust - self.damping * self.omega
         self.omega += DT * accel
@@ -191,6 +199,7 @@ class GustyPendulumEnv(gym.Env):
         terminated = bool(abs(self.theta) > FALLEN)
         truncated = bool(self.t >= STEPS)
         reward = 1.0 - self.theta**2 - 0.1 * self.omega**2 - 0.001 * u**2
+        reward -= self.rate_penalty * change**2
         return self._obs(), float(reward), terminated, truncated, {"signals": self._signals()}
 
     def _obs(self) -> np.ndarray:

@@ -118,7 +118,8 @@ def test_other_settings_on_an_existing_cell_are_refused_with_exit_2(tmp_path, ca
 
 def test_an_unknown_domain_is_exit_2_naming_the_built_in_ones(capsys):
     assert domains.main(["summarise", "--domain", "pendulm"]) == 2
-    assert "unknown domain 'pendulm' (built in: pendulum, lane_keeping" in capsys.readouterr().err
+    said = "unknown domain 'pendulm' (built in: pendulum, smooth_pendulum, lane_keeping"
+    assert said in capsys.readouterr().err
 
 
 def test_steps_to_certificate_is_where_the_callbacks_certificate_first_fired(tmp_path):

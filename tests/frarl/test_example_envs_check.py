@@ -50,7 +50,12 @@ def episode_flags(env: gym.Env, seed: int = 0) -> list[tuple[type, type]]:
 
 
 @pytest.mark.parametrize(
-    "make", [lambda: gym.make("frarl/Pendulum-v0").unwrapped, lambda: doc_cart()()]
+    "make",
+    [
+        lambda: gym.make("frarl/Pendulum-v0").unwrapped,
+        lambda: gym.make("frarl/SmoothPendulum-v0").unwrapped,
+        lambda: doc_cart()(),
+    ],
 )
 def test_example_envs_pass_both_checkers(make):
     env = make()
@@ -118,3 +123,21 @@ def test_the_pendulum_adversary_attacks_smooth_equal_step_and_free_step_gusts_of
     np.testing.assert_array_equal(free.times, smooth.times)
     spec = load(str(pendulum.SPEC_PATH))
     frarl.check_scenario_env("frarl/Pendulum-v0", [smooth, stepped, free], spec)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "weight"), [("frarl/Pendulum-v0", 0.0), ("frarl/SmoothPendulum-v0", 0.025)]
+)
+def test_the_pendulum_reward_by_hand_and_the_smooth_one_pricing_the_command_change(env_id, weight):
+    """``1 - theta^2 - 0.1 omega^2 - 0.001 u^2 - w (u - u_prev)^2``, by hand over two steps
+    (u = 0.5 from rest, then -0.5: changes 0.5 and -1), semi-implicit Euler in calm air."""
+    env = gym.make(env_id).unwrapped
+    assert env.rate_penalty == weight
+    env.reset(seed=0, options={"scenario": {"theta0": 0.1, "gust": np.zeros(101)}})
+    theta, omega = 0.1, 0.0
+    for u, change in ((0.5, 0.5), (-0.5, -1.0)):
+        _, reward, *_ = env.step(np.array([u], dtype=np.float32))
+        omega += 0.05 * (10.0 * np.sin(theta) + 6.0 * u - 0.1 * omega)
+        theta += 0.05 * omega
+        expected = 1.0 - theta**2 - 0.1 * omega**2 - 0.001 * u**2 - weight * change**2
+        assert reward == pytest.approx(expected, abs=1e-12)
