@@ -130,6 +130,8 @@ class GustyPendulumEnv(gym.Env):
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"unknown render_mode '{render_mode}' (known: rgb_array)")
+        if not (isinstance(rate_penalty, int | float) and 0.0 <= rate_penalty < np.inf):
+            raise ConfigError(f"rate_penalty must be a finite number >= 0, got {rate_penalty!r}")
         self.render_mode = render_mode
         self.max_torque, self.damping, self.mild_gust = max_torque, damping, mild_gust
         self.rate_penalty = rate_penalty

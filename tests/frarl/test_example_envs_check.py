@@ -141,3 +141,12 @@ def test_the_pendulum_reward_by_hand_and_the_smooth_one_pricing_the_command_chan
         theta += 0.05 * omega
         expected = 1.0 - theta**2 - 0.1 * omega**2 - 0.001 * u**2 - weight * change**2
         assert reward == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), "0.1"])
+def test_a_negative_or_non_finite_rate_penalty_is_a_config_error(bad):
+    from frarl.examples import pendulum
+    from mtlfalsify.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="rate_penalty must be a finite number >= 0"):
+        pendulum.GustyPendulumEnv(rate_penalty=bad)
