@@ -106,16 +106,16 @@ def builtin_domains() -> dict[str, Domain]:
     """The built-in domains of :mod:`frarl.examples`: two pendulums, lane keeping, quadrotor."""
     from frarl.examples import lane_keeping, pendulum, quadrotor
 
+    plain_pendulum = Domain(
+        "pendulum", "frarl/Pendulum-v0", pendulum.SPEC_PATH, "upright",
+        pendulum.search_space, pendulum.held_out_scenarios,
+        adversary_spaces=pendulum.adversary_spaces,
+    )  # fmt: skip
     return {
-        "pendulum": Domain(
-            "pendulum", "frarl/Pendulum-v0", pendulum.SPEC_PATH, "upright",
-            pendulum.search_space, pendulum.held_out_scenarios,
-            adversary_spaces=pendulum.adversary_spaces,
-        ),
-        "smooth_pendulum": Domain(
-            "smooth_pendulum", "frarl/SmoothPendulum-v0", pendulum.SPEC_PATH, "upright",
-            pendulum.search_space, pendulum.held_out_scenarios,
-            adversary_spaces=pendulum.adversary_spaces,
+        "pendulum": plain_pendulum,
+        # the same pendulum, spec, spaces and test set; only the env's reward differs
+        "smooth_pendulum": dataclasses.replace(
+            plain_pendulum, name="smooth_pendulum", env_id="frarl/SmoothPendulum-v0"
         ),
         "lane_keeping": Domain(
             "lane_keeping", "frarl/LaneKeeping-v0", lane_keeping.SPEC_PATH, "in_lane",
