@@ -288,6 +288,18 @@ class Spec:
         values = self.robustness_signal(trace)[..., 0]
         return float(values) if values.ndim == 0 else values
 
+    def atom_switches(self, trace: Trace) -> int | NDArray[np.int64]:
+        """How often the spec's atoms change truth value along the trace: an int, or ``(B,)``.
+
+        ``sum over atoms a of #{i >= 1 : [a holds at i] != [a holds at i-1]}``
+        (:meth:`mtlfalsify.semantics.robustness.Monitor.atom_switches`): the falsifiers'
+        tie-break where the robustness is flat.
+        """
+        self.check_signals(trace)
+        with self._locating_errors(trace):
+            switches = self.monitor.atom_switches(trace)
+        return int(switches) if switches.ndim == 0 else switches
+
     def satisfied(self, trace: Trace) -> bool | NDArray[np.bool_]:
         """Whether phi holds at the first sample: a bool, or a ``(B,)`` bool array if batched."""
         verdicts = self.satisfaction_signal(trace)[..., 0]

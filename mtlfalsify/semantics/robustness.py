@@ -23,6 +23,7 @@ array([1., 1., 2.])
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ from numpy.typing import NDArray
 
 from mtlfalsify.semantics import _common
 from mtlfalsify.semantics._common import UNTIL_VARIANTS
-from mtlfalsify.semantics.plan import Plan, PlanNode, as_plan, kernels_for
+from mtlfalsify.semantics.plan import FLIPPED, Plan, PlanNode, as_plan, kernels_for
 from mtlfalsify.semantics.until import until_signal
 from mtlfalsify.semantics.windows import Windows, future_windows, window_reduce
 from mtlfalsify.syntax import ast
@@ -104,6 +105,13 @@ class Monitor:
         self._fused_negations = self.plan.fused  # predicate -> its fused negation
         atoms = [n.formula for n in self.plan.nodes if n.kind in ("predicate", "inset")]
         self._scratch = _common.single_use(atoms)
+        # an atom and its complement (x <= 0, x > 0; a set and "not in" it) change truth
+        # together: one slot per pair
+        atom_slots: dict[ast.Formula, int] = {}
+        for slot, n in enumerate(self.plan.nodes):
+            if n.kind in ("predicate", "inset") and slot not in self._constants:
+                atom_slots.setdefault(_complement_pair(n.formula), slot)
+        self._atom_slots = list(atom_slots.values())
 
     def __repr__(self) -> str:
         return f"Monitor({self.formula!r}, until={self.until!r})"
@@ -119,6 +127,29 @@ class Monitor:
     def satisfaction_signal(self, trace: Trace) -> BoolArray:
         """Boolean semantics at every sample (a predicate holds by its comparison)."""
         return self._run(trace, truth=True) > 0.0
+
+    def atom_switches(self, trace: Trace) -> NDArray[np.int64]:
+        """How often the formula's atoms change truth value along the trace.
+
+        ``s = sum over atoms a of #{i in 1..T-1 : [a holds at i] != [a holds at i-1]}``, over
+        the distinct atoms (predicates and set memberships; ``!(a <= b)`` and ``a > b`` count
+        once), with the Boolean semantics of :meth:`satisfaction_signal`. A spec whose
+        robustness is flat (``abs(gear - 4) < 0.5`` is +-0.5 on every input) ranks nothing, and
+        the falsifiers then rank by ``s`` instead (:mod:`mtlfalsify.falsify.cross_entropy`):
+        a trace whose atoms switch more often exercises more of the formula's cases.
+
+        Returns:
+            int64 ``()`` for a single trace, ``(B,)`` for a batch; 0 for a formula with no
+            atom or a trace of one sample.
+        """
+        trace.require(self.signals)
+        context = _Context(trace, True, self._scratch)
+        switches = np.zeros(self._shape(trace)[:-1], dtype=np.int64)
+        for slot in self._atom_slots:
+            # an atom's instruction reads no register: evaluated alone, in truth mode
+            holds = self._shaped(self._program[slot]([], context), trace) > 0.0
+            switches += np.count_nonzero(holds[..., 1:] != holds[..., :-1], axis=-1)
+        return switches
 
     # ------------------------------------------------------------------ evaluation
 
@@ -295,6 +326,19 @@ def _evaluate_atom(node: ast.Predicate | ast.InSet, ctx: _Context) -> Value:
     shape = np.broadcast_shapes(*(np.shape(c) for c in coordinates), (len(ctx.trace),))
     points = _common.stack_points(coordinates, shape)
     return (_common.set_truth if ctx.truth else _common.set_robustness)(node, points)
+
+
+def _complement_pair(atom: ast.Formula) -> ast.Formula:
+    """One name for an atom and its complement (they change truth together).
+
+    ``a < b`` -> ``a >= b``, ``a <= b`` -> ``a > b``, a ``not in`` set -> its ``in``; any
+    other atom is its own.
+    """
+    if isinstance(atom, ast.Predicate) and atom.op in ("<", "<="):
+        return ast.Predicate(FLIPPED[atom.op], atom.left, atom.right)
+    if isinstance(atom, ast.InSet) and atom.negated:
+        return dataclasses.replace(atom, negated=False)
+    return atom
 
 
 def _full(value: Value, trace: Trace) -> FloatArray:
