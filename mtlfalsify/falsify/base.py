@@ -65,6 +65,11 @@ class Falsifier(ABC):
     #: (:mod:`~mtlfalsify.falsify.corners`) when its ``corners`` is None; ``corners=n`` asks
     #: for one whatever this says.
     corners_by_default: ClassVar[bool] = True
+    #: True for a falsifier that ranks points of equal robustness by their atoms' truth
+    #: changes (:meth:`mtlfalsify.spec.Spec.atom_switches`): :func:`~mtlfalsify.falsify.falsify`
+    #: then computes them, for a spec that has ``atom_switches``, and calls
+    #: :meth:`tell_with_switches` instead of :meth:`tell`.
+    uses_atom_switches: bool = False
 
     def __init__(self, *, seed: Seed = 0) -> None:
         self.seed = seed
@@ -93,6 +98,12 @@ class Falsifier(ABC):
     @abstractmethod
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
         """Report the robustness ``(n,)`` of the ``points`` last returned by :meth:`ask`."""
+
+    def tell_with_switches(
+        self, points: FloatArray, robustness: FloatArray, switches: FloatArray
+    ) -> None:
+        """:meth:`tell`, with each point's atom truth changes ``(n,)`` (ignored here)."""
+        self.tell(points, robustness)
 
     def get_params(self) -> dict[str, Any]:
         """The constructor's keyword parameters and their values, seed excluded."""

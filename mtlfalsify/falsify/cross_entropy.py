@@ -39,17 +39,32 @@ The first round is uniform in every family (the piecewise family starts uniform;
 starts at mean 0.5 and the uniform's standard deviation, 1/sqrt(12)).
 
 Flat rounds (``vertex_probability`` ``q``, 0.5 by default): a round whose samples all have
-the robustness of the old elite ranks nothing, so the fit after it follows arbitrary points
-(the tie rule above). A spec whose robustness takes a few values and the same one on most
-inputs (the ARCH-COMP gear specs AT51-AT54, built on ``0.5 - |gear - k|``) gives such rounds,
-and the search is then a sampler whose hit rate decides everything. After a flat
-round the next round is drawn, instead of from the fit, from the per-coordinate density
-``p(x_j) = (q / 2) (delta_0 + delta_1) + (1 - q) U[0, 1]``: each coordinate at a bound of the
-box with probability ``q``, uniform otherwise, which covers the interior as well as the faces,
-edges and vertices where saturated inputs live. On AT51 instance 1 it violates at 0.25% of
-its samples (uniform: 0.003%), on AT54 at 0.08% (uniform: 0.15%; ``docs/falsification.md``).
-``q = 0`` keeps the fit's samples. A round with any spread in its robustness is fitted and
-sampled as above.
+the robustness of the old elite ranks nothing by robustness. A spec whose robustness takes a
+few values and the same one on most inputs (the ARCH-COMP gear specs AT51-AT54, built on
+``0.5 - |gear - k|``) gives such rounds, and the search is then a sampler whose hit rate
+decides everything. Two things then guide it:
+
+* *The atoms' truth changes.* Points of equal robustness are ranked by how often the spec's
+  atoms change truth value along their trace, more first
+  (:meth:`mtlfalsify.spec.Spec.atom_switches`, which :func:`~mtlfalsify.falsify.falsify`
+  computes for this falsifier): a trace whose gear enters and leaves gear 4 often has more
+  chances to leave it too soon. On AT54 instance 1 a uniform sample with at least 5 gear
+  changes (the top fifth) violates at 1.0 %, against 0.013 % for the rest
+  (``docs/falsification.md``). Robustness still ranks first; the count only breaks its ties.
+* *The faces of the box.* The family gains point masses on the bounds: each coordinate of a
+  sample is, with probability ``w_j``, moved to 0 or 1 (equally likely), which covers the
+  faces, edges and vertices where saturated inputs live (AT51's violations need them:
+  1 in 30,000 uniform samples). ``w_j`` starts at ``q`` and is fitted like the other
+  parameters: ``w_j <- alpha w_j + (1 - alpha) f_j``, ``f_j`` the share of the elite whose
+  coordinate ``j`` sits at a bound.
+
+After a flat round whose points differ in their switch counts, the next round is drawn from
+the fit, each coordinate then moved to a face with probability ``w_j``. After a flat round
+whose switch counts tie too (or that has none: a stand-in spec without ``atom_switches``), the
+elite is arbitrary (the tie rule above) and the next round ignores the fit: each coordinate
+at a bound with probability ``q``, uniform otherwise,
+``p(x_j) = (q / 2) (delta_0 + delta_1) + (1 - q) U[0, 1]``. ``q = 0`` turns both off (the
+fit's samples). A round with any spread in its robustness is fitted and sampled as above.
 """
 
 from __future__ import annotations
@@ -90,6 +105,19 @@ def bounds_or_uniform(rng: np.random.Generator, n: int, dim: int, q: float) -> F
     return points
 
 
+def with_faces(rng: np.random.Generator, points: FloatArray, weights: FloatArray) -> FloatArray:
+    """``points`` with coordinate ``j`` of each moved to 0 or 1 (alike) with probability ``w_j``.
+
+    The point masses on the faces of the module docstring: a sample ``x`` of the fit becomes
+    ``x'_j = b_j`` (``b_j`` 0 or 1, each with probability 1/2) with probability ``w_j``, else
+    ``x_j``.
+    """
+    at_bound = rng.random(points.shape) < weights
+    bounds = rng.integers(0, 2, points.shape).astype(np.float64)
+    moved: FloatArray = np.where(at_bound, bounds, points)
+    return moved
+
+
 class CrossEntropy(Falsifier):
     """The cross-entropy method over [0, 1]^d (module docstring).
 
@@ -107,12 +135,19 @@ class CrossEntropy(Falsifier):
         patience: Rounds without a new least robustness after which the search restarts
             from the first round's distribution (0: never).
         vertex_probability: After a flat round (its samples and the old elite all equally
-            robust), the probability that a coordinate of the next round's samples sits at a
-            bound of the box, the others uniform (module docstring); 0: sample the fit.
+            robust), the probability ``q`` that a coordinate of the next round's samples sits
+            at a bound of the box: the first value of the fitted face weights ``w_j``, and
+            the fixed one of the uniform draws after a round whose switch counts tie too
+            (module docstring); 0: sample the fit.
         seed: See :class:`~mtlfalsify.falsify.base.Falsifier`.
+
+    Attributes:
+        face_weights: ``w_j``, each coordinate's probability of a bound after a flat round
+            whose points differ in their switch counts (after :meth:`reset`).
     """
 
     name = "cross-entropy"
+    uses_atom_switches = True
 
     def __init__(
         self,
@@ -178,17 +213,27 @@ class CrossEntropy(Falsifier):
         self.mean = np.full(self.dim, 0.5)
         self.std = np.full(self.dim, 1.0 / math.sqrt(12.0))
         self._first_round = True
-        self._flat = False  # the last round told tied with the old elite: nothing to rank
+        self._flat = False  # the last round told tied with the old elite in robustness
+        self._ranked = False  # ... and its switch counts differ: the elite is not arbitrary
         self._elite = np.empty((0, self.dim))
         self._elite_rho = np.empty(0)
+        self._elite_switches = np.empty(0)
+        self.face_weights = np.full(self.dim, float(self.vertex_probability))
 
     def ask(self, n: int) -> FloatArray:
         """``n`` points from the current distribution (uniform in the first round).
 
-        After a flat round: the vertex-or-uniform density of the module docstring.
+        After a flat round: the fit with the face weights, or the vertex-or-uniform density
+        where the switch counts tied too (module docstring).
         """
         if self._flat and self.vertex_probability > 0:
+            if self._ranked:
+                return with_faces(self.rng, self._sample_fit(n), self.face_weights)
             return bounds_or_uniform(self.rng, n, self.dim, self.vertex_probability)
+        return self._sample_fit(n)
+
+    def _sample_fit(self, n: int) -> FloatArray:
+        """``n`` points of the fitted family (uniform cells in the first round)."""
         if self._first_round or self.family == "piecewise":
             return self._sample_piecewise(n)
         if self.family == "gaussian":
@@ -220,12 +265,25 @@ class CrossEntropy(Falsifier):
         return clipped
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
-        """Fit both families to the elite of this round and smooth toward the old fit.
+        """:meth:`tell_with_switches` with no switch counts: ties go to the newest points."""
+        self.tell_with_switches(points, robustness, np.zeros(len(np.atleast_1d(robustness))))
 
-        After the fit, a round that leaves the least robustness where it was counts toward
-        ``patience``; at ``patience`` such rounds in a row the search restarts.
+    def tell_with_switches(
+        self, points: FloatArray, robustness: FloatArray, switches: FloatArray
+    ) -> None:
+        """Fit both families and the face weights to the elite and smooth toward the old fit.
+
+        The elite is the least robust, ties broken by more atom ``switches`` (module
+        docstring), then by this round before the old elite. After the fit, a round that
+        leaves the least robustness where it was counts toward ``patience``; at ``patience``
+        such rounds in a row the search restarts.
         """
         p, rho = check_told(points, robustness, self.dim)
+        counts_told = np.asarray(switches, dtype=np.float64).reshape(-1)
+        if counts_told.shape != rho.shape or np.isnan(counts_told).any():
+            raise ConfigError(
+                f"tell() needs one switch count per point ({rho.size}), got {counts_told.shape}"
+            )
         self._told_rounds += 1
         round_best = float(rho.min())
         improved = round_best < self._best
@@ -234,13 +292,15 @@ class CrossEntropy(Falsifier):
         if self.keep_elite:  # the new round first: it wins ties against the old elite
             p = np.concatenate([p, self._elite])
             rho = np.concatenate([rho, self._elite_rho])
-        # on a flat stretch (a spec whose robustness is +-c until violated) the elite is then
-        # the newest samples and the fit follows them, where the old elite first would keep
+            counts_told = np.concatenate([counts_told, self._elite_switches])
+        # on a flat stretch (a spec whose robustness is +-c until violated) with tied switch
+        # counts the elite is then the newest samples, where the old elite first would keep
         # the first points drawn forever and collapse the distribution onto them
         flat = bool(rho.min() == rho.max())  # nothing to rank: the round and the old elite tie
-        order = np.argsort(rho, kind="stable")[:n_elite]
+        order = np.lexsort((-counts_told, rho))[:n_elite]  # stable: arrival order last
         elite = p[order]
         self._elite, self._elite_rho = elite, rho[order]
+        self._elite_switches = counts_told[order]
         a = self.smoothing
         cell = np.minimum((elite * self.cells).astype(np.int64), self.cells - 1)
         counts = np.zeros((self.dim, self.cells))
@@ -249,8 +309,11 @@ class CrossEntropy(Falsifier):
         self.mean = a * self.mean + (1 - a) * elite.mean(axis=0)
         elite_std = elite.std(axis=0) if n_elite > 1 else np.zeros(self.dim)
         self.std = np.maximum(a * self.std + (1 - a) * elite_std, self.min_std)
+        on_face = ((elite == 0.0) | (elite == 1.0)).mean(axis=0)
+        self.face_weights = a * self.face_weights + (1 - a) * on_face
         self._first_round = False
         self._flat = flat
+        self._ranked = bool(counts_told.min() < counts_told.max())
         self._stalled = 0 if improved else self._stalled + 1
         if self.patience and self._stalled >= self.patience:
             self.restart_rounds.append(self._told_rounds)

@@ -127,6 +127,8 @@ class Portfolio(Falsifier):
                 falsifier.reset(self.dim, int(seed))
             except ConfigError as error:
                 raise ConfigError(f"portfolio: member '{falsifier.name}': {error}") from None
+        #: whether any member ranks ties by atom switches: falsify() then computes them
+        self.uses_atom_switches = any(f.uses_atom_switches for f in self._falsifiers)
         self.choices: list[int] = []
         self.spent = [0] * k
         self.levels = [math.inf] * k
@@ -140,11 +142,25 @@ class Portfolio(Falsifier):
 
     def tell(self, points: FloatArray, robustness: FloatArray) -> None:
         """Tell the playing member its points; rank it again and choose the next member."""
+        self._tell(points, robustness, None)
+
+    def tell_with_switches(
+        self, points: FloatArray, robustness: FloatArray, switches: FloatArray
+    ) -> None:
+        """:meth:`tell`, the atom switch counts passed on to a member that ranks by them."""
+        self._tell(points, robustness, switches)
+
+    def _tell(
+        self, points: FloatArray, robustness: FloatArray, switches: FloatArray | None
+    ) -> None:
         if self._playing is None:
             raise ConfigError("portfolio: tell() without a preceding ask()")
         i, self._playing = self._playing, None
         p, rho = check_told(points, robustness, self.dim)
-        self._falsifiers[i].tell(p, rho)
+        if switches is None:
+            self._falsifiers[i].tell(p, rho)
+        else:
+            self._falsifiers[i].tell_with_switches(p, rho, switches)
         self.levels[i] = min(self.levels[i], float(np.quantile(finite(rho), self.quantile)))
         self.choices.append(i)
         self.spent[i] += len(rho)

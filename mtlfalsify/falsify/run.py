@@ -232,9 +232,12 @@ def falsify(
         traces = system.simulate(x0, inputs, space.times)
         tock = time.perf_counter()
         rho = _robustness(spec, traces, len(points))
+        switches = None if in_phase else _atom_switches(falsifier, spec, traces, len(points))
         simulation_time += tock - tick
         robustness_time += time.perf_counter() - tock
-        if not in_phase:
+        if switches is not None:
+            falsifier.tell_with_switches(points, rho, switches)
+        elif not in_phase:
             falsifier.tell(points, rho)
         i = int(np.argmin(rho))
         if best_point is None or rho[i] < best_rho:
@@ -299,6 +302,22 @@ def _robustness(spec: RobustnessSpec, traces: Trace, n: int) -> FloatArray:
     if np.isnan(rho).any():
         raise ConfigError("spec.robustness returned NaN")
     return rho
+
+
+def _atom_switches(
+    falsifier: Falsifier, spec: RobustnessSpec, traces: Trace, n: int
+) -> FloatArray | None:
+    """Each trace's atom truth changes, for a falsifier that ranks ties by them, else None.
+
+    None too for a spec without ``atom_switches`` (a stand-in that gives robustness only).
+    """
+    count = getattr(spec, "atom_switches", None)
+    if not falsifier.uses_atom_switches or not callable(count):
+        return None
+    switches = np.asarray(count(traces), dtype=np.float64).reshape(-1)
+    if switches.size != n:
+        raise ConfigError(f"spec.atom_switches returned {switches.size} values for {n} traces")
+    return switches
 
 
 def _with_inputs(trace: Trace, inputs: Mapping[str, FloatArray], i: int) -> Trace:
