@@ -251,20 +251,68 @@ def frarl_callback(
         def _on_step(self) -> bool:
             return True  # past the certificate too: the study compares equal steps
 
-    spaces = domain.adversary_spaces() if domain.adversary_spaces else domain.space()
     return Watched(
-        str(domain.spec), spaces, spec_name=domain.spec_name,
-        method=list(PORTFOLIO) if method == "frarl" else "cross-entropy",
+        str(domain.spec), _adversary_spaces(domain, method), spec_name=domain.spec_name,
+        method=_adversary_falsifiers(method),
         warmup_steps=steps // 4, seed=seed, log_csv=log, certify_rounds=certify, **domain.frarl,
     )  # fmt: skip
 
 
+def _adversary_spaces(domain: Domain, method: str) -> list[Any]:
+    """The search spaces a method's adversary attacks: FRARL's rounds, RARL's actions, none."""
+    if method.startswith("frarl"):
+        return domain.adversary_spaces() if domain.adversary_spaces else [domain.space()]
+    return [domain.space()] if method == "rarl" else []
+
+
+def _adversary_falsifiers(method: str) -> list[str] | str:
+    """FRARL's falsifiers: the portfolio (``frarl``) or cross-entropy alone (``frarl-ce``)."""
+    return list(PORTFOLIO) if method == "frarl" else "cross-entropy"
+
+
+def training_settings(domain: Domain, method: str, args: argparse.Namespace) -> dict[str, Any]:
+    """What a cell's training depends on, recorded in ``train.json`` and checked on a rerun.
+
+    The step counts, the env id and, for the methods with an adversary, its search spaces
+    (each input's bounds, knots and interpolation, the initial-state bounds, the horizon and
+    sample count) and FRARL's falsifiers: a rerun after any of them changed is refused
+    instead of reusing a cell trained otherwise. A cell recorded before a key existed has no
+    value for it and is accepted (``_settled``).
+    """
+    settings: dict[str, Any] = {
+        "steps": args.steps, "curve_every": args.curve_every, "curve_n": args.curve_n,
+        "certify_rounds": args.certify_rounds, "env_id": domain.env_id,
+    }  # fmt: skip
+    spaces = _adversary_spaces(domain, method)
+    if spaces:
+        settings["adversary_spaces"] = [_space_summary(space) for space in spaces]
+    if method.startswith("frarl"):
+        settings["adversary_falsifiers"] = _adversary_falsifiers(method)
+    return settings
+
+
+def _space_summary(space: Any) -> dict[str, Any]:
+    """A search space as JSON values (what the adversary searches), comparable after a reload."""
+    summary = {
+        "initial": {name: list(bounds) for name, bounds in space.initial.items()},
+        "inputs": {
+            name: {**dataclasses.asdict(signal), "bounds": list(signal.bounds)}
+            for name, signal in space.inputs.items()
+        },
+        "horizon": float(space.horizon),
+        "samples": len(space.times),
+    }
+    loaded: dict[str, Any] = json.loads(json.dumps(summary))
+    return loaded
+
+
 def train_cell(
-    domain: Domain, method: str, seed: int, cell: Path, settings: dict[str, int]
+    domain: Domain, method: str, seed: int, cell: Path, settings: dict[str, Any]
 ) -> dict[str, Any]:
     """Train one cell, save ``model.zip``, ``curve.json`` and ``train.json``; return the record.
 
-    ``settings``: ``steps``, ``curve_every``, ``curve_n``, ``certify_rounds`` (recorded).
+    ``settings``: :func:`training_settings` (``steps``, ``curve_every``, ``curve_n``,
+    ``certify_rounds`` are read; all are recorded).
     """
     import torch
     from stable_baselines3 import PPO
@@ -344,7 +392,7 @@ def portfolio_attack(
     }
 
 
-def measure_cell(domain: Domain, cell: Path, settings: dict[str, int]) -> dict[str, Any]:
+def measure_cell(domain: Domain, cell: Path, settings: dict[str, Any]) -> dict[str, Any]:
     """Measure a trained cell (module docstring) and write ``eval.json``.
 
     ``settings``: the training ones and ``test``, ``falsify_runs``, ``falsify_budget``. The
@@ -376,8 +424,7 @@ def run_cell(domain: Domain, method: str, seed: int, args: argparse.Namespace) -
         progress(f"skip {exc}")
         return "busy"
     try:
-        trained = {"steps": args.steps, "curve_every": args.curve_every, "curve_n": args.curve_n,
-                   "certify_rounds": args.certify_rounds}  # fmt: skip
+        trained = training_settings(domain, method, args)
         measured = {"test": args.test, "falsify_runs": args.falsify_runs,
                     "falsify_budget": args.falsify_budget}  # fmt: skip
         if _settled(cell / "eval.json", {**trained, **measured}):
@@ -400,8 +447,10 @@ def run_cell(domain: Domain, method: str, seed: int, args: argparse.Namespace) -
         lock.release()
 
 
-def _settled(path: Path, settings: dict[str, int]) -> bool:
+def _settled(path: Path, settings: dict[str, Any]) -> bool:
     """Whether ``path`` exists, written with ``settings`` (a cell of other settings is refused).
+
+    A setting the file does not record (written before it existed) counts as equal.
 
     Raises:
         ConfigError: The file records other values of some setting (name, both values).
@@ -411,7 +460,7 @@ def _settled(path: Path, settings: dict[str, int]) -> bool:
     recorded = json.loads(path.read_text(encoding="utf-8")).get("settings", {})
     differ = {k: (recorded.get(k), v) for k, v in settings.items() if recorded.get(k, v) != v}
     if differ:
-        said = ", ".join(f"{k}: {a} there, {b} asked" for k, (a, b) in differ.items())
+        said = ", ".join(f"{k}: {a!s:.60} there, {b!s:.60} asked" for k, (a, b) in differ.items())
         raise ConfigError(f"{path}: written with other settings ({said}); use another --out")
     return True
 

@@ -116,6 +116,34 @@ def test_other_settings_on_an_existing_cell_are_refused_with_exit_2(tmp_path, ca
     assert "steps: 256 there, 512 asked" in capsys.readouterr().err
 
 
+# the same domain (and cell folders), its FRARL adversary attacking the measured space alone
+TINY_PENDULUM_ONE_SPACE = dataclasses.replace(TINY_PENDULUM, adversary_spaces=None)
+
+
+def test_a_cell_trained_against_another_adversary_is_refused_and_an_old_record_accepted(
+    tmp_path, capsys
+):
+    args = study(tmp_path, "TINY_PENDULUM", "--methods", "frarl", steps=256)
+    assert domains.main(args) == 0
+    cell = tmp_path / "pendulum" / "frarl" / "seed_0"
+    recorded = json.loads((cell / "train.json").read_text())["settings"]
+    assert recorded["env_id"] == "frarl/Pendulum-v0"
+    assert recorded["adversary_falsifiers"] == list(domains.PORTFOLIO)
+    assert len(recorded["adversary_spaces"]) == len(TINY_PENDULUM.adversary_spaces())
+    one_space = study(tmp_path, "TINY_PENDULUM_ONE_SPACE", "--methods", "frarl", steps=256)
+    assert domains.main(one_space) == 2
+    assert "adversary_spaces: [{" in capsys.readouterr().err
+    # a cell recorded before the adversary was: accepted, nothing retrained
+    for name in ("train.json", "eval.json"):
+        record = json.loads((cell / name).read_text())
+        for key in ("env_id", "adversary_spaces", "adversary_falsifiers"):
+            del record["settings"][key]
+        (cell / name).write_text(json.dumps(record))
+    capsys.readouterr()
+    assert domains.main(one_space) == 0
+    assert "training" not in capsys.readouterr().err
+
+
 def test_an_unknown_domain_is_exit_2_naming_the_built_in_ones(capsys):
     assert domains.main(["summarise", "--domain", "pendulm"]) == 2
     said = "unknown domain 'pendulm' (built in: pendulum, smooth_pendulum, lane_keeping"
