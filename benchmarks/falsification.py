@@ -273,31 +273,55 @@ SAMPLERS = {
 }
 
 
-def hit_rates(system_name, specs, samples=30_000, instance=1, seed=1, chunk=2000):
+def hit_rates(system_name, specs, samples=30_000, instance=1, seed=1, chunk=2000, samplers=None):
     """Share of each sampler's points that violate each spec (no search: rho < 0 per sample).
 
     On a spec whose robustness is flat until violated (AT51-AT54), a falsifier is a sampler
-    and this share is its chance per simulation. Every sampler draws from its own
-    ``default_rng(seed)`` in chunks of ``chunk`` points.
+    and this share is its chance per simulation. Also the share among the fifth of the points
+    whose atoms change truth most often (``Spec.atom_switches``, at or above its 80%
+    quantile), against the rest: what cross-entropy's tie-break by switch counts can gain.
+    Every sampler draws from its own ``default_rng(seed)`` in chunks of ``chunk`` points.
     """
     system = SYSTEMS[system_name][0]()
     space = system.default_search_space(instance=instance)
     loaded = {name: load(SPECS_DIR / "arch" / f"{name}.mtl") for name in specs}
     print(f"hit rates of {samples} samples, instance {instance}, seed {seed}")
-    print(f"{'sampler':<32} " + " ".join(f"{name:>8}" for name in specs))
+    header = " ".join(f"{name + ' all / top fifth / rest':>31}" for name in specs)
+    print(f"{'sampler':<32} {header}")
     rows = []
-    for sampler, sample in SAMPLERS.items():
+    for sampler in samplers or SAMPLERS:
+        sample = SAMPLERS[sampler]
         rng = np.random.default_rng(seed)
-        hits = dict.fromkeys(specs, 0)
+        violated = {name: [] for name in specs}
+        switches = {name: [] for name in specs}
         for start in range(0, samples, chunk):
             x0, inputs = space.decode(sample(rng, min(chunk, samples - start), space.dim))
             traces = system.simulate(x0, inputs, space.times)
             for name, spec in loaded.items():
-                hits[name] += int((np.asarray(spec.robustness(traces)) < 0).sum())
-        rows.append({"sampler": sampler, "samples": samples, "violations": hits})
-        shares = " ".join(f"{100 * hits[name] / samples:>7.2f}%" for name in specs)
-        print(f"{sampler:<32} {shares}", flush=True)
+                violated[name].append(np.asarray(spec.robustness(traces)) < 0)
+                switches[name].append(np.asarray(spec.atom_switches(traces)))
+        row = {"sampler": sampler, "samples": samples, "violations": {}, "top_fifth": {}}
+        cells = []
+        for name in specs:
+            hit, count = np.concatenate(violated[name]), np.concatenate(switches[name])
+            top = count >= np.quantile(count, 0.8)
+            row["violations"][name] = int(hit.sum())
+            row["top_fifth"][name] = {
+                "threshold": float(np.quantile(count, 0.8)),
+                "samples": int(top.sum()),
+                "violations": int(hit[top].sum()),
+                "rest_violations": int(hit[~top].sum()),
+            }
+            parts = ((hit, 8), (hit[top], 9), (hit[~top], 9))
+            cells.append(" ".join(_share(h, width) for h, width in parts))
+        rows.append(row)
+        print(f"{sampler:<32} " + " ".join(f"{c:>31}" for c in cells), flush=True)
     return rows
+
+
+def _share(hits, width):
+    """``hits``' share of True as a percentage ``width`` wide, ``-`` for no samples."""
+    return f"{100 * hits.mean():>{width}.3f}%" if hits.size else f"{'-':>{width + 1}}"
 
 
 def throughput(system_name, batch=2000, seed=0):
@@ -338,6 +362,9 @@ def main(argv=None):
         "--hit-rates", action="store_true", help="only the samplers' violation rates (--specs)"
     )
     parser.add_argument("--samples", type=int, default=30_000, help="per sampler (--hit-rates)")
+    parser.add_argument(
+        "--samplers", nargs="+", choices=list(SAMPLERS), help="--hit-rates: these (default: all)"
+    )
     parser.add_argument("--out", metavar="JSON", help="where the JSON goes (default: results/)")
     parser.add_argument(
         "--compare",
@@ -365,7 +392,9 @@ def main(argv=None):
         return 0
     if args.hit_rates:
         default = ("AT51", "AT52", "AT53", "AT54") if args.system == "at" else SPECS
-        rows = hit_rates(args.system, args.specs or list(default), samples=args.samples)
+        rows = hit_rates(
+            args.system, args.specs or list(default), samples=args.samples, samplers=args.samplers
+        )
         stem = "falsification" if args.system == "cc" else f"falsification_{args.system}"
         path = Path(args.out or RESULTS / f"{stem}_hit_rates.json")
         text = json.dumps({**meta, "command": rerun, "instance": 1, "rows": rows}, indent=2)
