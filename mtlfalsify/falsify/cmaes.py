@@ -38,6 +38,13 @@ searching. cma's own criteria are sized for unlimited budgets (its stagnation te
 1,500 simulations is 150 generations of 10): a run stuck on a plateau (CC4's robustness 1.7 of
 nearly constant inputs) otherwise never restarts.
 
+**Ties** (a flat robustness: AT51-AT54's gear predicates are +-0.5 on nearly every input)
+are ranked by the atoms' truth changes along each trace, more first
+(:meth:`mtlfalsify.spec.Spec.atom_switches`, as cross-entropy's elite): samples whose ranked
+values are equal get ``f - (eps / 2) (s - min s) / (max s - min s)``, ``eps`` below the least
+gap between distinct values, so the order of distinct values never changes and CMA-ES, which
+uses only the ranking to adapt, sees a slope where the robustness has none.
+
 Install with ``pip install mtlfalsify[optimizers]`` (or ``pip install cma``).
 """
 
@@ -77,6 +84,23 @@ def clip_penalty(raw: FloatArray, robustness: FloatArray) -> FloatArray:
     return penalty
 
 
+def break_ties(values: FloatArray, switches: FloatArray) -> FloatArray:
+    """``values`` with equal ones ordered by more ``switches`` (module docstring, "Ties").
+
+    ``values - (eps / 2) (s - min s) / (max s - min s)`` with ``eps`` the least gap between
+    distinct values (``1e-9 max(1, max |v|)`` when every value is equal, and no larger): the
+    order of distinct values is kept, and equal values fall in the order of their counts.
+    """
+    span = float(switches.max() - switches.min()) if switches.size else 0.0
+    if span == 0.0:
+        return values
+    distinct = np.unique(values)
+    scale = 1e-9 * max(1.0, float(np.abs(values).max()))
+    eps = min(float(np.diff(distinct).min()), scale) if distinct.size > 1 else scale
+    broken: FloatArray = values - 0.5 * eps * (switches - switches.min()) / span
+    return broken
+
+
 class CMAES(Falsifier):
     """CMA-ES with IPOP restarts over the unit box (module docstring).
 
@@ -93,6 +117,7 @@ class CMAES(Falsifier):
     """
 
     name = "cma"
+    uses_atom_switches = True
 
     def __init__(
         self,
@@ -143,7 +168,7 @@ class CMAES(Falsifier):
         }
         self._es = self._cma.CMAEvolutionStrategy(mean, self.sigma0, options)
         self._asked: list[FloatArray] = []
-        self._told: list[tuple[FloatArray, float]] = []
+        self._told: list[tuple[FloatArray, float, float]] = []
         self._run_best = np.inf
         self._stalled = 0
 
@@ -168,14 +193,26 @@ class CMAES(Falsifier):
 
         A completed generation may end the run (restart: module docstring).
         """
+        self.tell_with_switches(points, robustness, np.zeros(len(np.atleast_1d(robustness))))
+
+    def tell_with_switches(
+        self, points: FloatArray, robustness: FloatArray, switches: FloatArray
+    ) -> None:
+        """:meth:`tell`, ties of the ranked values broken by more atom ``switches``."""
         _, rho = check_told(points, robustness, self.dim)
-        self._told += list(zip(self._pending, rho.tolist(), strict=True))
+        counts = np.asarray(switches, dtype=np.float64).reshape(-1)
+        if counts.shape != rho.shape or not np.isfinite(counts).all():
+            raise ConfigError(
+                f"tell() needs one switch count per point ({rho.size}), got {counts.shape}"
+            )
+        self._told += list(zip(self._pending, rho.tolist(), counts.tolist(), strict=True))
         if not self._asked:
-            xs, fs = zip(*self._told, strict=True)
+            xs, fs, ss = zip(*self._told, strict=True)
             raw, values = np.array(xs), np.array(fs)
             ranked = finite(values)
             if self.boundary == "clip":
                 ranked = ranked + clip_penalty(raw, values)
+            ranked = break_ties(ranked, np.array(ss))
             self._es.tell(list(xs), ranked.tolist())
             self._told = []
             least = float(values.min())

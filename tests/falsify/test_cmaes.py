@@ -105,3 +105,45 @@ def test_same_seed_same_proposals(boundary):
     a, b, c = (_asked(boundary, 4, seed) for seed in (3, 3, 4))
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_break_ties_orders_equal_values_by_switches_and_keeps_every_other_order():
+    from mtlfalsify.falsify.cmaes import break_ties
+
+    values = np.array([0.5, 0.5, 0.5, 0.2, 0.2, 0.5 + 1e-12])
+    switches = np.array([1.0, 7.0, 3.0, 0.0, 9.0, 100.0])
+    broken = break_ties(values, switches)
+    # distinct values keep their order; equal ones go by more switches first
+    assert list(np.argsort(broken, kind="stable")) == [4, 3, 1, 2, 0, 5]
+    assert np.abs(broken - values).max() <= 0.5e-12 + 1e-18
+    np.testing.assert_array_equal(break_ties(values, np.full(6, 4.0)), values)  # no spread
+    flat = break_ties(np.full(3, 0.5), np.array([0.0, 2.0, 1.0]))
+    assert list(np.argsort(flat)) == [1, 2, 0]
+    assert np.abs(flat - 0.5).max() <= 1e-9
+
+
+def test_a_flat_generation_reaches_cma_ranked_by_switches(monkeypatch):
+    opt = make_falsifier("cma", {"population": 4}, seed=0)
+    opt.reset(dim=2)
+    told = {}
+    monkeypatch.setattr(opt._es, "tell", lambda xs, fs: told.update(fs=fs))
+    points = opt.ask(4)
+    opt.tell_with_switches(points, np.full(4, 0.5), np.array([0.0, 5.0, 2.0, 5.0]))
+    assert list(np.argsort(told["fs"], kind="stable")) == [1, 3, 2, 0]
+    with pytest.raises(ConfigError, match="one switch count per point"):
+        opt.tell_with_switches(opt.ask(4), np.ones(4), np.ones(2))
+
+
+def test_the_switch_count_leads_cma_to_a_flat_needle():
+    from mtlfalsify import parse
+    from mtlfalsify.falsify import falsify
+    from tests.falsify.test_atom_switches import NEEDLE_SPACE, Needle, RobustnessOnly
+
+    spec = parse("G (z < 0.5 -> y < 2)")  # robustness 1 everywhere but at the needle
+    for seed in range(3):
+        assert falsify(Needle(), spec, NEEDLE_SPACE, method="cma", budget=400, seed=seed).falsified
+    blind = [
+        falsify(Needle(), RobustnessOnly(spec), NEEDLE_SPACE, method="cma", budget=400, seed=s)
+        for s in range(3)
+    ]
+    assert sum(r.falsified for r in blind) <= 1
