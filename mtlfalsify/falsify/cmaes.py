@@ -42,8 +42,10 @@ nearly constant inputs) otherwise never restarts.
 are ranked by the atoms' truth changes along each trace, more first
 (:meth:`mtlfalsify.spec.Spec.atom_switches`, as cross-entropy's elite): samples whose ranked
 values are equal get ``f - (eps / 2) (s - min s) / (max s - min s)``, ``eps`` below the least
-gap between distinct values, so the order of distinct values never changes and CMA-ES, which
-uses only the ranking to adapt, sees a slope where the robustness has none.
+gap between distinct values, so the order of distinct values never changes (a value no other
+equals is told as it is) and CMA-ES, which uses only the ranking to adapt, sees a slope where
+the robustness has none. On AT51 instance 1 (seeds 0..39 and 100..139) cma alone falsified
+49 of 80 runs with it and 33 without; on AT54 instance 1 69 and 73 (docs/falsification.md).
 
 Install with ``pip install mtlfalsify[optimizers]`` (or ``pip install cma``).
 """
@@ -87,17 +89,20 @@ def clip_penalty(raw: FloatArray, robustness: FloatArray) -> FloatArray:
 def break_ties(values: FloatArray, switches: FloatArray) -> FloatArray:
     """``values`` with equal ones ordered by more ``switches`` (module docstring, "Ties").
 
-    ``values - (eps / 2) (s - min s) / (max s - min s)`` with ``eps`` the least gap between
-    distinct values (``1e-9 max(1, max |v|)`` when every value is equal, and no larger): the
-    order of distinct values is kept, and equal values fall in the order of their counts.
+    Each value some other one equals becomes ``v - (eps / 2) (s - min s) / (max s - min s)``,
+    ``eps`` the least gap between distinct values and at most ``1e-9 max(1, max |v|)``; a
+    value no other equals is kept exactly. The order of distinct values is kept, and equal
+    values fall in the order of their counts.
     """
+    distinct, inverse, count = np.unique(values, return_inverse=True, return_counts=True)
+    tied = count[inverse] > 1
     span = float(switches.max() - switches.min()) if switches.size else 0.0
-    if span == 0.0:
-        return values
-    distinct = np.unique(values)
+    if span == 0.0 or not tied.any():
+        return values  # nothing to break: cma is told exactly the values
     scale = 1e-9 * max(1.0, float(np.abs(values).max()))
     eps = min(float(np.diff(distinct).min()), scale) if distinct.size > 1 else scale
-    broken: FloatArray = values - 0.5 * eps * (switches - switches.min()) / span
+    broken: FloatArray = values.copy()
+    broken[tied] -= 0.5 * eps * (switches[tied] - switches.min()) / span
     return broken
 
 

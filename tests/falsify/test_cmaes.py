@@ -116,7 +116,10 @@ def test_break_ties_orders_equal_values_by_switches_and_keeps_every_other_order(
     # distinct values keep their order; equal ones go by more switches first
     assert list(np.argsort(broken, kind="stable")) == [4, 3, 1, 2, 0, 5]
     assert np.abs(broken - values).max() <= 0.5e-12 + 1e-18
+    assert broken[5] == values[5]  # a value no other equals is kept exactly
     np.testing.assert_array_equal(break_ties(values, np.full(6, 4.0)), values)  # no spread
+    distinct = np.array([3.0, 1.0, 2.0])
+    np.testing.assert_array_equal(break_ties(distinct, np.array([0.0, 5.0, 9.0])), distinct)
     flat = break_ties(np.full(3, 0.5), np.array([0.0, 2.0, 1.0]))
     assert list(np.argsort(flat)) == [1, 2, 0]
     assert np.abs(flat - 0.5).max() <= 1e-9
