@@ -44,8 +44,8 @@ are ranked by the atoms' truth changes along each trace, more first
 values are equal get ``f - (eps / 2) (s - min s) / (max s - min s)``, ``eps`` below the least
 gap between distinct values, so the order of distinct values never changes (a value no other
 equals is told as it is) and CMA-ES, which uses only the ranking to adapt, sees a slope where
-the robustness has none. On AT51 instance 1 (seeds 0..39 and 100..139) cma alone falsified
-49 of 80 runs with it and 33 without; on AT54 instance 1 69 and 73 (docs/falsification.md).
+the robustness has none. On AT51 instance 1 cma alone falsifies 25 of 40 runs with it and
+18 without, on AT54 instance 1 34 and 37 (seeds 0..39, docs/falsification.md).
 
 Install with ``pip install mtlfalsify[optimizers]`` (or ``pip install cma``).
 """
