@@ -19,6 +19,8 @@ alongside.
     .venv/bin/python benchmarks/falsification.py --methods cma cma:boundary=clip,patience=20
     .venv/bin/python benchmarks/falsification.py --system at --seed-offset 10   # seeds 10..19
     .venv/bin/python benchmarks/falsification.py --compare a.json b.json   # rows across runs
+    .venv/bin/python benchmarks/falsification.py --system at --instances 1 \
+        --spec-files benchmarks/specs/*.mtl [--no-atom-switches]   # other specs; ties as before
 
 A method is a registry name, optionally with options after a colon (``name:key=value,...``,
 values read as JSON, else strings, as ``mtlfalsify falsify --option``:
@@ -101,17 +103,47 @@ ZLSCHECK_ARCH2020 = {
 }
 
 
+class RobustnessOnly:
+    """A spec that gives robustness only: the falsifiers rank ties as before atom switches."""
+
+    def __init__(self, spec):
+        self.spec, self.name, self.text = spec, spec.name, spec.text
+
+    def robustness(self, trace):
+        """The wrapped spec's robustness per trace."""
+        return self.spec.robustness(trace)
+
+
+def load_spec(entry):
+    """``(label, spec)`` of an ARCH spec name (``specs/arch/<name>.mtl``) or a ``.mtl`` path."""
+    if entry.endswith(".mtl"):
+        return Path(entry).stem, load(entry)
+    return entry, load(SPECS_DIR / "arch" / f"{entry}.mtl")
+
+
 def run_protocol(
-    specs, methods, runs, budget, system_name="cc", instances=(2,), write=None, seed_offset=0
+    specs,
+    methods,
+    runs,
+    budget,
+    system_name="cc",
+    instances=(2,),
+    write=None,
+    seed_offset=0,
+    atom_switches=True,
 ):
     """Every (spec, instance, method) row of ``runs`` runs (seeds ``seed_offset + i``).
 
-    ``write(rows)`` is called after each row.
+    ``specs`` are ARCH names or ``.mtl`` paths (:func:`load_spec`); ``atom_switches=False``
+    hands the falsifiers robustness only (:class:`RobustnessOnly`). ``write(rows)`` is called
+    after each row.
     """
     system = SYSTEMS[system_name][0]()
     rows = []
-    for spec_name in specs:
-        spec = load(SPECS_DIR / "arch" / f"{spec_name}.mtl")
+    for entry in specs:
+        spec_name, spec = load_spec(entry)
+        if not atom_switches:
+            spec = RobustnessOnly(spec)
         for instance in instances:
             space = system.default_search_space(instance=instance)
             for method in methods:
@@ -350,6 +382,14 @@ def main(argv=None):
     parser.add_argument("--system", choices=sorted(SYSTEMS), default="cc")
     parser.add_argument("--specs", nargs="+", choices=SPECS + AT_SPECS, help="default: all")
     parser.add_argument(
+        "--spec-files", nargs="+", metavar="MTL", help="these .mtl files instead of --specs"
+    )
+    parser.add_argument(
+        "--no-atom-switches",
+        action="store_true",
+        help="falsifiers told robustness only (ties ranked as before Spec.atom_switches)",
+    )
+    parser.add_argument(
         "--peers", action="store_true", help="psy-taliro's optimisers beside ours (peers.py)"
     )
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
@@ -373,6 +413,8 @@ def main(argv=None):
         help="only print the rows of these runs side by side",
     )
     args = parser.parse_args(argv)
+    if args.spec_files and args.peers:
+        parser.error("--peers runs the ARCH specs by name; give --specs, not --spec-files")
     if args.seed_offset < 0:
         parser.error(f"--seed-offset must be a non-negative integer, got {args.seed_offset}")
     rerun = shlex.join(["python", "benchmarks/falsification.py", *(argv or sys.argv[1:])])
@@ -411,7 +453,7 @@ def main(argv=None):
         print(f"rerun: {rerun}")
         return 0
     runs = 3 if args.quick else args.runs
-    specs = args.specs or list(SYSTEMS[args.system][1])
+    specs = args.spec_files or args.specs or list(SYSTEMS[args.system][1])
     if args.peers:
         from peers import compare_with_staliro
 
@@ -443,6 +485,7 @@ def main(argv=None):
             "seeds": list(range(args.seed_offset, args.seed_offset + runs)),
             "budget": args.budget,
             "instances": args.instances,
+            "atom_switches": not args.no_atom_switches,
             "wall_time_s": time.perf_counter() - start,
             "rows": rows,
             "published": {
@@ -454,8 +497,9 @@ def main(argv=None):
         atomic_write_text(path, json.dumps(payload, indent=2) + "\n", overwrite=True)
 
     rows = run_protocol(
-        specs, args.methods, runs, args.budget, args.system, args.instances, write, args.seed_offset
-    )
+        specs, args.methods, runs, args.budget, args.system, args.instances, write,
+        args.seed_offset, atom_switches=not args.no_atom_switches,
+    )  # fmt: skip
     write(rows, complete=True)
     print(f"total wall time {time.perf_counter() - start:.1f} s")
     print(f"wrote {path}", file=sys.stderr)
