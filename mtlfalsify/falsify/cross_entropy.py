@@ -48,9 +48,10 @@ decides everything. Two things then guide it:
   atoms change truth value along their trace, more first
   (:meth:`mtlfalsify.spec.Spec.atom_switches`, which :func:`~mtlfalsify.falsify.falsify`
   computes for this falsifier): a trace whose gear enters and leaves gear 4 often has more
-  chances to leave it too soon. On AT54 instance 1 a uniform sample with at least 5 gear
-  changes (the top fifth) violates at 1.0 %, against 0.013 % for the rest
-  (``docs/falsification.md``). Robustness still ranks first; the count only breaks its ties.
+  chances to leave it too soon. On AT54 instance 1 every one of the 44 violating samples of
+  30,000 uniform ones has at least 2 switches, as a quarter of the samples have (0.56 % of
+  those violate, none of the rest; ``docs/falsification.md``). Robustness still ranks first;
+  the count only breaks its ties.
 * *The faces of the box.* The family gains point masses on the bounds: each coordinate of a
   sample is, with probability ``w_j``, moved to 0 or 1 (equally likely), which covers the
   faces, edges and vertices where saturated inputs live (AT51's violations need them:
