@@ -148,6 +148,18 @@ def check_told(
     return p, rho
 
 
+def check_switches(switches: FloatArray, n: int) -> FloatArray:
+    """Validate :meth:`Falsifier.tell_with_switches`' counts: ``(n,)`` finite floats.
+
+    Raises:
+        ConfigError: Not one finite count per point.
+    """
+    counts = np.asarray(switches, dtype=np.float64).reshape(-1)
+    if counts.shape != (n,) or not np.isfinite(counts).all():
+        raise ConfigError(f"tell() needs one switch count per point ({n}), got {counts.shape}")
+    return counts
+
+
 @dataclass(frozen=True)
 class RoundRecord:
     """One ask/simulate/tell round: totals so far and the round's own minimum."""

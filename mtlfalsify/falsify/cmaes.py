@@ -64,6 +64,7 @@ from mtlfalsify.falsify.base import (
     FloatArray,
     Seed,
     check_count,
+    check_switches,
     check_told,
 )
 from mtlfalsify.falsify.external import finite, require
@@ -205,11 +206,7 @@ class CMAES(Falsifier):
     ) -> None:
         """:meth:`tell`, ties of the ranked values broken by more atom ``switches``."""
         _, rho = check_told(points, robustness, self.dim)
-        counts = np.asarray(switches, dtype=np.float64).reshape(-1)
-        if counts.shape != rho.shape or not np.isfinite(counts).all():
-            raise ConfigError(
-                f"tell() needs one switch count per point ({rho.size}), got {counts.shape}"
-            )
+        counts = check_switches(switches, rho.size)
         self._told += list(zip(self._pending, rho.tolist(), counts.tolist(), strict=True))
         if not self._asked:
             xs, fs, ss = zip(*self._told, strict=True)

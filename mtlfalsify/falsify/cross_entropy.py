@@ -81,6 +81,7 @@ from mtlfalsify.falsify.base import (
     FloatArray,
     Seed,
     check_count,
+    check_switches,
     check_told,
 )
 
@@ -280,11 +281,7 @@ class CrossEntropy(Falsifier):
         such rounds in a row the search restarts.
         """
         p, rho = check_told(points, robustness, self.dim)
-        counts_told = np.asarray(switches, dtype=np.float64).reshape(-1)
-        if counts_told.shape != rho.shape or np.isnan(counts_told).any():
-            raise ConfigError(
-                f"tell() needs one switch count per point ({rho.size}), got {counts_told.shape}"
-            )
+        counts_told = check_switches(switches, rho.size)
         self._told_rounds += 1
         round_best = float(rho.min())
         improved = round_best < self._best

@@ -151,6 +151,8 @@ def test_switch_counts_are_validated():
         opt.tell_with_switches(points, np.ones(4), np.ones(3))
     with pytest.raises(ConfigError, match="one switch count per point"):
         opt.tell_with_switches(points, np.ones(4), np.array([1.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ConfigError, match="one switch count per point"):
+        opt.tell_with_switches(points, np.ones(4), np.array([1.0, np.inf, 0.0, 0.0]))
 
 
 # ---------------------------------------------------------------- through falsify
