@@ -316,7 +316,7 @@ def hit_rates(system_name, specs, samples=30_000, instance=1, seed=1, chunk=2000
     """
     system = SYSTEMS[system_name][0]()
     space = system.default_search_space(instance=instance)
-    loaded = {name: load(SPECS_DIR / "arch" / f"{name}.mtl") for name in specs}
+    loaded = {name: load_spec(name)[1] for name in specs}
     print(f"hit rates of {samples} samples, instance {instance}, seed {seed}")
     header = " ".join(f"{name + ' all / top fifth / rest':>31}" for name in specs)
     print(f"{'sampler':<32} {header}")
@@ -336,10 +336,11 @@ def hit_rates(system_name, specs, samples=30_000, instance=1, seed=1, chunk=2000
         cells = []
         for name in specs:
             hit, count = np.concatenate(violated[name]), np.concatenate(switches[name])
-            top = count >= np.quantile(count, 0.8)
+            threshold = float(np.quantile(count, 0.8))
+            top = count >= threshold
             row["violations"][name] = int(hit.sum())
             row["top_fifth"][name] = {
-                "threshold": float(np.quantile(count, 0.8)),
+                "threshold": threshold,
                 "samples": int(top.sum()),
                 "violations": int(hit[top].sum()),
                 "rest_violations": int(hit[~top].sum()),

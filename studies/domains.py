@@ -327,7 +327,7 @@ def train_cell(
     record: dict[str, Any] = {"method": method, "seed": seed, "steps": steps, "settings": settings}
     started, cpu = time.perf_counter(), time.process_time()
     if method == "rarl":
-        space = domain.space()
+        (space,) = _adversary_spaces(domain, method)  # the space train.json records
         pro_env = rarl.InputControlledVecEnv(_vec_env(domain, seed), space, "protagonist")
         adv_env = rarl.InputControlledVecEnv(_vec_env(domain, seed + 10_000), space, "adversary")
         pro = PPO("MlpPolicy", pro_env, seed=seed, **domain.ppo)
